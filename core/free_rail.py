@@ -1,0 +1,121 @@
+"""Free infinite rail (Timoshenko beam for (v, theta), bar for u): waves and receptance (paper eq. 22).
+
+Conventions (time factor exp(j omega t)): generalised coordinates q = (u, v, theta) with v positive in
+the direction of the applied force (down), theta the cross-section rotation (theta = dv/dx without
+shear); generalised forces are conjugate to them. The equations of motion of the free rail are
+
+    ES u'' + m w^2 u = -f_u,   kGS (v'' - theta') + m w^2 v = -f_v,
+    kGS (v' - theta) + EI theta'' + rho I w^2 theta = -f_theta,
+
+i.e. the paper's L_{x,omega} q = p with p = -f. The free-rail receptance H(x - x') (3 x 3) gives the
+displacements at x due to a unit generalised point force at x'; it equals -Gamma* of the paper's
+eq. (23) (Gamma* = Gamma J with the operator J of eq. 18 integrated by parts). It is a sum of three
+waves exp(-j k_i |x|): the bar wave, the propagating bending wave and the evanescent (above the
+cut-off frequency sqrt(kGS / rho I), second propagating) bending wave:
+
+    H(x >= 0) = Phi E(x) A,  H(x <= 0) = M Phi E(|x|) A M,  E(x) = diag(exp(-j k_i x)),
+
+with M = diag(-1, 1, -1) the mirror x -> -x. Each wave is rank one (shape column of Phi, excitation
+row of A). Note the paper's typo: its exp(-beta_2 |x|) is the propagating exp(-j beta_2 |x|).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .track import TrackParameters
+
+#: mirror x -> -x acting on (u, v, theta) and on the conjugate forces
+MIRROR = np.diag([-1.0, 1.0, -1.0])
+#: index of the vertical displacement/force in (u, v, theta)
+V = 1
+
+
+@dataclass(frozen=True)
+class FreeRailWaves:
+    """The three free-rail waves at each angular frequency (leading axis: frequency).
+
+    k: (nf, 3) complex wavenumbers, rad/m, branch Im(k) <= 0 (outgoing/decaying for exp(-j k |x|)),
+       order (bar, propagating bending, evanescent bending).
+    shapes: (nf, 3, 3) Phi, column i = (u, v, theta) of wave i travelling to +x; v-entry 1 for bending.
+    excitation: (nf, 3, 3) A, row i = amplitude of wave i per unit (f_u, f_v, f_theta) at the source.
+    """
+
+    k: np.ndarray
+    shapes: np.ndarray
+    excitation: np.ndarray
+
+    def propagator(self, distance: np.ndarray) -> np.ndarray:
+        """E(distance) diagonal as (..., 3): exp(-j k_i L); distance (m, >= 0) broadcast on axes after nf."""
+        distance = np.asarray(distance, dtype=float)
+        k = self.k.reshape(self.k.shape[:1] + (1,) * distance.ndim + (3,))
+        return np.exp(-1j * k * distance[None, ..., None])
+
+
+def _outgoing_sqrt(s: np.ndarray, s_lossy: np.ndarray) -> np.ndarray:
+    """sqrt(s) on the branch that continues sqrt(s_lossy) with Im <= 0 (limiting absorption)."""
+    root = np.sqrt(s.astype(complex))
+    lossy = np.sqrt(s_lossy.astype(complex))
+    lossy = np.where(lossy.imag > 0, -lossy, lossy)
+    return np.where(np.abs(root - lossy) <= np.abs(root + lossy), root, -root)
+
+
+def _bending_roots(track: TrackParameters, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """k^2 roots s1 (propagating), s2 of the Timoshenko dispersion relation H_x = 0."""
+    t = track
+    ratio = t.E / (t.G * t.kappa)
+    w2 = omega.astype(complex) ** 2
+    a = t.rho * w2 / (2 * t.E) * (ratio + 1)
+    b = np.sqrt((t.rho * w2 / (2 * t.E)) ** 2 * (ratio - 1) ** 2 + t.m * w2 / t.bending_stiffness)
+    return a + b, a - b
+
+
+def free_rail_waves(track: TrackParameters, omega: np.ndarray) -> FreeRailWaves:
+    """Wavenumbers, shapes and point-force excitations of the free rail at angular frequencies omega (rad/s > 0)."""
+    omega = np.atleast_1d(np.asarray(omega))
+    if np.any(omega.real <= 0):
+        raise ValueError("free-rail waves need omega > 0 (the free rail has rigid-body modes at 0)")
+    t = track
+    ks, ei = t.shear_stiffness, t.bending_stiffness
+    s1, s2 = _bending_roots(t, omega)
+    lossy1, lossy2 = _bending_roots(t, omega * (1 - 1e-6j))
+    k1, k2 = _outgoing_sqrt(s1, lossy1), _outgoing_sqrt(s2, lossy2)
+    k_bar = _outgoing_sqrt(t.rho / t.E * omega.astype(complex) ** 2, t.rho / t.E * (omega * (1 - 1e-6j)) ** 2)
+    w2 = omega.astype(complex) ** 2
+    split = s1 - s2
+    # v-v and v-theta coefficients of each bending wave in H(x > 0) (partial fractions of 1/det)
+    c1 = -1j / (2 * k1) * (ks - t.rho * t.I * w2 + ei * s1) / (ks * ei * split)
+    c2 = 1j / (2 * k2) * (ks - t.rho * t.I * w2 + ei * s2) / (ks * ei * split)
+    b1 = 1 / (2 * ei * split)
+    b2 = -b1
+    nf = omega.shape[0]
+    shapes = np.zeros((nf, 3, 3), complex)
+    excitation = np.zeros((nf, 3, 3), complex)
+    shapes[:, 0, 0] = 1.0
+    excitation[:, 0, 0] = -1j / (2 * k_bar * t.E * t.S)
+    for i, (c, b) in enumerate(((c1, b1), (c2, b2)), start=1):
+        shapes[:, 1, i] = 1.0
+        shapes[:, 2, i] = -b / c
+        excitation[:, i, 1] = c
+        excitation[:, i, 2] = b
+    return FreeRailWaves(np.stack([k_bar, k1, k2], axis=1), shapes, excitation)
+
+
+def free_rail_receptance(track: TrackParameters, x: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Free-rail receptance H(x) (nf, nx, 3, 3): displacement (u, v, theta) at x per unit force at 0, m/N etc."""
+    waves = free_rail_waves(track, omega)
+    return receptance_from_waves(waves, np.asarray(x, dtype=float))
+
+
+def receptance_from_waves(waves: FreeRailWaves, x: np.ndarray) -> np.ndarray:
+    """H(x) for an array of offsets x (any shape): result (nf, *x.shape, 3, 3)."""
+    x = np.asarray(x, dtype=float)
+    prop = waves.propagator(np.abs(x))  # (nf, *x, 3)
+    nd = x.ndim
+    phi = waves.shapes.reshape(waves.shapes.shape[:1] + (1,) * nd + (3, 3))
+    amp = waves.excitation.reshape(waves.excitation.shape[:1] + (1,) * nd + (3, 3))
+    h = np.einsum("...ai,...i,...ib->...ab", phi, prop, amp)
+    mirrored = MIRROR @ h @ MIRROR
+    return np.where((x < 0)[None, ..., None, None], mirrored, h)

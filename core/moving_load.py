@@ -1,0 +1,66 @@
+"""Offline response of the rail at fixed receivers to moving forces of any history (paper eq. 6).
+
+    w(x, t) = sum_j int_0^t g(x, xi_j(tau), t - tau) P_j(tau) d tau
+
+with g the band-limited temporal Green's function (see :mod:`railgreen.green`). Samples are
+t_n = n dt, n = 0..nt-1, and the rail is at rest before t = 0 (the paper's initial condition).
+
+Quadrature in tau (documented, because g(x, x, 0+) != 0 makes it matter at the 2 % level):
+``"trapezoid"`` (default, second order in dt) weights the samples dt * (1/2, 1, ..., 1, 1/2).
+The frequency sum is done first and the tau sum as a running (cumulative) sum, so the cost is
+O(nf * nt) per receiver, with no truncation of the Green's function's memory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .green import Band, receptance_with_static
+from .track import TrackParameters
+
+_CHUNK_ELEMENTS = 3_000_000
+
+
+def _as_histories(values: np.ndarray, name: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    arr = arr[None, :] if arr.ndim == 1 else arr
+    if arr.ndim != 2 or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, shaped (n_forces, nt) or (nt,)")
+    return arr
+
+
+def moving_load_response(track: TrackParameters, receivers: np.ndarray | float, forces: np.ndarray,
+                         paths: np.ndarray, dt: float, band: Band = Band(),
+                         n_sleepers: int | None = None, progress: bool = False) -> np.ndarray:
+    """Rail displacement (nt, n_receivers), m, at fixed receivers x (m) under moving forces.
+
+    forces: P_j(t_n), N, positive down, shaped (n_forces, nt) or (nt,); paths: xi_j(t_n), m, same shape;
+    dt: sample interval, s. Returns w(x, t_n), positive down.
+    """
+    receivers = np.atleast_1d(np.asarray(receivers, dtype=float))
+    forces, paths = _as_histories(forces, "forces"), _as_histories(paths, "paths")
+    if forces.shape != paths.shape:
+        raise ValueError(f"forces {forces.shape} and paths {paths.shape} must have the same shape")
+    if not (dt > 0 and np.isfinite(dt)):
+        raise ValueError(f"dt must be > 0 s, got {dt!r}")
+    nt = forces.shape[1]
+    tau = dt * np.arange(nt)
+    f_all, c_all = band.frequencies, band.weights
+    chunk = max(1, _CHUNK_ELEMENTS // (receivers.size * nt))
+    starts = range(0, f_all.size, chunk)
+    if progress:
+        from tqdm import tqdm
+
+        starts = tqdm(starts, desc="moving load", unit="chunk")
+    w = np.zeros((nt, receivers.size))
+    for start in starts:
+        f, c = f_all[start:start + chunk], c_all[start:start + chunk]
+        phase = np.exp(-2j * np.pi * f[:, None] * tau[None, :])  # (nf, nt)
+        running = np.zeros((f.size, receivers.size, nt), complex)
+        for force, path in zip(forces, paths):
+            rec = receptance_with_static(track, receivers, path, f, n_sleepers).real  # (nf, nr, nt)
+            samples = dt * force[None, None, :] * rec * phase[:, None, :]
+            running += np.cumsum(samples, axis=-1) - 0.5 * (samples + samples[..., :1])
+        w += np.einsum("f,frn->nr", c, (running * np.conj(phase)[:, None, :]).real)
+    w[0] = 0.0
+    return w

@@ -1,0 +1,196 @@
+"""Track parameters of the paper's model: rail, pad, semi-sleeper, ballast, spacing, lever arms (SI).
+
+One table, :data:`FIELDS`, defines every parameter once (TOML section and key, attribute, unit,
+meaning); loading, saving, validation, the content hash and any generated interface read it.
+A TOML value is either a number in SI units or a quantity string such as ``"280 MN/m"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .units import UNIT_NAMES, Dimension, UnitError, to_si
+
+MASS, LENGTH, AREA, INERTIA = (1, 0, 0), (0, 1, 0), (0, 2, 0), (0, 4, 0)
+LINE_MASS, ROT_INERTIA, PRESSURE = (1, -1, 0), (1, 2, 0), (1, -1, -2)
+STIFF, DAMP, ROT_STIFF, ROT_DAMP, ONE = (1, 0, -2), (1, 0, -1), (1, 2, -2), (1, 2, -1), (0, 0, 0)
+
+# A value that must be > 0 ("positive"), or may also be 0 ("non-negative").
+POSITIVE, NON_NEGATIVE = "positive", "non-negative"
+
+
+@dataclass(frozen=True)
+class Field:
+    """One track parameter: where it lives in TOML, its unit, its sign constraint and meaning."""
+
+    section: str
+    key: str
+    attribute: str
+    dimension: Dimension
+    constraint: str
+    description: str
+
+    @property
+    def unit(self) -> str:
+        return UNIT_NAMES[self.dimension]
+
+
+FIELDS: tuple[Field, ...] = (
+    Field("rail", "mass_per_length", "m", LINE_MASS, POSITIVE, "rail mass per unit length"),
+    Field("rail", "area", "S", AREA, POSITIVE, "rail cross-section area"),
+    Field("rail", "second_moment_of_area", "I", INERTIA, POSITIVE, "rail second moment of area (bending)"),
+    Field("rail", "youngs_modulus", "E", PRESSURE, POSITIVE, "rail Young's modulus"),
+    Field("rail", "shear_modulus", "G", PRESSURE, POSITIVE, "rail shear modulus"),
+    Field("rail", "shear_coefficient", "kappa", ONE, POSITIVE, "Timoshenko shear coefficient"),
+    Field("pad", "stiffness_vertical", "k_rz", STIFF, POSITIVE, "rail pad vertical stiffness"),
+    Field("pad", "stiffness_longitudinal", "k_rx", STIFF, NON_NEGATIVE, "rail pad longitudinal stiffness"),
+    Field("pad", "stiffness_rotational", "k_ra", ROT_STIFF, NON_NEGATIVE, "rail pad rotational stiffness"),
+    Field("pad", "damping_vertical", "c_rz", DAMP, NON_NEGATIVE, "rail pad vertical viscous damping"),
+    Field("pad", "damping_longitudinal", "c_rx", DAMP, NON_NEGATIVE, "rail pad longitudinal viscous damping"),
+    Field("pad", "damping_rotational", "c_ra", ROT_DAMP, NON_NEGATIVE, "rail pad rotational viscous damping"),
+    Field("sleeper", "mass", "M_s", MASS, POSITIVE, "semi-sleeper mass"),
+    Field("sleeper", "rotary_inertia", "I_s", ROT_INERTIA, POSITIVE, "semi-sleeper mass moment of inertia"),
+    Field("sleeper", "spacing", "d", LENGTH, POSITIVE, "sleeper spacing (span)"),
+    Field("ballast", "stiffness_vertical", "k_bz", STIFF, POSITIVE, "ballast vertical stiffness"),
+    Field("ballast", "stiffness_longitudinal", "k_bx", STIFF, NON_NEGATIVE, "ballast longitudinal stiffness"),
+    Field("ballast", "damping_vertical", "c_bz", DAMP, NON_NEGATIVE, "ballast vertical viscous damping"),
+    Field("ballast", "damping_longitudinal", "c_bx", DAMP, NON_NEGATIVE, "ballast longitudinal viscous damping"),
+    Field("lever_arms", "rail_axis_to_pad", "h", LENGTH, NON_NEGATIVE, "rail neutral axis to pad (h)"),
+    Field("lever_arms", "pad_to_sleeper_centre", "h1", LENGTH, NON_NEGATIVE, "pad to sleeper centroid (h1)"),
+    Field("lever_arms", "sleeper_centre_to_ballast", "h2", LENGTH, NON_NEGATIVE, "sleeper centroid to ballast (h2)"),
+)
+
+
+class TrackParameterError(ValueError):
+    """Invalid track description; the message names the offending field."""
+
+
+@dataclass(frozen=True)
+class TrackParameters:
+    """Parameters of one rail on discrete semi-sleepers, all SI (see :data:`FIELDS` for meanings)."""
+
+    m: float
+    S: float
+    I: float  # noqa: E741 - the paper's symbol
+    E: float
+    G: float
+    kappa: float
+    k_rz: float
+    k_rx: float
+    k_ra: float
+    c_rz: float
+    c_rx: float
+    c_ra: float
+    M_s: float
+    I_s: float
+    d: float
+    k_bz: float
+    k_bx: float
+    c_bz: float
+    c_bx: float
+    h: float
+    h1: float
+    h2: float
+
+    def __post_init__(self) -> None:
+        for f in FIELDS:
+            value = getattr(self, f.attribute)
+            name = f"{f.section}.{f.key}"
+            if not isinstance(value, (int, float)) or value != value or value in (float("inf"), -float("inf")):
+                raise TrackParameterError(f"{name}: expected a finite number in {f.unit}, got {value!r}")
+            if f.constraint == POSITIVE and value <= 0:
+                raise TrackParameterError(f"{name} ({f.description}) must be > 0 {f.unit}, got {value!r}")
+            if f.constraint == NON_NEGATIVE and value < 0:
+                raise TrackParameterError(f"{name} ({f.description}) must be >= 0 {f.unit}, got {value!r}")
+
+    @property
+    def rho(self) -> float:
+        """Rail density, kg/m^3 (m / S)."""
+        return self.m / self.S
+
+    @property
+    def shear_stiffness(self) -> float:
+        """kappa G S, N."""
+        return self.kappa * self.G * self.S
+
+    @property
+    def bending_stiffness(self) -> float:
+        """E I, N m^2."""
+        return self.E * self.I
+
+    def replace(self, **changes: float) -> TrackParameters:
+        """A copy with some attributes changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, dict[str, float]]:
+        """Nested ``{section: {key: SI value}}``, the TOML layout."""
+        out: dict[str, dict[str, float]] = {}
+        for f in FIELDS:
+            out.setdefault(f.section, {})[f.key] = float(getattr(self, f.attribute))
+        return out
+
+    def content_hash(self) -> str:
+        """Stable SHA-256 (hex) of the SI values, exact to the last bit; for caching kernels."""
+        exact = {f"{f.section}.{f.key}": float(getattr(self, f.attribute)).hex() for f in FIELDS}
+        return hashlib.sha256(json.dumps(exact, sort_keys=True).encode()).hexdigest()
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "track") -> TrackParameters:
+        """Build from ``{section: {key: number or quantity string}}``; errors name the field."""
+        known = {(f.section, f.key) for f in FIELDS}
+        for section, table in data.items():
+            if not isinstance(table, dict):
+                raise TrackParameterError(f"{source}: [{section}] must be a table of parameters")
+            for key in table:
+                if (section, key) not in known:
+                    raise TrackParameterError(f"{source}: unknown parameter {section}.{key}")
+        values: dict[str, float] = {}
+        for f in FIELDS:
+            name = f"{f.section}.{f.key}"
+            if f.key not in data.get(f.section, {}):
+                raise TrackParameterError(f"{source}: missing {name} ({f.description}, {f.unit})")
+            try:
+                values[f.attribute] = to_si(data[f.section][f.key], f.dimension)
+            except UnitError as err:
+                raise TrackParameterError(f"{source}: {name}: {err}") from None
+        return cls(**values)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> TrackParameters:
+        """Load a track file (see ``examples/tracks/paper.toml``)."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise TrackParameterError(f"track file not found: {path}") from None
+        except tomllib.TOMLDecodeError as err:
+            raise TrackParameterError(f"{path}: not valid TOML: {err}") from None
+        return cls.from_dict(data, source=str(path))
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write a track file with SI values and unit comments; loads back bit-identically."""
+        lines: list[str] = []
+        section = None
+        for f in FIELDS:
+            if f.section != section:
+                section = f.section
+                lines.append(f"{'' if not lines else chr(10)}[{section}]")
+            lines.append(f"{f.key} = {float(getattr(self, f.attribute))!r}  # {f.unit}, {f.description}")
+        Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def default_track_path() -> Path:
+    """The built-in track: the paper's numerical application."""
+    return Path(str(resources.files("railgreen") / "tracks" / "paper.toml"))
+
+
+def paper_track() -> TrackParameters:
+    """The paper's numerical application (rail 56 kg/m on concrete sleepers, d = 0.698 m)."""
+    return TrackParameters.from_toml(default_track_path())
