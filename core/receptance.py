@@ -28,7 +28,8 @@ from .track import TrackParameters
 
 #: transmission through a doubled block below which the semi-infinite reflection is converged
 TRANSMISSION_TOL = 1e-13
-MAX_DOUBLINGS = 60
+#: 2^40 ~ 1e12 cells: a wave not attenuated over that is not attenuated (and rounding would fake it beyond)
+MAX_DOUBLINGS = 40
 #: frequency used for the static limit, Hz (dynamic correction ~ (f / 148 Hz)^2 ~ 5e-9 for the paper track)
 STATIC_HZ = 0.01
 _CHUNK_ELEMENTS = 4_000_000

@@ -109,6 +109,12 @@ class TrackParameters:
                 raise TrackParameterError(f"{name} ({f.description}) must be > 0 {f.unit}, got {value!r}")
             if f.constraint == NON_NEGATIVE and value < 0:
                 raise TrackParameterError(f"{name} ({f.description}) must be >= 0 {f.unit}, got {value!r}")
+        if self.k_bx == 0 or (self.h2 == 0 and self.k_ra + self.h1**2 * self.k_rx == 0):
+            raise TrackParameterError(
+                "the semi-sleeper is not held statically along the rail or in rotation: "
+                "ballast.stiffness_longitudinal must be > 0, and sleeper_centre_to_ballast > 0 or the pad must "
+                "have rotational or longitudinal stiffness"
+            )
 
     @property
     def rho(self) -> float:
