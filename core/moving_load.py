@@ -58,7 +58,8 @@ def moving_load_response(track: TrackParameters, receivers: np.ndarray | float, 
         phase = np.exp(-2j * np.pi * f[:, None] * tau[None, :])  # (nf, nt)
         running = np.zeros((f.size, receivers.size, nt), complex)
         for force, path in zip(forces, paths):
-            rec = receptance_with_static(track, receivers, path, f, n_sleepers).real  # (nf, nr, nt)
+            positions, index = np.unique(path, return_inverse=True)  # a standing force needs one position
+            rec = receptance_with_static(track, receivers, positions, f, n_sleepers).real[..., index]
             samples = dt * force[None, None, :] * rec * phase[:, None, :]
             running += np.cumsum(samples, axis=-1) - 0.5 * (samples + samples[..., :1])
         w += np.einsum("f,frn->nr", c, (running * np.conj(phase)[:, None, :]).real)
