@@ -62,14 +62,31 @@ def _outgoing_sqrt(s: np.ndarray, s_lossy: np.ndarray) -> np.ndarray:
     return np.where(np.abs(root - lossy) <= np.abs(root + lossy), root, -root)
 
 
-def _bending_roots(track: TrackParameters, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """k^2 roots s1 (propagating), s2 of the Timoshenko dispersion relation H_x = 0."""
+def _bending_waves(track: TrackParameters, omega: np.ndarray, foundation: np.ndarray | complex = 0.0):
+    """Bending wavenumbers k1, k2 and the v-v / v-theta coefficients of each wave in H(x > 0).
+
+    foundation: distributed vertical support stiffness k_f (N/m^2, complex for damping) acting on v,
+    0 for the free rail. The k^2 roots s of A s^2 + B s + C = 0 with A = kGS EI,
+    B = EI (k_f - m w^2) - kGS rho I w^2, C = (k_f - m w^2)(kGS - rho I w^2) (s1: propagating branch).
+    """
     t = track
-    ratio = t.E / (t.G * t.kappa)
+    ks, ei, rho_i = t.shear_stiffness, t.bending_stiffness, t.rho * t.I
+
+    def roots(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w2 = w.astype(complex) ** 2
+        b = ei * (foundation - t.m * w2) - ks * rho_i * w2
+        c = (foundation - t.m * w2) * (ks - rho_i * w2)
+        disc = np.sqrt(b * b - 4 * ks * ei * c)
+        return (-b + disc) / (2 * ks * ei), (-b - disc) / (2 * ks * ei)
+
+    s1, s2 = roots(omega)
+    lossy1, lossy2 = roots(omega * (1 - 1e-6j))
+    k1, k2 = _outgoing_sqrt(s1, lossy1), _outgoing_sqrt(s2, lossy2)
     w2 = omega.astype(complex) ** 2
-    a = t.rho * w2 / (2 * t.E) * (ratio + 1)
-    b = np.sqrt((t.rho * w2 / (2 * t.E)) ** 2 * (ratio - 1) ** 2 + t.m * w2 / t.bending_stiffness)
-    return a + b, a - b
+    split = s1 - s2
+    c1 = -1j / (2 * k1) * (ks - rho_i * w2 + ei * s1) / (ks * ei * split)
+    c2 = 1j / (2 * k2) * (ks - rho_i * w2 + ei * s2) / (ks * ei * split)
+    return k1, k2, c1, c2, 1 / (2 * ei * split)
 
 
 def free_rail_waves(track: TrackParameters, omega: np.ndarray) -> FreeRailWaves:
@@ -78,18 +95,9 @@ def free_rail_waves(track: TrackParameters, omega: np.ndarray) -> FreeRailWaves:
     if np.any(omega.real <= 0):
         raise ValueError("free-rail waves need omega > 0 (the free rail has rigid-body modes at 0)")
     t = track
-    ks, ei = t.shear_stiffness, t.bending_stiffness
-    s1, s2 = _bending_roots(t, omega)
-    lossy1, lossy2 = _bending_roots(t, omega * (1 - 1e-6j))
-    k1, k2 = _outgoing_sqrt(s1, lossy1), _outgoing_sqrt(s2, lossy2)
-    k_bar = _outgoing_sqrt(t.rho / t.E * omega.astype(complex) ** 2, t.rho / t.E * (omega * (1 - 1e-6j)) ** 2)
-    w2 = omega.astype(complex) ** 2
-    split = s1 - s2
-    # v-v and v-theta coefficients of each bending wave in H(x > 0) (partial fractions of 1/det)
-    c1 = -1j / (2 * k1) * (ks - t.rho * t.I * w2 + ei * s1) / (ks * ei * split)
-    c2 = 1j / (2 * k2) * (ks - t.rho * t.I * w2 + ei * s2) / (ks * ei * split)
-    b1 = 1 / (2 * ei * split)
+    k1, k2, c1, c2, b1 = _bending_waves(t, omega)
     b2 = -b1
+    k_bar = _outgoing_sqrt(t.rho / t.E * omega.astype(complex) ** 2, t.rho / t.E * (omega * (1 - 1e-6j)) ** 2)
     nf = omega.shape[0]
     shapes = np.zeros((nf, 3, 3), complex)
     excitation = np.zeros((nf, 3, 3), complex)
@@ -101,6 +109,19 @@ def free_rail_waves(track: TrackParameters, omega: np.ndarray) -> FreeRailWaves:
         excitation[:, i, 1] = c
         excitation[:, i, 2] = b
     return FreeRailWaves(np.stack([k_bar, k1, k2], axis=1), shapes, excitation)
+
+
+def beam_on_foundation_receptance(track: TrackParameters, r: np.ndarray, omega: np.ndarray,
+                                  foundation: np.ndarray) -> np.ndarray:
+    """Vertical receptance (nf, nr), m/N, of the Timoshenko rail on a distributed vertical support.
+
+    foundation: (nf,) complex stiffness per length, N/m^2 (e.g. the smeared support K_vv / d).
+    With a positive static foundation this is finite at omega -> 0, unlike the free rail.
+    """
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    k1, k2, c1, c2, _ = _bending_waves(track, omega, np.asarray(foundation))
+    dist = np.abs(np.asarray(r, dtype=float))[None, :]
+    return c1[:, None] * np.exp(-1j * k1[:, None] * dist) + c2[:, None] * np.exp(-1j * k2[:, None] * dist)
 
 
 def free_rail_receptance(track: TrackParameters, x: np.ndarray, omega: np.ndarray) -> np.ndarray:

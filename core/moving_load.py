@@ -65,3 +65,31 @@ def moving_load_response(track: TrackParameters, receivers: np.ndarray | float, 
         w += np.einsum("f,frn->nr", c, (running * np.conj(phase)[:, None, :]).real)
     w[0] = 0.0
     return w
+
+
+def moving_receiver_response(track: TrackParameters, receiver_path: np.ndarray, forces: np.ndarray,
+                             paths: np.ndarray, dt: float, samples: np.ndarray, band: Band = Band(),
+                             n_sleepers: int | None = None) -> np.ndarray:
+    """Rail displacement (len(samples),), m, at a moving receiver x(t_n) (e.g. a wheel's contact point).
+
+    receiver_path: x(t_n), m, shaped (nt,); forces, paths as in :func:`moving_load_response`;
+    samples: indices n at which to evaluate (each costs one receptance row over the whole history).
+    """
+    forces, paths = _as_histories(forces, "forces"), _as_histories(paths, "paths")
+    receiver_path = np.asarray(receiver_path, dtype=float)
+    if forces.shape != paths.shape or receiver_path.shape != forces.shape[1:]:
+        raise ValueError("receiver_path, forces and paths must share the time axis")
+    f, c = band.frequencies, band.weights
+    out = np.zeros(len(samples))
+    for i, n in enumerate(np.asarray(samples, dtype=int)):
+        tau = dt * np.arange(n + 1)
+        weights = np.full(n + 1, dt)
+        weights[[0, -1]] *= 0.5
+        if n == 0:
+            continue
+        phase = np.cos(2 * np.pi * f[:, None] * (tau[-1] - tau)[None, :])  # (nf, n+1)
+        for force, path in zip(forces, paths):
+            positions, index = np.unique(path[: n + 1], return_inverse=True)
+            rec = receptance_with_static(track, receiver_path[n], positions, f, n_sleepers)[:, 0].real[:, index]
+            out[i] += np.einsum("f,fk,fk,k->", c, rec, phase, weights * force[: n + 1])
+    return out

@@ -1,0 +1,207 @@
+"""GreenKernel: the precomputed, tabulated temporal Green's function of a track (runtime: numpy only).
+
+The runtime needs, for every receiver x, source xi and lag l = 0..M-1 (time l dt), the discrete kernel
+
+    K_l(x, xi) = w_l dt g(x, xi, l dt)  (m/N per sample),   w = (1/2, 1, 1, ..., 1, 1/2 + tail),
+
+so that w(x, t_n) = sum_l K_l(x, xi_{n-l}) P_{n-l} is eq. (6) by the trapezoidal rule. The last lag
+carries the rest of the static flexibility (tail = R(x, xi, 0) - sum_l w_l dt g), so a force that
+has stood still for the whole memory gives exactly the static deflection.
+
+Tabulation (the track is periodic in d, so a source bay suffices):
+
+* reference part g_ref(|x - xi|, t): the same Timoshenko rail on the smeared support K_vv(omega)/d.
+  It carries the slope jump of g at x = xi (the shear force jump) and nothing else; tabulated in
+  r = |x - xi| >= 0 on a fine grid, so interpolation never straddles the kink.
+* support part g - g_ref: smooth except where receiver or source sits on a sleeper, which are
+  the ends of each bay; tabulated on nodes covering [0, d] in the source's and the receiver's
+  bay-local coordinates (p, y) for bay offsets n = -B..B, interpolated with 4-point cubic Lagrange
+  stencils that stay inside a bay.
+* storage: the mirror x -> -x halves the sources (p <= d/2); the support part's time axis is
+  compressed by a truncated SVD (the measured error is in the metadata). Files are ``.npz`` (no
+  pickle) with the JSON metadata and a SHA-256 of the arrays inside.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+FORMAT_VERSION = 1
+
+
+class KernelFileError(ValueError):
+    """A kernel file that is corrupt, of another format version, or for another track/settings."""
+
+
+@dataclass(frozen=True)
+class KernelSettings:
+    """How a kernel is tabulated. Times in s, lengths in m, frequencies in Hz."""
+
+    dt: float = 2.5e-5
+    memory: float = 0.1
+    influence_range: float = 6.0
+    f_max: float = 2200.0
+    df: float = 1.0
+    grid_step: float = 0.05
+    reference_step: float = 0.01
+    svd_tolerance: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "memory", "influence_range", "f_max", "df", "grid_step", "reference_step"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ValueError(f"kernel setting {name} must be a positive number, got {value!r}")
+        if not 0 <= self.svd_tolerance < 1e-2:
+            raise ValueError(f"svd_tolerance must be in [0, 1e-2), got {self.svd_tolerance!r}")
+        if self.n_lags < 2:
+            raise ValueError(f"memory ({self.memory} s) must hold at least 2 steps of dt ({self.dt} s)")
+
+    @property
+    def n_lags(self) -> int:
+        """M = memory / dt (rounded)."""
+        return int(round(self.memory / self.dt))
+
+    def content_hash(self, track_hash: str) -> str:
+        """Hash of track + settings + format: the kernel cache key."""
+        payload = json.dumps({"track": track_hash, "settings": asdict(self), "format": FORMAT_VERSION}, sort_keys=True)
+        return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def _stencil(u: np.ndarray, last: int) -> tuple[np.ndarray, np.ndarray]:
+    """First node index (0..last-3) and 4 cubic Lagrange weights for coordinate u in node units."""
+    first = np.clip(np.floor(u).astype(np.int64) - 1, 0, last - 3)
+    s = u - first
+    weights = np.stack([-(s - 1) * (s - 2) * (s - 3) / 6, s * (s - 2) * (s - 3) / 2,
+                        -s * (s - 1) * (s - 3) / 2, s * (s - 1) * (s - 2) / 6], axis=-1)
+    return first, weights
+
+
+@dataclass
+class GreenKernel:
+    """Tabulated discrete kernel K_l(x, xi) of one track (see module docstring). Arrays are read-only.
+
+    support: (M, 2B+1, J+1, J+1) over (lag, bay offset n + B, source node p_j, receiver node y_i), m/N.
+    reference: (M, Jr+1) over (lag, r node), m/N.
+    """
+
+    spacing: float
+    dt: float
+    support: np.ndarray
+    reference: np.ndarray
+    reference_step: float
+    metadata: dict
+
+    @property
+    def n_lags(self) -> int:
+        return self.support.shape[0]
+
+    @property
+    def bays(self) -> int:
+        """B: the support part covers receiver bays n = -B..B around the source's bay."""
+        return (self.support.shape[1] - 1) // 2
+
+    @property
+    def node_step(self) -> float:
+        return self.spacing / (self.support.shape[2] - 1)
+
+    def source_stencil(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Bay index, first p node and weights (..., 4) of source positions xi (m)."""
+        bay = np.floor(np.asarray(xi) / self.spacing + 0.5).astype(np.int64)
+        local = xi - (bay - 0.5) * self.spacing
+        first, weights = _stencil(local / self.node_step, self.support.shape[2] - 1)
+        return bay, first, weights
+
+    def evaluate(self, x: np.ndarray, xi: np.ndarray, lag: np.ndarray) -> np.ndarray:
+        """K_lag(x, xi), m/N, for broadcastable arrays of receivers x (m), sources xi (m), lags (int)."""
+        x, xi, lag = np.broadcast_arrays(np.asarray(x, float), np.asarray(xi, float), np.asarray(lag))
+        bay_s, p0, wp = self.source_stencil(xi)
+        bay_r, y0, wy = self.source_stencil(x)
+        return self._support_sum(lag, bay_r - bay_s, p0, wp, y0, wy) + self._reference_sum(lag, np.abs(x - xi))
+
+    def _support_sum(self, lag: np.ndarray, offset: np.ndarray, p0: np.ndarray, wp: np.ndarray,
+                     y0: np.ndarray, wy: np.ndarray) -> np.ndarray:
+        _, nb, nn, _ = self.support.shape
+        inside = np.abs(offset) <= self.bays
+        base = ((lag * nb + np.clip(offset + self.bays, 0, nb - 1)) * nn + p0) * nn + y0
+        taps = np.arange(4)
+        index = base[..., None, None] + (taps * nn)[:, None] + taps[None, :]
+        values = self.support.reshape(-1)[index]
+        total = np.einsum("...ab,...a,...b->...", values, wp, wy)
+        return np.where(inside, total, 0.0)
+
+    def _reference_sum(self, lag: np.ndarray, r: np.ndarray) -> np.ndarray:
+        n_r = self.reference.shape[1]
+        r0, wr = _stencil(r / self.reference_step, n_r - 1)
+        inside = r <= (n_r - 1) * self.reference_step
+        index = (lag * n_r + r0)[..., None] + np.arange(4)
+        return np.where(inside, np.einsum("...c,...c->...", self.reference.reshape(-1)[index], wr), 0.0)
+
+    # ---- storage -------------------------------------------------------------------------------------
+    def save(self, path: str | Path, compressed: dict[str, np.ndarray]) -> None:
+        """Write ``compressed`` arrays (see :func:`expand_arrays`) with metadata and checksum, atomically."""
+        path = Path(path)
+        meta = dict(self.metadata, format_version=FORMAT_VERSION, checksum=_checksum(compressed))
+        buffer = io.BytesIO()
+        np.savez(buffer, metadata=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8), **compressed)
+        partial = path.with_name(path.name + ".partial")
+        partial.write_bytes(buffer.getvalue())
+        partial.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path, expected_hash: str | None = None) -> GreenKernel:
+        """Load a kernel file; a corrupt, foreign-format or mismatched file raises KernelFileError."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {name: data[name] for name in data.files}
+        except (OSError, ValueError, EOFError) as err:
+            raise KernelFileError(f"{path}: not a readable kernel file ({err})") from None
+        try:
+            meta = json.loads(arrays.pop("metadata").tobytes().decode())
+        except (KeyError, ValueError, UnicodeDecodeError):
+            raise KernelFileError(f"{path}: kernel metadata missing or unreadable") from None
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise KernelFileError(f"{path}: kernel format {meta.get('format_version')}, this runtime reads {FORMAT_VERSION}")
+        if meta.get("checksum") != _checksum(arrays):
+            raise KernelFileError(f"{path}: kernel arrays do not match their checksum (corrupt file)")
+        if expected_hash is not None and meta.get("kernel_hash") != expected_hash:
+            raise KernelFileError(f"{path}: kernel was built for {meta.get('kernel_hash', '?')[:12]}, "
+                                  f"expected {expected_hash[:12]} (other track or settings)")
+        support, reference = expand_arrays(arrays)
+        return cls(spacing=meta["spacing"], dt=meta["dt"], support=support, reference=reference,
+                   reference_step=meta["reference_step"], metadata=meta)
+
+
+def _checksum(arrays: dict[str, np.ndarray]) -> str:
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        digest.update(name.encode())
+        digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+    return digest.hexdigest()
+
+
+def expand_arrays(arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Full support (M, 2B+1, J+1, J+1) and reference tables from the stored (compressed, half) form.
+
+    Stored: ``time_basis`` (M, rank) and ``space_basis`` (rank, 2B+1, H, J+1) for sources p_j,
+    j < H (p <= d/2); the other sources follow from the mirror g_s(p, y, n) = g_s(d - p, d - y, -n).
+    The reference part is stored the same way: ``reference_time`` (M, rank), ``reference_space`` (rank, Jr+1).
+    """
+    time_basis, space_basis = arrays["time_basis"].astype(float), arrays["space_basis"].astype(float)
+    rank, nb, half, nn = space_basis.shape
+    half_table = (time_basis @ space_basis.reshape(rank, -1)).reshape(-1, nb, half, nn)
+    support = np.empty((half_table.shape[0], nb, nn, nn))
+    support[:, :, :half] = half_table
+    mirrored = half_table[:, ::-1, :, ::-1]  # n -> -n, y -> d - y
+    missing = nn - half
+    support[:, :, half:] = mirrored[:, :, missing - 1::-1]
+    support.setflags(write=False)
+    reference = arrays["reference_time"].astype(float) @ arrays["reference_space"].astype(float)
+    reference.setflags(write=False)
+    return support, reference

@@ -1,0 +1,138 @@
+"""Build (and cache) a GreenKernel from a track: receptances -> Green's functions -> compressed tables."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from .free_rail import beam_on_foundation_receptance
+from .green import Band, green_from_receptance, receptance_with_static
+from .kernel import GreenKernel, KernelSettings, expand_arrays
+from .receptance import STATIC_HZ
+from .supports import support_stiffness
+from .track import TrackParameters
+
+#: random receiver/source pairs (each) used to measure the kernel's interpolation accuracy
+ACCURACY_SAMPLES = 24
+
+
+def _discrete(receptance: np.ndarray, band: Band, settings: KernelSettings) -> np.ndarray:
+    """Trapezoidal kernel K_l = w_l dt g(l dt) with the static tail folded into the last lag: (M, ...)."""
+    lags = settings.dt * np.arange(settings.n_lags)
+    weights = np.full(settings.n_lags, settings.dt)
+    weights[[0, -1]] *= 0.5
+    shape = (-1,) + (1,) * (receptance.ndim - 1)
+    kernel = green_from_receptance(receptance, band, lags) * weights.reshape(shape)
+    kernel[-1] += receptance[0].real - kernel.sum(axis=0)
+    return kernel
+
+
+def _compress(table: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Truncated SVD over the lag axis: (M, rank) and (rank, ...) float32, and the max error / max |table|."""
+    matrix = table.reshape(table.shape[0], -1)
+    u, s, vt = np.linalg.svd(matrix, full_matrices=False)
+    rank = max(1, int(np.sum(s > tolerance * s[0])))
+    time_basis = (u[:, :rank] * s[:rank]).astype(np.float32)
+    space_basis = vt[:rank].astype(np.float32)
+    error = np.max(np.abs(time_basis.astype(float) @ space_basis.astype(float) - matrix)) / np.max(np.abs(matrix))
+    return time_basis, space_basis.reshape((rank,) + table.shape[1:]), float(error)
+
+
+def _reference_foundation(track: TrackParameters, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    omega = 2 * np.pi * np.where(f == 0, STATIC_HZ, f)
+    return omega, support_stiffness(track, omega)[:, 1, 1] / track.d
+
+
+def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettings(),
+                 progress: bool = False) -> tuple[GreenKernel, dict[str, np.ndarray]]:
+    """Tabulate the kernel of ``track``; returns the runtime kernel and its storable (compressed) arrays."""
+    from tqdm import tqdm
+
+    d = track.d
+    intervals = max(4, math.ceil(d / settings.grid_step))
+    intervals += intervals % 2  # odd node count: d/2 is a node, the mirror maps nodes onto nodes
+    nodes = np.linspace(0.0, d, intervals + 1)
+    half = intervals // 2 + 1
+    bays = math.ceil(settings.influence_range / d)
+    offsets = np.arange(-bays, bays + 1)
+    receivers = ((offsets[:, None] - 0.5) * d + nodes[None, :]).ravel()
+    sources = -0.5 * d + nodes[:half]
+    band = Band(settings.f_max, settings.df)
+    f = band.frequencies
+    omega, foundation = _reference_foundation(track, f)
+    r_nodes = settings.reference_step * np.arange(math.ceil((bays + 1) * d / settings.reference_step) + 1)
+    started = time.perf_counter()
+    bar = tqdm(total=5, desc="kernel", unit="stage", disable=not progress)
+
+    full = receptance_with_static(track, receivers, sources, f)
+    bar.update()
+    pair_distance = np.abs(receivers[:, None] - sources[None, :]).ravel()
+    reference_pairs = beam_on_foundation_receptance(track, pair_distance, omega, foundation).reshape(full.shape)
+    support = _discrete(full - reference_pairs, band, settings)
+    support = support.reshape(settings.n_lags, offsets.size, nodes.size, half).transpose(0, 1, 3, 2)
+    bar.update()
+    reference = _discrete(beam_on_foundation_receptance(track, r_nodes, omega, foundation), band, settings)
+    bar.update()
+    time_basis, space_basis, svd_error = _compress(support, settings.svd_tolerance)
+    reference_time, reference_space, reference_error = _compress(reference, settings.svd_tolerance)
+    bar.update()
+    arrays = {"time_basis": time_basis, "space_basis": space_basis,
+              "reference_time": reference_time, "reference_space": reference_space}
+    meta = {
+        "track_hash": track.content_hash(), "kernel_hash": settings.content_hash(track.content_hash()),
+        "settings": asdict(settings), "spacing": d, "dt": settings.dt, "reference_step": settings.reference_step,
+        "bays": bays, "nodes": int(nodes.size), "svd_rank": int(time_basis.shape[1]), "svd_error": svd_error,
+        "reference_svd_rank": int(reference_time.shape[1]), "reference_svd_error": reference_error,
+        "track": track.to_dict(), "railgreen_version": __import__("railgreen").__version__,
+    }
+    table, ref = expand_arrays(arrays)
+    kernel = GreenKernel(spacing=d, dt=settings.dt, support=table, reference=ref,
+                         reference_step=settings.reference_step, metadata=meta)
+    meta["accuracy"] = measure_accuracy(kernel, track, settings)
+    meta["build_seconds"] = time.perf_counter() - started
+    meta["stored_bytes"] = int(sum(a.nbytes for a in arrays.values()))
+    bar.update()
+    bar.close()
+    return kernel, arrays
+
+
+def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: KernelSettings,
+                     seed: int = 1) -> dict[str, float]:
+    """Interpolated kernel vs direct evaluation at random off-grid pairs: max error / peak |g| (all lags)."""
+    rng = np.random.default_rng(seed)
+    d = track.d
+    sources = rng.uniform(-1.5 * d, 1.5 * d, ACCURACY_SAMPLES)
+    receivers = rng.uniform(-settings.influence_range + 2 * d, settings.influence_range - 2 * d, ACCURACY_SAMPLES)
+    receivers[:4] = sources[:4] + rng.uniform(-0.02, 0.02, 4)  # near the x = xi kink
+    band = Band(settings.f_max, settings.df)
+    direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies), band, settings)
+    lags = np.arange(settings.n_lags)[:, None, None]
+    table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)
+    interior = slice(0, settings.n_lags - 1)
+    peak = np.max(np.abs(direct[interior]))
+    return {
+        "max_error_over_peak": float(np.max(np.abs(table[interior] - direct[interior])) / peak),
+        "static_error_over_static_peak": float(np.max(np.abs(table.sum(0) - direct.sum(0)))
+                                               / np.max(np.abs(direct.sum(0)))),
+        "pairs": int(ACCURACY_SAMPLES**2),
+    }
+
+
+def cached_kernel(track: TrackParameters, settings: KernelSettings, cache_dir: Path,
+                  progress: bool = False) -> tuple[GreenKernel, Path]:
+    """The kernel from ``cache_dir/<kernel hash>.npz``, built and stored there if missing or unreadable."""
+    key = settings.content_hash(track.content_hash())
+    path = Path(cache_dir) / f"{key}.npz"
+    if path.exists():
+        try:
+            return GreenKernel.load(path, expected_hash=key), path
+        except ValueError:
+            path.unlink()  # corrupt or foreign: rebuild
+    kernel, arrays = build_kernel(track, settings, progress)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    kernel.save(path, arrays)
+    return GreenKernel.load(path, expected_hash=key), path

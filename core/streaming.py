@@ -1,0 +1,188 @@
+"""Streaming convolution (eq. 6) for N moving contacts and fixed observers, step by step (numpy only).
+
+Time discretisation (chosen for FMI co-simulation, where inputs arrive at communication points):
+
+* samples every kernel dt; a communication step h = m dt (m >= 1);
+* between two communication points the forces and positions are interpolated linearly (first-order
+  hold). The samples inside the newest interval depend on the inputs at its end, so they stay
+  *live* until the next step starts: ``set_inputs`` updates them, ``advance`` commits them;
+* the displacement at the current time is w_i = sum_j sum_l K_l(x_i, xi_j(t - l dt)) F_j(t - l dt),
+  the trapezoidal rule of eq. (6) with the kernel's static tail in the last lag. It depends on the
+  current inputs (the newest sample has weight dt/2: the instantaneous compliance g(x, x, 0+) dt / 2),
+  so outputs have direct feedthrough from F and x;
+* ``start(static=True)``: the initial forces have stood at the initial positions for ever, so the
+  rail starts in static equilibrium (no drop transient); ``static=False``: the rail is at rest.
+
+State (forces, positions, counters) is a handful of arrays; :meth:`snapshot` / :meth:`restore`
+copy it and :meth:`to_bytes` / :meth:`from_bytes` serialise it in a versioned binary format.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+
+import numpy as np
+
+from .kernel import GreenKernel
+
+STATE_MAGIC = b"RGSTATE\0"
+STATE_VERSION = 1
+
+
+class StreamStateError(ValueError):
+    """A serialized state that is corrupt or belongs to another kernel or contact count."""
+
+
+class RailStream:
+    """Rail displacement at N contacts (each a moving force and receiver) and fixed observers."""
+
+    def __init__(self, kernel: GreenKernel, n_contacts: int, observers: tuple[float, ...] = (),
+                 cross_coupling: bool = True) -> None:
+        if n_contacts < 1:
+            raise ValueError(f"need at least one contact, got {n_contacts}")
+        self.kernel = kernel
+        self.n_contacts = int(n_contacts)
+        self.observers = np.asarray(observers, dtype=float).reshape(-1)
+        self.cross_coupling = bool(cross_coupling)
+        m, n = kernel.n_lags, self.n_contacts
+        self.force = np.zeros((n, m))
+        self.position = np.zeros((n, m))
+        self.head = 0  # ring slot of lag 0 (the current time)
+        self.interval = 1  # samples since the last communication point (lags 0..interval-1 are live)
+        self.steps = 0  # samples since start
+        self.inputs = np.zeros((2, n))  # current (force, position)
+        self.anchor = np.zeros((2, n))  # (force, position) at the last communication point
+        self._stencils = self._source_stencils(np.arange(m))
+        self._cache: np.ndarray | None = None
+
+    # ---- driving ----------------------------------------------------------------------------------
+    def start(self, forces: np.ndarray, positions: np.ndarray, static: bool = True) -> None:
+        """Reset the history: initial forces standing at initial positions for ever (static) or none."""
+        self.inputs = self._checked(forces, positions)
+        self.anchor = np.array([self.inputs[0] if static else np.zeros(self.n_contacts), self.inputs[1]])
+        self.force[:] = self.anchor[0][:, None]
+        self.position[:] = self.anchor[1][:, None]
+        self.head, self.interval, self.steps = 0, 1, 0
+        self._refresh_live()
+        self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
+
+    def set_inputs(self, forces: np.ndarray, positions: np.ndarray) -> None:
+        """New inputs at the current time (they also shape the live samples of the last interval)."""
+        self.inputs = self._checked(forces, positions)
+        self._cache = None
+
+    def advance(self, n_samples: int) -> None:
+        """Commit the live interval and move time on by n_samples * dt (inputs held until set again)."""
+        if n_samples < 1:
+            raise ValueError(f"a step must advance at least one sample, got {n_samples}")
+        self._refresh_live()
+        self.anchor = self.inputs.copy()
+        self.head = (self.head + n_samples) % self.kernel.n_lags
+        self.interval = int(n_samples)
+        self.steps += n_samples
+        self._refresh_live()
+        self._cache = None
+
+    def displacements(self) -> np.ndarray:
+        """w at the contacts (current positions) then at the observers, m (positive down)."""
+        if self._cache is None:
+            self._refresh_live()
+            self._cache = self._evaluate()
+        return self._cache.copy()
+
+    # ---- internals --------------------------------------------------------------------------------
+    def _checked(self, forces: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        values = np.array([np.asarray(forces, float).reshape(-1), np.asarray(positions, float).reshape(-1)])
+        if values.shape != (2, self.n_contacts):
+            raise ValueError(f"expected {self.n_contacts} forces and positions, got shape {values.shape}")
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"forces and positions must be finite, got F={values[0]}, x={values[1]}")
+        return values
+
+    def _slots(self, lags: np.ndarray) -> np.ndarray:
+        return (self.head - lags) % self.kernel.n_lags
+
+    def _refresh_live(self) -> None:
+        """Write the live samples: linear from the last communication point (lag `interval`) to the inputs."""
+        lags = np.arange(min(self.interval, self.kernel.n_lags))
+        fraction = (self.interval - lags) / self.interval  # 1 at lag 0
+        slots = self._slots(lags)
+        for values, start, current in ((self.force, self.anchor[0], self.inputs[0]),
+                                       (self.position, self.anchor[1], self.inputs[1])):
+            values[:, slots] = start[:, None] + (current - start)[:, None] * fraction[None, :]
+        self._update_stencils(slots)
+
+    def _source_stencils(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.kernel.source_stencil(self.position[:, slots])
+
+    def _update_stencils(self, slots: np.ndarray) -> None:
+        bay, first, weights = self._source_stencils(slots)
+        self._stencils[0][:, slots], self._stencils[1][:, slots], self._stencils[2][:, slots] = bay, first, weights
+
+    def _evaluate(self) -> np.ndarray:
+        receivers = np.concatenate([self.inputs[1], self.observers])
+        lags = np.arange(self.kernel.n_lags)
+        slots = self._slots(lags)
+        bay_s, p0, wp = (a[:, slots] for a in self._stencils)  # (N, M[, 4])
+        xi, force = self.position[:, slots], self.force[:, slots]
+        bay_r, y0, wy = self.kernel.source_stencil(receivers)
+        k = self.kernel
+        shape = (receivers.size, self.n_contacts, lags.size)
+        values = (k._support_sum(np.broadcast_to(lags, shape), bay_r[:, None, None] - bay_s[None],
+                                 np.broadcast_to(p0[None], shape), np.broadcast_to(wp[None], shape + (4,)),
+                                 np.broadcast_to(y0[:, None, None], shape), np.broadcast_to(wy[:, None, None], shape + (4,)))
+                  + k._reference_sum(np.broadcast_to(lags, shape), np.abs(receivers[:, None, None] - xi[None])))
+        contributions = np.einsum("rjl,jl->rj", values, force)
+        if not self.cross_coupling:
+            contributions[: self.n_contacts] *= np.eye(self.n_contacts)
+        return contributions.sum(axis=1)
+
+    # ---- state ------------------------------------------------------------------------------------
+    def snapshot(self) -> dict:
+        """A deep copy of the state (restorable with :meth:`restore`)."""
+        return {"force": self.force.copy(), "position": self.position.copy(), "inputs": self.inputs.copy(),
+                "anchor": self.anchor.copy(), "head": self.head, "interval": self.interval, "steps": self.steps}
+
+    def restore(self, state: dict) -> None:
+        """Continue from a :meth:`snapshot` (bit-identical outputs afterwards)."""
+        if state["force"].shape != self.force.shape:
+            raise StreamStateError(f"state has shape {state['force'].shape}, this stream {self.force.shape}")
+        self.force, self.position = state["force"].copy(), state["position"].copy()
+        self.inputs, self.anchor = state["inputs"].copy(), state["anchor"].copy()
+        self.head, self.interval, self.steps = int(state["head"]), int(state["interval"]), int(state["steps"])
+        self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
+        self._cache = None
+
+    def to_bytes(self, state: dict | None = None, extra: dict | None = None) -> bytes:
+        """Versioned binary state: magic, version, JSON header, raw float64 arrays (no pickle)."""
+        state = self.snapshot() if state is None else state
+        header = {"kernel": self.kernel.metadata.get("kernel_hash"), "n_contacts": self.n_contacts,
+                  "n_lags": self.kernel.n_lags, "head": state["head"], "interval": state["interval"],
+                  "steps": state["steps"], "extra": extra or {}}
+        blob = json.dumps(header).encode()
+        body = io.BytesIO()
+        for name in ("force", "position", "inputs", "anchor"):
+            body.write(np.ascontiguousarray(state[name], dtype="<f8").tobytes())
+        return STATE_MAGIC + struct.pack("<II", STATE_VERSION, len(blob)) + blob + body.getvalue()
+
+    def from_bytes(self, data: bytes) -> tuple[dict, dict]:
+        """Parse :meth:`to_bytes` output into (state, extra); checks magic, version, kernel and sizes."""
+        if data[:8] != STATE_MAGIC:
+            raise StreamStateError("not a railgreen state (bad magic)")
+        version, size = struct.unpack("<II", data[8:16])
+        if version != STATE_VERSION:
+            raise StreamStateError(f"state version {version}, this runtime reads {STATE_VERSION}")
+        header = json.loads(data[16:16 + size].decode())
+        if header["kernel"] != self.kernel.metadata.get("kernel_hash") or header["n_contacts"] != self.n_contacts:
+            raise StreamStateError("state belongs to another kernel or number of contacts")
+        n, m = self.n_contacts, self.kernel.n_lags
+        arrays = np.frombuffer(data[16 + size:], dtype="<f8")
+        if arrays.size != 2 * n * m + 4 * n:
+            raise StreamStateError(f"state body has {arrays.size} values, expected {2 * n * m + 4 * n}")
+        ring, tail = arrays[: 2 * n * m].reshape(2, n, m), arrays[2 * n * m:].reshape(2, 2, n)
+        state = {"force": ring[0].copy(), "position": ring[1].copy(), "inputs": tail[0].copy(),
+                 "anchor": tail[1].copy(), "head": header["head"], "interval": header["interval"],
+                 "steps": header["steps"]}
+        return state, header["extra"]
