@@ -1,30 +1,192 @@
-"""Build the RailTrack FMU from a track file (the FMU itself arrives with the kernel/FMU issue).
+"""Build the RailTrack FMU (FMI 2.0 co-simulation) from a track file: kernel (cached) -> FMU -> validated.
 
-    python build_fmu.py [--track FILE.toml]
+    python build_fmu.py [--track FILE.toml] [--contacts N] [--observers X,...] [--out PATH.fmu]
+                        [--dt S] [--memory S] [--range M] [--grid-step M] [--cache-dir DIR]
 
-For now it validates the track and reports what a kernel would be built from; it exits with
-status 2 and says so, rather than pretending to build an FMU.
+Defaults: the paper's track, one contact, no observer, dist/RailTrack.fmu, dt = 1/40000 s,
+memory 0.1 s, influence range 6 m. The run prints what it built and the kernel's measured accuracy.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import hashlib
+import json
+import shutil
 import sys
+import tempfile
+import time
+import uuid
+import zipfile
 from pathlib import Path
+from xml.dom.minidom import parseString
+from xml.etree.ElementTree import Element, SubElement, tostring
 
-from railgreen import FIELDS, TrackParameters, default_track_path
+import pythonfmu
+from railgreen import TrackParameters, __version__, default_track_path
+from railgreen.kernel import KernelSettings
+from railgreen.kernel_build import cached_kernel
+
+ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT / "fmu_src"))
+from railtrack_variables import Variable, railtrack_variables  # noqa: E402
+
+CORE = ROOT / "core"
+RUNTIME_MODULES = {"kernel.py": CORE / "kernel.py", "streaming.py": CORE / "streaming.py",
+                   "variables.py": ROOT / "fmu_src" / "railtrack_variables.py"}
+UNITS = {"m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}}
+LOG_CATEGORIES = {"logStatusWarning": "warnings", "logStatusDiscard": "refused steps", "logStatusError": "errors",
+                  "logStatusFatal": "fatal errors", "logAll": "all messages"}
+
+
+def model_description(variables: list[Variable], model_identifier: str, guid: str, dt: float,
+                      description: str) -> bytes:
+    """The FMI 2.0 modelDescription.xml, generated from the variable list (value reference = position)."""
+    root = Element("fmiModelDescription", fmiVersion="2.0", modelName="RailTrack", guid=guid,
+                   description=description, author="railgreen", version=__version__,
+                   generationTool=f"railgreen {__version__} (pythonfmu {pythonfmu.__version__})",
+                   generationDateAndTime=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                   variableNamingConvention="structured", numberOfEventIndicators="0")
+    SubElement(root, "CoSimulation", modelIdentifier=model_identifier, needsExecutionTool="true",
+               canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
+               canBeInstantiatedOnlyOncePerProcess="false", canNotUseMemoryManagementFunctions="true",
+               canGetAndSetFMUstate="true", canSerializeFMUstate="true", providesDirectionalDerivative="false")
+    units = SubElement(root, "UnitDefinitions")
+    for name, base in UNITS.items():
+        SubElement(SubElement(units, "Unit", name=name), "BaseUnit", **base)
+    categories = SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES.items():
+        SubElement(categories, "Category", name=name, description=text)
+    SubElement(root, "DefaultExperiment", startTime="0", stopTime="0.2", stepSize=repr(dt))
+    model_vars = SubElement(root, "ModelVariables")
+    for vr, var in enumerate(variables):
+        attrib = {"name": var.name, "valueReference": str(vr), "description": var.description,
+                  "causality": var.causality, "variability": var.variability}
+        if var.initial:
+            attrib["initial"] = var.initial
+        node = SubElement(model_vars, "ScalarVariable", **attrib)
+        typed = {}
+        if var.unit:
+            typed["unit"] = var.unit
+        if var.start is not None:
+            typed["start"] = str(var.start).lower() if var.kind == "Boolean" else repr(float(var.start))
+        SubElement(node, var.kind, **typed)
+    index = {var.name: str(i + 1) for i, var in enumerate(variables)}
+    inputs = [index[v.name] for v in variables if v.causality == "input"]
+    structure = SubElement(root, "ModelStructure")
+    outputs = SubElement(structure, "Outputs")
+    initial = SubElement(structure, "InitialUnknowns")
+    switches = [index["start_static"], index["cross_coupling"]]
+    for var in variables:
+        if var.causality != "output":
+            continue
+        kinds = " ".join(["dependent"] * len(inputs))
+        SubElement(outputs, "Unknown", index=index[var.name], dependencies=" ".join(inputs), dependenciesKind=kinds)
+        at_start = inputs + switches + ([index[f"x_obs[{var.name[6:-1]}]"]] if var.name.startswith("w_obs") else [])
+        SubElement(initial, "Unknown", index=index[var.name], dependencies=" ".join(at_start),
+                   dependenciesKind=" ".join(["dependent"] * len(at_start)))
+    return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
+
+
+def _stage(staging: Path, tag: str, kernel_file: Path, config: dict) -> Path:
+    """Write the slave module, the vendored runtime package, kernel and config into ``staging``."""
+    package = staging / f"rgrt_{tag}"
+    package.mkdir()
+    (package / "__init__.py").write_text('"""railgreen runtime vendored into one RailTrack FMU (numpy only)."""\n')
+    for name, source in RUNTIME_MODULES.items():
+        shutil.copy2(source, package / name)
+    slave = (ROOT / "fmu_src" / "railtrack_slave.py").read_text()
+    for old, new in ((f"from railgreen.", f"from rgrt_{tag}."), ("from railtrack_variables ", f"from rgrt_{tag}.variables "),
+                     ("class RailTrack(Fmi2Slave):", f"class RailTrack_{tag}(Fmi2Slave):")):
+        if old not in slave:
+            raise RuntimeError(f"fmu_src/railtrack_slave.py no longer contains {old!r}")
+        slave = slave.replace(old, new)
+    script = staging / f"railtrack_{tag}.py"
+    script.write_text(slave)
+    shutil.copy2(kernel_file, staging / "kernel.npz")
+    (staging / "railtrack.json").write_text(json.dumps(config, indent=2))
+    return script
+
+
+def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int = 1,
+                        observers: tuple[float, ...] = (), out: Path = ROOT / "dist" / "RailTrack.fmu",
+                        settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
+                        initial_positions: tuple[float, ...] | None = None, progress: bool = True) -> dict:
+    """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings)."""
+    from fmpy.validation import validate_fmu
+
+    if contacts < 1:
+        raise ValueError(f"--contacts must be >= 1, got {contacts}")
+    started = time.perf_counter()
+    track = TrackParameters.from_toml(track_file)
+    kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
+    positions = tuple(initial_positions) if initial_positions else tuple(-2.5 * i for i in range(contacts))
+    if len(positions) != contacts:
+        raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
+    tag_source = json.dumps([kernel.metadata["kernel_hash"], contacts, list(observers), list(positions), __version__])
+    tag = hashlib.sha256(tag_source.encode()).hexdigest()[:10]
+    model_identifier = f"RailTrack_{tag}"
+    config = {"contacts": contacts, "observers": list(observers), "initial_positions": list(positions),
+              "kernel_hash": kernel.metadata["kernel_hash"], "model_identifier": model_identifier}
+    variables = railtrack_variables(contacts, tuple(observers), positions)
+    accuracy = kernel.metadata["accuracy"]["max_error_over_peak"]
+    description = (f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel dt "
+                   f"{settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
+                   f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="railtrack_") as tmp:
+        staging = Path(tmp) / "stage"
+        staging.mkdir()
+        script = _stage(staging, tag, kernel_file, config)
+        built = Path(tmp) / f"{model_identifier}.fmu"
+        pythonfmu.FmuBuilder.build_FMU(script, dest=built, project_files=[staging / f"rgrt_{tag}", staging / "kernel.npz",
+                                                                          staging / "railtrack.json"])
+        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "railgreen:" + tag_source)) + "}"
+        xml = model_description(variables, model_identifier, guid, settings.dt, description)
+        partial = out.with_name(out.name + ".partial")
+        with zipfile.ZipFile(built) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
+            for item in src.infolist():
+                if item.filename != "modelDescription.xml":
+                    dst.writestr(item, src.read(item.filename))
+            dst.writestr("modelDescription.xml", xml)
+        partial.replace(out)
+    problems = validate_fmu(str(out))
+    return {"fmu": str(out), "bytes": out.stat().st_size, "model_identifier": model_identifier,
+            "kernel_file": str(kernel_file), "kernel_accuracy": accuracy, "kernel_bytes": kernel.metadata["stored_bytes"],
+            "kernel_build_seconds": kernel.metadata.get("build_seconds"), "seconds": time.perf_counter() - started,
+            "problems": problems}
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in text.split(",") if v.strip())
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--track", type=Path, default=default_track_path(), help="track TOML (default: the paper's)")
+    parser.add_argument("--contacts", type=int, default=1, help="number of wheel contacts N (default 1)")
+    parser.add_argument("--observers", type=_floats, default=(), help="fixed observer positions, m, comma-separated")
+    parser.add_argument("--positions", type=_floats, default=None, help="initial contact positions, m (default 0, -2.5, ...)")
+    parser.add_argument("--out", type=Path, default=ROOT / "dist" / "RailTrack.fmu", help="FMU path")
+    defaults = KernelSettings()
+    parser.add_argument("--dt", type=float, default=defaults.dt, help="kernel time step, s")
+    parser.add_argument("--memory", type=float, default=defaults.memory, help="kernel memory, s")
+    parser.add_argument("--range", type=float, default=defaults.influence_range, help="influence range, m")
+    parser.add_argument("--grid-step", type=float, default=defaults.grid_step, help="kernel grid step in a bay, m")
+    parser.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "kernels", help="kernel cache")
     args = parser.parse_args(argv)
-    track = TrackParameters.from_toml(args.track)
-    print(f"track {args.track}: hash {track.content_hash()[:12]}")
-    for f in FIELDS:
-        print(f"  {f.section}.{f.key:<28} {getattr(track, f.attribute):<12.6g} {f.unit}")
-    print("FMU building is not implemented yet (see the kernel/FMU issue).", file=sys.stderr)
-    return 2
+    settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
+    summary = build_railtrack_fmu(args.track, args.contacts, args.observers, args.out, settings, args.cache_dir,
+                                  args.positions)
+    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, model identifier {summary['model_identifier']})")
+    print(f"  kernel {summary['kernel_file']}: {summary['kernel_bytes'] / 1e6:.2f} MB, measured interpolation error "
+          f"{summary['kernel_accuracy']:.2e} of the kernel peak")
+    print(f"  {summary['seconds']:.1f} s in all; fmpy validate: {'no problems' if not summary['problems'] else ''}")
+    for problem in summary["problems"]:
+        print(f"  PROBLEM: {problem}")
+    return 1 if summary["problems"] else 0
 
 
 if __name__ == "__main__":

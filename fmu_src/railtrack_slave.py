@@ -1,0 +1,135 @@
+"""pythonfmu slave of the RailTrack FMU: a thin adapter from FMI calls to railgreen's RailStream.
+
+build_fmu.py copies this file into each FMU under a unique module and class name, next to a
+vendored copy of the numpy-only runtime (kernel.py, streaming.py, variables.py) under a unique
+package name, so two RailTrack FMUs in one process never share modules (pythonfmu issue #228).
+
+FMI behaviour: outputs w are evaluated lazily from the current inputs (direct feedthrough: the
+newest force sample carries dt/2 of the kernel); a communication step must be a positive integer
+multiple of the kernel's dt. A refused step (bad step size, non-finite input) is logged as an
+error and reported as fmi2Discard: with pythonfmu's C layer that is the non-fatal failure
+status available (a Python exception would become fmi2Fatal).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.variables import Boolean
+
+from railgreen.kernel import GreenKernel
+from railgreen.streaming import RailStream, StreamStateError
+from railtrack_variables import railtrack_variables
+
+STEP_TOLERANCE = 1e-9  # relative tolerance on "step is an integer multiple of dt"
+
+
+class RailTrack(Fmi2Slave):
+    """Rail vertical displacement at N moving wheel contacts from their contact forces (Green's-function kernel)."""
+
+    author = "railgreen"
+    description = "Discretely supported Timoshenko rail (Green's-function kernel): contact forces and positions in, rail displacements out"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        resources = Path(self.resources)
+        self.config = json.loads((resources / "railtrack.json").read_text())
+        self.kernel = GreenKernel.load(resources / "kernel.npz", expected_hash=self.config["kernel_hash"])
+        n = self.config["contacts"]
+        self.start_static, self.cross_coupling = True, True
+        self.x_obs = list(self.config["observers"])
+        self.F = [0.0] * n
+        self.x = list(self.config["initial_positions"])
+        self.stream: RailStream | None = None
+        self.initialized = False
+        self.problem = ""  # why the last input was refused (reported at the next step)
+        for var in railtrack_variables(n, tuple(self.x_obs), tuple(self.x)):
+            self.register_variable(self._fmi_variable(var))
+
+    # ---- variables --------------------------------------------------------------------------------
+    def _fmi_variable(self, var):
+        causality = getattr(Fmi2Causality, var.causality)
+        variability = getattr(Fmi2Variability, var.variability)
+        kind = Boolean if var.kind == "Boolean" else Real
+        if var.attribute == "w":
+            getter, setter = (lambda i=var.index: float(self._outputs()[i])), None
+        elif var.index < 0:
+            getter = lambda a=var.attribute: getattr(self, a)  # noqa: E731
+            setter = lambda v, a=var.attribute: setattr(self, a, bool(v))  # noqa: E731
+        else:
+            getter = lambda a=var.attribute, i=var.index: getattr(self, a)[i]  # noqa: E731
+            setter = lambda v, a=var.attribute, i=var.index: self._set_element(a, i, v)  # noqa: E731
+        return kind(var.name, causality=causality, variability=variability, description=var.description,
+                    getter=getter, setter=setter)
+
+    def _set_element(self, attribute: str, index: int, value: float) -> None:
+        if not np.isfinite(value):
+            self.problem = f"{attribute}[{index + 1}] = {value} is not finite; the last valid value is kept"
+            self.log(self.problem, Fmi2Status.error)
+            return
+        getattr(self, attribute)[index] = float(value)
+        if self.stream is not None and attribute in ("F", "x"):
+            self.stream.set_inputs(self.F, self.x)
+
+    def _outputs(self) -> np.ndarray:
+        if not self.initialized:  # initialization mode: the static (or resting) start with the current values
+            self._start_stream()
+        return self.stream.displacements()
+
+    def _start_stream(self) -> None:
+        self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
+        self.stream.start(self.F, self.x, static=self.start_static)
+
+    # ---- FMI life cycle ---------------------------------------------------------------------------
+    def exit_initialization_mode(self) -> None:
+        self._start_stream()
+        self.initialized = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        samples = step_size / self.kernel.dt if np.isfinite(step_size) else float("nan")
+        if self.problem:
+            self.log(f"step at t = {current_time} refused: {self.problem}", Fmi2Status.error)
+            self.problem = ""
+            return False
+        if not (samples >= 1 - STEP_TOLERANCE and abs(samples - round(samples)) <= STEP_TOLERANCE * max(1.0, samples)):
+            self.log(f"communication step {step_size!r} s refused: it must be a positive integer multiple of the "
+                     f"kernel time step {self.kernel.dt} s", Fmi2Status.error)
+            return False
+        if not self.initialized:
+            self.exit_initialization_mode()
+        self.stream.advance(int(round(samples)))
+        return True
+
+    # ---- FMU state: always the versioned bytes of RailStream.to_bytes ------------------------------
+    def _get_fmu_state(self) -> bytes:
+        if not self.initialized:
+            self.exit_initialization_mode()
+        extra = {"F": self.F, "x": self.x, "x_obs": self.x_obs, "start_static": self.start_static,
+                 "cross_coupling": self.cross_coupling}
+        return self.stream.to_bytes(extra=extra)
+
+    def _set_fmu_state(self, state: bytes) -> None:
+        if not self.initialized:
+            self.exit_initialization_mode()
+        try:
+            restored, extra = self.stream.from_bytes(bytes(state))
+        except StreamStateError as err:
+            self.log(f"FMU state rejected: {err}", Fmi2Status.error)
+            raise
+        self.F, self.x, self.x_obs = list(extra["F"]), list(extra["x"]), list(extra["x_obs"])
+        self.start_static, self.cross_coupling = extra["start_static"], extra["cross_coupling"]
+        self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
+        self.stream.restore(restored)
+        self.problem = ""
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: bytes) -> bytes:
+        return bytes(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> bytes:
+        return bytes(state)

@@ -1,0 +1,48 @@
+"""The RailTrack FMU's variables: defined once, read by the slave (value references) and by the model
+description generator (build_fmu.py). Value references are the positions in this list."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI 2.0 scalar variable (Real or Boolean)."""
+
+    name: str
+    kind: str  # "Real" or "Boolean"
+    causality: str  # parameter, input, output
+    description: str
+    unit: str | None = None
+    start: float | bool | None = None
+    variability: str = "continuous"
+    initial: str | None = None
+    attribute: str = ""  # slave attribute that holds the value
+    index: int = 0  # element of that attribute (list) or -1 for a scalar
+
+
+def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:
+    """All variables of a RailTrack FMU with n contacts and the given observer positions (m)."""
+    out = [
+        Variable("start_static", "Boolean", "parameter", "start in static equilibrium under the initial forces "
+                 "at the initial positions (false: rail at rest, forces applied at t = 0)", start=True,
+                 variability="fixed", initial="exact", attribute="start_static", index=-1),
+        Variable("cross_coupling", "Boolean", "parameter", "include the waves each contact sends to the others "
+                 "(false: each contact sees only its own force)", start=True, variability="fixed",
+                 initial="exact", attribute="cross_coupling", index=-1),
+    ]
+    out += [Variable(f"x_obs[{k + 1}]", "Real", "parameter", f"position of fixed observer {k + 1} along the rail",
+                     unit="m", start=float(x), variability="fixed", initial="exact", attribute="x_obs", index=k)
+            for k, x in enumerate(observers)]
+    out += [Variable(f"F[{i + 1}]", "Real", "input", f"contact force of wheel {i + 1} on the rail, positive "
+                     "pressing the rail down", unit="N", start=0.0, attribute="F", index=i) for i in range(n_contacts)]
+    out += [Variable(f"x[{i + 1}]", "Real", "input", f"position of contact {i + 1} along the rail (origin midway "
+                     "between two sleepers, sleepers at (k + 1/2) d)", unit="m", start=float(initial_positions[i]),
+                     attribute="x", index=i) for i in range(n_contacts)]
+    out += [Variable(f"w[{i + 1}]", "Real", "output", f"rail vertical displacement at contact {i + 1}, positive down",
+                     unit="m", initial="calculated", attribute="w", index=i) for i in range(n_contacts)]
+    out += [Variable(f"w_obs[{k + 1}]", "Real", "output", f"rail vertical displacement at observer {k + 1}, "
+                     "positive down", unit="m", initial="calculated", attribute="w", index=n_contacts + k)
+            for k in range(len(observers))]
+    return out

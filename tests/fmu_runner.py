@@ -1,0 +1,206 @@
+"""Drive a RailTrack FMU with fmpy, in a subprocess of its own (each FMU-loading test runs one).
+
+``run(function, **kwargs)`` executes ``function(**kwargs)`` from this module in a fresh Python and
+returns its JSON result, so an FMU that crashes or leaks cannot take the test session with it.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+
+
+def run(function: str, timeout: float = 600, **kwargs) -> dict:
+    """Run fmu_runner.<function>(**kwargs) in a subprocess; return its JSON result (errors re-raised)."""
+    code = (f"import json, sys; sys.path.insert(0, {str(HERE)!r}); import fmu_runner; "
+            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.argv[1]))))")
+    proc = subprocess.run([sys.executable, "-c", code, json.dumps(kwargs)], capture_output=True, text=True,
+                          timeout=timeout, cwd=HERE)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT")]
+    if proc.returncode != 0 or not lines:
+        raise RuntimeError(f"{function} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    result = json.loads(lines[-1][6:])
+    result["_log"] = [line for line in proc.stdout.splitlines() if not line.startswith("RESULT")]
+    return result
+
+
+class Slave:
+    """An instantiated and initialised FMU2Slave with name-based access and a log capture."""
+
+    def __init__(self, fmu: str, start: dict[str, float] | None = None, instance: str = "rail",
+                 unzip_dir: str | None = None) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        self.md = read_model_description(fmu)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.kinds = {v.name: v.type for v in self.md.modelVariables}
+        self.unzip_dir = unzip_dir or extract(fmu)
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
+        self.fmu.instantiate(loggingOn=True)
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.set(start or {})
+        self.fmu.exitInitializationMode()
+
+    def set(self, values: dict[str, float]) -> None:
+        reals = {k: v for k, v in values.items() if self.kinds[k] == "Real"}
+        bools = {k: v for k, v in values.items() if self.kinds[k] == "Boolean"}
+        if reals:
+            self.fmu.setReal([self.vr[k] for k in reals], list(reals.values()))
+        if bools:
+            self.fmu.setBoolean([self.vr[k] for k in bools], [bool(v) for v in bools.values()])
+
+    def get(self, names: list[str]) -> list[float]:
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def drive(fmu: str, inputs: dict[str, list[float]], h: float, outputs: list[str],
+          start: dict[str, float] | None = None, order: str = "set_then_get") -> dict:
+    """Step an FMU through input samples at t_k = k h; outputs sampled at every t_k.
+
+    order "set_then_get": at t_{k+1} set the new inputs, then read (outputs see their own time's inputs);
+    "get_then_set": read right after the step, as fmpy's simulate_fmu, libcosim and Ecos do.
+    """
+    names = list(inputs)
+    samples = np.array([inputs[n] for n in names])
+    first = dict(zip(names, samples[:, 0]))
+    slave = Slave(fmu, {**(start or {}), **first})
+    record = [slave.get(outputs)]
+    for k in range(1, samples.shape[1]):
+        slave.fmu.doStep(currentCommunicationPoint=(k - 1) * h, communicationStepSize=h)
+        if order == "set_then_get":
+            slave.set(dict(zip(names, samples[:, k])))
+            record.append(slave.get(outputs))
+        else:
+            record.append(slave.get(outputs))
+            slave.set(dict(zip(names, samples[:, k])))
+    slave.close()
+    return {"outputs": np.array(record).T.tolist()}
+
+
+def simulate(fmu: str, inputs: dict[str, list[float]], h: float, outputs: list[str],
+             start: dict[str, float] | None = None) -> dict:
+    """fmpy.simulate_fmu with an input array (values held between samples)."""
+    from fmpy import simulate_fmu
+
+    n = len(next(iter(inputs.values())))
+    dtype = [("time", np.float64)] + [(name, np.float64) for name in inputs]
+    signals = np.array(list(zip(h * np.arange(n), *inputs.values())), dtype=dtype)
+    result = simulate_fmu(fmu, start_time=0.0, stop_time=h * (n - 1), step_size=h, output_interval=h,
+                          input=signals, output=outputs, start_values=start or {})
+    return {"outputs": [result[name].tolist() for name in outputs], "time": result["time"].tolist()}
+
+
+def bad_inputs(fmu: str, dt: float) -> dict:
+    """Refused steps and inputs: status, the logged message, and that the instance carries on."""
+    from fmpy.fmi1 import FMICallException
+
+    slave = Slave(fmu, {"F[1]": 1.0, "x[1]": 0.0})
+    outcomes = {}
+    cases = {"fractional_step": (1.5 * dt, {}), "negative_step": (-dt, {}), "zero_step": (0.0, {}),
+             "nan_step": (float("nan"), {}), "nan_force": (dt, {"F[1]": float("nan")}),
+             "inf_position": (dt, {"x[1]": float("inf")})}
+    for name, (step, values) in cases.items():
+        slave.set(values)
+        try:
+            slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=step)
+            outcomes[name] = "ok"
+        except FMICallException as err:
+            outcomes[name] = int(err.status)
+    w_before = slave.get(["w[1]"])[0]
+    slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=dt)  # carries on
+    outcomes["after"] = [w_before, slave.get(["w[1]"])[0]]
+    slave.fmu.doStep(currentCommunicationPoint=dt, communicationStepSize=4 * dt * (1 + 2e-16))  # float noise is fine
+    slave.close()
+    return outcomes
+
+
+def states(fmu: str, dt: float, steps: int) -> dict:
+    """Save, step, restore, step: identical; serialize into a new instance: identical; reset: as new."""
+    def run_steps(slave: Slave, k0: int) -> list[float]:
+        out = []
+        for k in range(k0, k0 + steps):
+            slave.fmu.doStep(currentCommunicationPoint=k * dt, communicationStepSize=dt)
+            slave.set({"x[1]": 40.0 * (k + 1) * dt, "F[1]": 1.0 + np.sin(2 * np.pi * 772 * (k + 1) * dt)})
+            out.append(slave.get(["w[1]"])[0])
+        return out
+
+    a = Slave(fmu, {"F[1]": 1.0, "x[1]": 0.0}, instance="a")
+    run_steps(a, 0)
+    saved = a.fmu.getFMUstate()
+    serialized = bytes(a.fmu.serializeFMUstate(saved))
+    first = run_steps(a, steps)
+    a.fmu.setFMUstate(saved)
+    again = run_steps(a, steps)
+    b = Slave(fmu, {"F[1]": 0.0, "x[1]": 5.0}, instance="b", unzip_dir=a.unzip_dir)
+    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(serialized))
+    other = run_steps(b, steps)
+    a.fmu.freeFMUstate(saved)
+    a.fmu.reset()
+    a.fmu.setupExperiment(startTime=0.0)
+    a.fmu.enterInitializationMode()
+    a.set({"F[1]": 1.0, "x[1]": 0.0})
+    a.fmu.exitInitializationMode()
+    after_reset = run_steps(a, 0)
+    fresh = Slave(fmu, {"F[1]": 1.0, "x[1]": 0.0}, instance="c", unzip_dir=a.unzip_dir)
+    new = run_steps(fresh, 0)
+    for s in (a, b, fresh):
+        s.close()
+    return {"first": first, "again": again, "other": other, "after_reset": after_reset, "fresh": new,
+            "state_bytes": len(serialized)}
+
+
+def two_instances(fmu: str, dt: float, steps: int) -> dict:
+    """Two instances of one FMU in one process, interleaved, vs each alone."""
+    def inputs(k: int, which: int) -> dict:
+        return {"F[1]": 1.0 if which == 0 else 2.0, "x[1]": (40.0 if which == 0 else -25.0) * k * dt}
+
+    together = [Slave(fmu, inputs(0, i), instance=f"r{i}") for i in range(2)]
+    out = [[], []]
+    for k in range(steps):
+        for i, s in enumerate(together):
+            s.fmu.doStep(currentCommunicationPoint=k * dt, communicationStepSize=dt)
+            s.set(inputs(k + 1, i))
+            out[i].append(s.get(["w[1]"])[0])
+    alone = []
+    for i in range(2):
+        s = Slave(fmu, inputs(0, i), instance=f"alone{i}")
+        series = []
+        for k in range(steps):
+            s.fmu.doStep(currentCommunicationPoint=k * dt, communicationStepSize=dt)
+            s.set(inputs(k + 1, i))
+            series.append(s.get(["w[1]"])[0])
+        alone.append(series)
+        s.close()
+    for s in together:
+        s.close()
+    return {"together": out, "alone": alone}
+
+
+def long_run(fmu: str, h: float, seconds: float) -> dict:
+    """Peak RSS (MB) after 1 s and at the end of a long run at 40 m/s."""
+    slave = Slave(fmu, {"F[1]": 1.0, "x[1]": 0.0})
+    rss = {}
+    n = int(round(seconds / h))
+    for k in range(n):
+        slave.fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        slave.set({"x[1]": 40.0 * (k + 1) * h})
+        slave.get(["w[1]"])
+        if k + 1 in (int(round(1.0 / h)), n):
+            rss[str(round((k + 1) * h, 6))] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    w = slave.get(["w[1]"])[0]
+    slave.close()
+    return {"rss_mb": rss, "w_end": w}
