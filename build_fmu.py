@@ -159,6 +159,26 @@ def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int =
             "problems": problems}
 
 
+SYSTEMS = {"rail": (ROOT / "examples" / "ssp" / "rail.ssd", {"RailTrack.fmu": "rail"})}
+
+
+def build_ssp(system: str, out: Path, fmus: dict[str, Path]) -> Path:
+    """Pack examples/ssp/<system>.ssd with the FMUs it names (resources/<file>) into an .ssp file."""
+    ssd, needed = SYSTEMS[system]
+    missing = set(needed) - set(fmus)
+    if missing:
+        raise ValueError(f"system {system!r} needs FMUs {sorted(missing)}")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(out.name + ".partial")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as ssp:
+        ssp.write(ssd, "SystemStructure.ssd")
+        for name in needed:
+            ssp.write(fmus[name], f"resources/{name}")
+    partial.replace(out)
+    return out
+
+
 def _floats(text: str) -> tuple[float, ...]:
     return tuple(float(v) for v in text.split(",") if v.strip())
 
@@ -176,10 +196,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--range", type=float, default=defaults.influence_range, help="influence range, m")
     parser.add_argument("--grid-step", type=float, default=defaults.grid_step, help="kernel grid step in a bay, m")
     parser.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "kernels", help="kernel cache")
+    parser.add_argument("--system", choices=sorted(SYSTEMS), help="also pack an SSP system (--out then names the .ssp)")
     args = parser.parse_args(argv)
     settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
-    summary = build_railtrack_fmu(args.track, args.contacts, args.observers, args.out, settings, args.cache_dir,
+    fmu_out = args.out.with_suffix(".fmu") if args.system else args.out
+    summary = build_railtrack_fmu(args.track, args.contacts, args.observers, fmu_out, settings, args.cache_dir,
                                   args.positions)
+    if args.system:
+        print(f"packed {build_ssp(args.system, args.out, {'RailTrack.fmu': Path(summary['fmu'])})}")
     print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, model identifier {summary['model_identifier']})")
     print(f"  kernel {summary['kernel_file']}: {summary['kernel_bytes'] / 1e6:.2f} MB, measured interpolation error "
           f"{summary['kernel_accuracy']:.2e} of the kernel peak")

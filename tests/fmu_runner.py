@@ -20,8 +20,8 @@ HERE = Path(__file__).resolve().parent
 def run(function: str, timeout: float = 600, **kwargs) -> dict:
     """Run fmu_runner.<function>(**kwargs) in a subprocess; return its JSON result (errors re-raised)."""
     code = (f"import json, sys; sys.path.insert(0, {str(HERE)!r}); import fmu_runner; "
-            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.argv[1]))))")
-    proc = subprocess.run([sys.executable, "-c", code, json.dumps(kwargs)], capture_output=True, text=True,
+            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.stdin.read()))))")
+    proc = subprocess.run([sys.executable, "-c", code], input=json.dumps(kwargs), capture_output=True, text=True,
                           timeout=timeout, cwd=HERE)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT")]
     if proc.returncode != 0 or not lines:
@@ -204,3 +204,97 @@ def long_run(fmu: str, h: float, seconds: float) -> dict:
     w = slave.get(["w[1]"])[0]
     slave.close()
     return {"rss_mb": rss, "w_end": w}
+
+
+def libcosim(fmu: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
+    """OSP libcosim (libcosimpy), fixed step h: inputs by an override manipulator, outputs by an observer."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    execution = CosimExecution.from_step_size(step_size=int(round(h * 1e9)))
+    index = execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="rail"))
+    vr = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+    manipulator = CosimManipulator.create_override()
+    observer = CosimObserver.create_last_value()
+    execution.add_manipulator(manipulator)
+    execution.add_observer(observer)
+    names = list(inputs)
+    samples = np.array([inputs[n] for n in names])
+    for name, value in zip(names, samples[:, 0]):
+        execution.real_initial_value(index, vr[name], float(value))
+    record = []
+    for k in range(samples.shape[1] - 1):
+        manipulator.slave_real_values(index, [vr[n] for n in names], samples[:, k].tolist())
+        if not execution.step():
+            raise RuntimeError(f"libcosim step {k} failed")
+        record.append(observer.last_real_values(index, [vr[n] for n in outputs]))
+    return {"outputs": np.array(record).T.tolist()}
+
+
+def ecos(fmu: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
+    """Ecos (ecospy), fixed step h: inputs set before each step, outputs read after it."""
+    from ecospy import EcosSimulation, EcosSimulationStructure
+
+    structure = EcosSimulationStructure()
+    structure.add_model("rail", fmu)
+    names = list(inputs)
+    samples = np.array([inputs[n] for n in names])
+    record = []
+    with EcosSimulation(step_size=h, structure=structure) as sim:
+        for name, value in zip(names, samples[:, 0]):
+            sim.set_real(f"rail::{name}", float(value))
+        sim.init()
+        for k in range(samples.shape[1] - 1):
+            for name, value in zip(names, samples[:, k]):
+                sim.set_real(f"rail::{name}", float(value))
+            sim.step()
+            record.append([sim.get_real(f"rail::{n}") for n in outputs])
+        sim.terminate()
+    return {"outputs": np.array(record).T.tolist()}
+
+
+def libcosim_ssp(ssp: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
+    """libcosim from an SSP file (component "rail")."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+
+    execution = CosimExecution.from_ssp_file(ssp_path=ssp, step_size=int(round(h * 1e9)))
+    index = execution.slave_index_from_instance_name("rail")
+    vr = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+    manipulator, observer = CosimManipulator.create_override(), CosimObserver.create_last_value()
+    execution.add_manipulator(manipulator)
+    execution.add_observer(observer)
+    names = list(inputs)
+    samples = np.array([inputs[n] for n in names])
+    for name, value in zip(names, samples[:, 0]):
+        execution.real_initial_value(index, vr[name], float(value))
+    record = []
+    for k in range(samples.shape[1] - 1):
+        manipulator.slave_real_values(index, [vr[n] for n in names], samples[:, k].tolist())
+        if not execution.step():
+            raise RuntimeError(f"libcosim step {k} failed")
+        record.append(observer.last_real_values(index, [vr[n] for n in outputs]))
+    return {"outputs": np.array(record).T.tolist()}
+
+
+def ecos_ssp(ssp: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
+    """Ecos from an SSP file (component "rail")."""
+    from ecospy import EcosSimulation
+
+    names = list(inputs)
+    samples = np.array([inputs[n] for n in names])
+    record = []
+    with EcosSimulation(step_size=h, ssp_path=ssp) as sim:
+        for name, value in zip(names, samples[:, 0]):
+            sim.set_real(f"rail::{name}", float(value))
+        sim.init()
+        for k in range(samples.shape[1] - 1):
+            for name, value in zip(names, samples[:, k]):
+                sim.set_real(f"rail::{name}", float(value))
+            sim.step()
+            record.append([sim.get_real(f"rail::{n}") for n in outputs])
+        sim.terminate()
+    return {"outputs": np.array(record).T.tolist()}

@@ -22,7 +22,7 @@ from railgreen.receptance import static_receptance
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from build_fmu import build_railtrack_fmu  # noqa: E402
+from build_fmu import build_railtrack_fmu, build_ssp  # noqa: E402
 
 COARSE = KernelSettings(dt=1e-4)  # 1000 lags: fast, same physics
 SPEED = 40.0
@@ -130,13 +130,21 @@ def test_second_contact_sees_the_first(pair: dict) -> None:
     assert np.max(np.abs(w_rear)) > 0.02 * np.max(np.abs(w_front))  # the coupling is real, not numerical noise
 
 
-def test_fmpy_masters_agree(single: dict) -> None:
+def test_masters_agree(single: dict, tmp_path: Path) -> None:
+    """fmpy (FMU2Slave loop, simulate_fmu), libcosim and Ecos (API and SSP): the same outputs."""
     dt, n = COARSE.dt, 120
     force, path = _sliding(n, dt, 0.0, SPEED, 300.0)
     inputs = {"F[1]": (1 + force).tolist(), "x[1]": path.tolist()}
-    loop = run("drive", fmu=single["fmu"], inputs=inputs, h=dt, outputs=["w[1]", "w_obs[1]"], order="get_then_set")
-    sim = run("simulate", fmu=single["fmu"], inputs=inputs, h=dt, outputs=["w[1]", "w_obs[1]"])
-    np.testing.assert_allclose(np.array(sim["outputs"]), np.array(loop["outputs"]), rtol=1e-9, atol=0)
+    outputs = ["w[1]", "w_obs[1]"]
+    ssp = build_ssp("rail", tmp_path / "rail.ssp", {"RailTrack.fmu": Path(single["fmu"])})
+    reference = np.array(run("drive", fmu=single["fmu"], inputs=inputs, h=dt, outputs=outputs,
+                             order="get_then_set")["outputs"])
+    simulated = np.array(run("simulate", fmu=single["fmu"], inputs=inputs, h=dt, outputs=outputs)["outputs"])
+    np.testing.assert_allclose(simulated, reference, rtol=1e-9, atol=0)
+    for master, source in (("libcosim", {"fmu": single["fmu"]}), ("libcosim_ssp", {"ssp": str(ssp)}),
+                           ("ecos", {"fmu": single["fmu"]}), ("ecos_ssp", {"ssp": str(ssp)})):
+        got = np.array(run(master, inputs=inputs, h=dt, outputs=outputs, **source)["outputs"])
+        np.testing.assert_allclose(got, reference[:, 1:], rtol=1e-9, atol=0, err_msg=master)
 
 
 def test_bad_steps_and_inputs_are_refused_with_a_message(single: dict) -> None:
