@@ -126,21 +126,31 @@ class GreenKernel:
 
     def _support_sum(self, lag: np.ndarray, offset: np.ndarray, p0: np.ndarray, wp: np.ndarray,
                      y0: np.ndarray, wy: np.ndarray) -> np.ndarray:
-        _, nb, nn, _ = self.support.shape
         inside = np.abs(offset) <= self.bays
-        base = ((lag * nb + np.clip(offset + self.bays, 0, nb - 1)) * nn + p0) * nn + y0
-        taps = np.arange(4)
-        index = base[..., None, None] + (taps * nn)[:, None] + taps[None, :]
-        values = self.support.reshape(-1)[index]
-        total = np.einsum("...ab,...a,...b->...", values, wp, wy)
+        blocks = self._support_windows[lag, np.clip(offset + self.bays, 0, 2 * self.bays), p0, y0]  # (..., 4, 4)
+        total = np.einsum("...a,...ab,...b->...", wp, blocks, wy)
         return np.where(inside, total, 0.0)
 
     def _reference_sum(self, lag: np.ndarray, r: np.ndarray) -> np.ndarray:
         n_r = self.reference.shape[1]
         r0, wr = _stencil(r / self.reference_step, n_r - 1)
         inside = r <= (n_r - 1) * self.reference_step
-        index = (lag * n_r + r0)[..., None] + np.arange(4)
-        return np.where(inside, np.einsum("...c,...c->...", self.reference.reshape(-1)[index], wr), 0.0)
+        return np.where(inside, np.einsum("...c,...c->...", self._reference_windows[lag, r0], wr), 0.0)
+
+    @property
+    def _support_windows(self) -> np.ndarray:
+        """Read-only view (M, 2B+1, J-2, J-2, 4, 4): the 4 x 4 stencil block at each first node."""
+        m, nb, nn, _ = self.support.shape
+        s = self.support.strides
+        return np.lib.stride_tricks.as_strided(self.support, (m, nb, nn - 3, nn - 3, 4, 4),
+                                               (s[0], s[1], s[2], s[3], s[2], s[3]), writeable=False)
+
+    @property
+    def _reference_windows(self) -> np.ndarray:
+        """Read-only view (M, Jr-2, 4) of the reference table's 4-node stencils."""
+        m, n_r = self.reference.shape
+        s = self.reference.strides
+        return np.lib.stride_tricks.as_strided(self.reference, (m, n_r - 3, 4), (s[0], s[1], s[1]), writeable=False)
 
     # ---- storage -------------------------------------------------------------------------------------
     def save(self, path: str | Path, compressed: dict[str, np.ndarray]) -> None:
