@@ -14,6 +14,7 @@ import datetime
 import hashlib
 import json
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -89,6 +90,18 @@ def model_description(variables: list[Variable], model_identifier: str, guid: st
     return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
 
 
+def _compile_status_shim(out: Path, inner_name: str) -> None:
+    """Compile fmu_src/status_shim.c (fmi2Discard of a refused step -> fmi2Error) into ``out``."""
+    import fmpy
+
+    headers = Path(fmpy.__file__).parent / "c-code"
+    command = ["cc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-I{headers}", f'-DINNER_LIBRARY="{inner_name}"',
+               str(ROOT / "fmu_src" / "status_shim.c"), "-o", str(out), "-ldl"]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"compiling the status shim failed:\n{' '.join(command)}\n{result.stderr}")
+
+
 def _stage(staging: Path, tag: str, kernel_file: Path, config: dict) -> Path:
     """Write the slave module, the vendored runtime package, kernel and config into ``staging``."""
     package = staging / f"rgrt_{tag}"
@@ -145,17 +158,25 @@ def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int =
                                                                           staging / "railtrack.json"])
         guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "railgreen:" + tag_source)) + "}"
         xml = model_description(variables, model_identifier, guid, settings.dt, description)
+        binary = f"binaries/linux64/{model_identifier}.so"
+        inner = f"{model_identifier}_python.so"
+        shim = Path(tmp) / "shim.so"
+        _compile_status_shim(shim, inner)
         partial = out.with_name(out.name + ".partial")
         with zipfile.ZipFile(built) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
-                if item.filename != "modelDescription.xml":
-                    dst.writestr(item, src.read(item.filename))
+                if item.filename == binary:
+                    dst.writestr(f"binaries/linux64/{inner}", src.read(item.filename))
+                elif item.filename != "modelDescription.xml" and not item.filename.startswith("binaries/win64/"):
+                    dst.writestr(item, src.read(item.filename))  # win64 is left out: built and tested on linux64 only
+            dst.write(shim, binary)
             dst.writestr("modelDescription.xml", xml)
         partial.replace(out)
     problems = validate_fmu(str(out))
     return {"fmu": str(out), "bytes": out.stat().st_size, "model_identifier": model_identifier,
             "kernel_file": str(kernel_file), "kernel_accuracy": accuracy, "kernel_bytes": kernel.metadata["stored_bytes"],
-            "kernel_build_seconds": kernel.metadata.get("build_seconds"), "seconds": time.perf_counter() - started,
+            "kernel_build_seconds": kernel.metadata.get("build_seconds"),
+            "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
             "problems": problems}
 
 
@@ -207,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, model identifier {summary['model_identifier']})")
     print(f"  kernel {summary['kernel_file']}: {summary['kernel_bytes'] / 1e6:.2f} MB, measured interpolation error "
           f"{summary['kernel_accuracy']:.2e} of the kernel peak")
+    print(f"  contributions beyond +-{settings.influence_range} m are dropped; there the kernel is still "
+          f"{summary['peak_at_range']:.1%} of its peak (use --range for widely spaced contacts)")
     print(f"  {summary['seconds']:.1f} s in all; fmpy validate: {'no problems' if not summary['problems'] else ''}")
     for problem in summary["problems"]:
         print(f"  PROBLEM: {problem}")

@@ -27,12 +27,13 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # bump whenever tabulation or layout changes: it is part of the cache key
 
 
 class KernelFileError(ValueError):
@@ -102,6 +103,11 @@ class GreenKernel:
         return self.support.shape[0]
 
     @property
+    def influence_range(self) -> float:
+        """Receiver-source distance (m) beyond which the kernel is taken as zero."""
+        return float(self.metadata["settings"]["influence_range"])
+
+    @property
     def bays(self) -> int:
         """B: the support part covers receiver bays n = -B..B around the source's bay."""
         return (self.support.shape[1] - 1) // 2
@@ -122,7 +128,13 @@ class GreenKernel:
         x, xi, lag = np.broadcast_arrays(np.asarray(x, float), np.asarray(xi, float), np.asarray(lag))
         bay_s, p0, wp = self.source_stencil(xi)
         bay_r, y0, wy = self.source_stencil(x)
-        return self._support_sum(lag, bay_r - bay_s, p0, wp, y0, wy) + self._reference_sum(lag, np.abs(x - xi))
+        return self.combined(lag, bay_r - bay_s, p0, wp, y0, wy, np.abs(x - xi))
+
+    def combined(self, lag: np.ndarray, offset: np.ndarray, p0: np.ndarray, wp: np.ndarray, y0: np.ndarray,
+                 wy: np.ndarray, distance: np.ndarray) -> np.ndarray:
+        """Support + reference parts from precomputed stencils, zero beyond the influence range."""
+        total = self._support_sum(lag, offset, p0, wp, y0, wy) + self._reference_sum(lag, distance)
+        return np.where(distance <= self.influence_range, total, 0.0)
 
     def _support_sum(self, lag: np.ndarray, offset: np.ndarray, p0: np.ndarray, wp: np.ndarray,
                      y0: np.ndarray, wy: np.ndarray) -> np.ndarray:
@@ -170,7 +182,7 @@ class GreenKernel:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {name: data[name] for name in data.files}
-        except (OSError, ValueError, EOFError) as err:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
             raise KernelFileError(f"{path}: not a readable kernel file ({err})") from None
         try:
             meta = json.loads(arrays.pop("metadata").tobytes().decode())

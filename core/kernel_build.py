@@ -57,7 +57,7 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     intervals += intervals % 2  # odd node count: d/2 is a node, the mirror maps nodes onto nodes
     nodes = np.linspace(0.0, d, intervals + 1)
     half = intervals // 2 + 1
-    bays = math.ceil(settings.influence_range / d)
+    bays = math.ceil(settings.influence_range / d) + 1  # every pair with |x - xi| <= range is covered
     offsets = np.arange(-bays, bays + 1)
     receivers = ((offsets[:, None] - 0.5) * d + nodes[None, :]).ravel()
     sources = -0.5 * d + nodes[:half]
@@ -93,11 +93,23 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     kernel = GreenKernel(spacing=d, dt=settings.dt, support=table, reference=ref,
                          reference_step=settings.reference_step, metadata=meta)
     meta["accuracy"] = measure_accuracy(kernel, track, settings)
+    meta["peak_at_range_over_peak"] = _peak_at_range(kernel, track, settings)
     meta["build_seconds"] = time.perf_counter() - started
     meta["stored_bytes"] = int(sum(a.nbytes for a in arrays.values()))
     bar.update()
     bar.close()
     return kernel, arrays
+
+
+def _peak_at_range(kernel: GreenKernel, track: TrackParameters, settings: KernelSettings) -> float:
+    """max |K| just inside the influence range over the peak: what dropping the rest leaves out."""
+    sources = np.linspace(-track.d / 2, track.d / 2, 9)
+    edge = settings.influence_range * (1 - 1e-9)
+    lags = np.arange(settings.n_lags - 1)[:, None]
+    at_edge = np.abs(kernel.evaluate(np.concatenate([sources + edge, sources - edge])[None, :],
+                                     np.concatenate([sources, sources])[None, :], lags))
+    peak = np.abs(kernel.evaluate(sources[None, :], sources[None, :], lags)).max()
+    return float(at_edge.max() / peak)
 
 
 def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: KernelSettings,
@@ -106,7 +118,7 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     rng = np.random.default_rng(seed)
     d = track.d
     sources = rng.uniform(-1.5 * d, 1.5 * d, ACCURACY_SAMPLES)
-    receivers = rng.uniform(-settings.influence_range + 2 * d, settings.influence_range - 2 * d, ACCURACY_SAMPLES)
+    receivers = rng.uniform(-settings.influence_range + 1.5 * d, settings.influence_range - 1.5 * d, ACCURACY_SAMPLES)
     receivers[:4] = sources[:4] + rng.uniform(-0.02, 0.02, 4)  # near the x = xi kink
     band = Band(settings.f_max, settings.df)
     direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies), band, settings)

@@ -130,10 +130,10 @@ class RailStream:
         bay_r, y0, wy = self.kernel.source_stencil(receivers)
         k = self.kernel
         shape = (receivers.size, self.n_contacts, lags.size)
-        values = (k._support_sum(np.broadcast_to(lags, shape), bay_r[:, None, None] - bay_s[None],
-                                 np.broadcast_to(p0[None], shape), np.broadcast_to(wp[None], shape + (4,)),
-                                 np.broadcast_to(y0[:, None, None], shape), np.broadcast_to(wy[:, None, None], shape + (4,)))
-                  + k._reference_sum(np.broadcast_to(lags, shape), np.abs(receivers[:, None, None] - xi[None])))
+        values = k.combined(np.broadcast_to(lags, shape), bay_r[:, None, None] - bay_s[None],
+                            np.broadcast_to(p0[None], shape), np.broadcast_to(wp[None], shape + (4,)),
+                            np.broadcast_to(y0[:, None, None], shape), np.broadcast_to(wy[:, None, None], shape + (4,)),
+                            np.abs(receivers[:, None, None] - xi[None]))
         contributions = np.einsum("rjl,jl->rj", values, force)
         if not self.cross_coupling:
             contributions[: self.n_contacts] *= np.eye(self.n_contacts)

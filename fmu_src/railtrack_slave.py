@@ -7,8 +7,8 @@ package name, so two RailTrack FMUs in one process never share modules (pythonfm
 FMI behaviour: outputs w are evaluated lazily from the current inputs (direct feedthrough: the
 newest force sample carries dt/2 of the kernel); a communication step must be a positive integer
 multiple of the kernel's dt. A refused step (bad step size, non-finite input) is logged as an
-error and reported as fmi2Discard: with pythonfmu's C layer that is the non-fatal failure
-status available (a Python exception would become fmi2Fatal).
+error and do_step returns False, which pythonfmu reports as fmi2Discard; the FMU's status shim
+(status_shim.c) turns that into fmi2Error. (A Python exception would become fmi2Fatal.)
 """
 
 from __future__ import annotations

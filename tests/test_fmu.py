@@ -150,7 +150,7 @@ def test_masters_agree(single: dict, tmp_path: Path) -> None:
 def test_bad_steps_and_inputs_are_refused_with_a_message(single: dict) -> None:
     result = run("bad_inputs", fmu=single["fmu"], dt=COARSE.dt)
     for case in ("fractional_step", "negative_step", "zero_step", "nan_step", "nan_force", "inf_position"):
-        assert result[case] == 2, case  # fmi2Discard: pythonfmu's non-fatal refusal
+        assert result[case] == 3, case  # fmi2Error
     log = "\n".join(result["_log"])
     assert "integer multiple of the kernel time step" in log
     assert "F[1] = nan is not finite" in log and "x[1] = inf is not finite" in log

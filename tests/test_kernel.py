@@ -1,0 +1,117 @@
+"""GreenKernel: interpolation accuracy off the grid, symmetry, static tail, storage, cache, numpy-only runtime."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from railgreen import TrackParameters
+from railgreen.green import Band, receptance_with_static
+from railgreen.kernel import GreenKernel, KernelFileError, KernelSettings
+from railgreen.kernel_build import _discrete, build_kernel, cached_kernel
+from railgreen.receptance import static_receptance
+
+SETTINGS = KernelSettings(dt=1e-4, memory=0.1)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def built(track: TrackParameters):
+    return build_kernel(track, SETTINGS)
+
+
+def test_interpolation_error_below_a_thousandth_of_the_peak(built, track: TrackParameters) -> None:
+    kernel, _ = built
+    rng = np.random.default_rng(7)
+    d = track.d
+    sources = np.concatenate([rng.uniform(-3 * d, 3 * d, 10), [d / 2, -d / 2, 0.0]])  # incl. on sleepers
+    receivers = np.concatenate([rng.uniform(-3.5, 3.5, 10), [d / 2, 1.5 * d, 0.013]])  # within the 6 m range
+    band = Band(SETTINGS.f_max, SETTINGS.df)
+    direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies), band, SETTINGS)
+    lags = np.arange(SETTINGS.n_lags)[:, None, None]
+    table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)
+    peak = np.max(np.abs(direct[:-1]))
+    assert np.max(np.abs(table[:-1] - direct[:-1])) < 1e-3 * peak
+    assert kernel.metadata["accuracy"]["max_error_over_peak"] < 1e-3
+
+
+def test_mirror_symmetry_of_the_expanded_table(built) -> None:
+    kernel, _ = built
+    rng = np.random.default_rng(3)
+    x, xi = rng.uniform(-4, 4, 50), rng.uniform(-1, 1, 50)
+    lags = rng.integers(0, kernel.n_lags, 50)
+    # exact up to the stored precision (float32 SVD factors): the p = d/2 column is not bit-symmetric
+    np.testing.assert_allclose(kernel.evaluate(-x, -xi, lags), kernel.evaluate(x, xi, lags), rtol=0,
+                               atol=1e-6 * np.abs(kernel.support).max())
+
+
+def test_periodic_in_the_sleeper_spacing(built, track: TrackParameters) -> None:
+    kernel, _ = built
+    x, xi, lags = np.array([0.3, -1.1]), np.array([0.1, 0.25]), np.array([5, 40])
+    shifted = kernel.evaluate(x + 3 * track.d, xi + 3 * track.d, lags)
+    np.testing.assert_allclose(shifted, kernel.evaluate(x, xi, lags), rtol=1e-9)
+
+
+def test_nothing_beyond_the_influence_range(built) -> None:
+    kernel, _ = built
+    inside = kernel.evaluate(np.array([5.99]), np.array([0.0]), np.arange(kernel.n_lags))
+    outside = kernel.evaluate(np.array([6.01]), np.array([0.0]), np.arange(kernel.n_lags))
+    assert np.any(inside != 0) and np.all(outside == 0)
+    assert 0 < kernel.metadata["peak_at_range_over_peak"] < 0.05  # what the cut leaves out, measured
+
+
+def test_sum_over_lags_is_the_static_flexibility(built, track: TrackParameters) -> None:
+    kernel, _ = built
+    x, xi = np.array([0.0, 0.2, 1.7]), np.array([0.05, 0.349, -0.6])
+    total = kernel.evaluate(x[:, None, None], xi[None, :, None], np.arange(kernel.n_lags)).sum(axis=-1)
+    static = static_receptance(track, x, xi)
+    np.testing.assert_allclose(total, static, rtol=0, atol=2e-4 * static.max())
+
+
+def test_save_load_and_clear_errors(built, tmp_path: Path) -> None:
+    kernel, arrays = built
+    path = tmp_path / "k.npz"
+    kernel.save(path, arrays)
+    loaded = GreenKernel.load(path, expected_hash=kernel.metadata["kernel_hash"])
+    np.testing.assert_array_equal(loaded.support, kernel.support)
+    with pytest.raises(KernelFileError, match="built for"):
+        GreenKernel.load(path, expected_hash="0" * 64)
+    corrupt = bytearray(path.read_bytes())
+    corrupt[len(corrupt) // 2] ^= 0xFF
+    (tmp_path / "bad.npz").write_bytes(bytes(corrupt))
+    with pytest.raises(KernelFileError):
+        GreenKernel.load(tmp_path / "bad.npz")
+    (tmp_path / "text.npz").write_text("not a kernel")
+    with pytest.raises(KernelFileError, match="not a readable kernel"):
+        GreenKernel.load(tmp_path / "text.npz")
+
+
+def test_cache_reuses_and_repairs(track: TrackParameters, tmp_path: Path) -> None:
+    settings = KernelSettings(dt=4e-4, memory=0.04, grid_step=0.1)
+    first, path = cached_kernel(track, settings, tmp_path)
+    again, same = cached_kernel(track, settings, tmp_path)
+    assert same == path and path.name.startswith(settings.content_hash(track.content_hash()))
+    np.testing.assert_array_equal(again.support, first.support)
+    path.write_bytes(b"garbage")  # a damaged cache entry is rebuilt, not trusted
+    repaired, _ = cached_kernel(track, settings, tmp_path)
+    np.testing.assert_array_equal(repaired.support, first.support)
+
+
+def test_settings_are_validated() -> None:
+    with pytest.raises(ValueError, match="dt"):
+        KernelSettings(dt=0.0)
+    with pytest.raises(ValueError, match="memory"):
+        KernelSettings(dt=0.1, memory=0.1)
+
+
+@pytest.mark.parametrize("module", ["core/kernel.py", "core/streaming.py", "fmu_src/railtrack_variables.py"])
+def test_fmu_runtime_imports_numpy_only(module: str) -> None:
+    tree = ast.parse((ROOT / module).read_text())
+    imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    imported |= {node.module.split(".")[0] for node in ast.walk(tree)
+                 if isinstance(node, ast.ImportFrom) and node.module and node.level == 0}
+    allowed = {"numpy", "__future__", "dataclasses", "hashlib", "io", "json", "pathlib", "struct", "zipfile"}
+    assert imported <= allowed, imported - allowed

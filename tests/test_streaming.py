@@ -1,0 +1,88 @@
+"""RailStream: static start, first-order hold inside long steps, state round trips, cross coupling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from railgreen import TrackParameters
+from railgreen.kernel import KernelSettings
+from railgreen.kernel_build import build_kernel
+from railgreen.receptance import static_receptance
+from railgreen.streaming import RailStream, StreamStateError
+
+
+@pytest.fixture(scope="module")
+def kernel(track: TrackParameters):
+    return build_kernel(track, KernelSettings(dt=2e-4, memory=0.1))[0]
+
+
+def test_static_start_gives_static_deflection(kernel, track: TrackParameters) -> None:
+    s = RailStream(kernel, 2, observers=(1.0,))
+    s.start([1.0, 2.0], [0.0, -2.5])
+    static = static_receptance(track, [0.0, -2.5, 1.0], [0.0, -2.5]) @ np.array([1.0, 2.0])
+    np.testing.assert_allclose(s.displacements(), static, rtol=2e-4)
+    for _ in range(5):
+        s.advance(3)
+    np.testing.assert_allclose(s.displacements(), static, rtol=2e-4)
+
+
+def test_long_step_equals_linearly_interpolated_short_steps(kernel) -> None:
+    long, short = RailStream(kernel, 1), RailStream(kernel, 1)
+    for s in (long, short):
+        s.start([1.0], [0.0])
+    long.advance(10)
+    long.set_inputs([3.0], [0.4])
+    for k in range(1, 11):
+        short.advance(1)
+        short.set_inputs([1.0 + 0.2 * k], [0.04 * k])
+    np.testing.assert_allclose(long.displacements(), short.displacements(), rtol=1e-12)
+
+
+def test_snapshot_and_bytes_round_trip_bit_identically(kernel) -> None:
+    s = RailStream(kernel, 2)
+    s.start([1.0, 1.0], [0.0, -2.5])
+    for k in range(7):
+        s.advance(2)
+        s.set_inputs([1.0, np.sin(k)], [0.01 * k, -2.5 + 0.01 * k])
+    saved, blob = s.snapshot(), s.to_bytes()
+
+    def run(stream: RailStream) -> list[float]:
+        out = []
+        for k in range(5):
+            stream.advance(1)
+            stream.set_inputs([2.0, 0.5], [0.1 + 0.01 * k, -2.4])
+            out.extend(stream.displacements())
+        return out
+
+    first = run(s)
+    s.restore(saved)
+    assert run(s) == first
+    other = RailStream(kernel, 2)
+    state, _ = other.from_bytes(blob)
+    other.restore(state)
+    assert run(other) == first
+    with pytest.raises(StreamStateError, match="magic"):
+        other.from_bytes(b"x" + blob[1:])
+    with pytest.raises(StreamStateError):
+        RailStream(kernel, 3).from_bytes(blob)
+
+
+def test_cross_coupling_switch(kernel) -> None:
+    coupled, single = RailStream(kernel, 2), RailStream(kernel, 2, cross_coupling=False)
+    for s in (coupled, single):
+        s.start([1.0, 0.0], [0.0, -1.0])
+    assert coupled.displacements()[1] > 1e-10
+    assert single.displacements()[1] == 0.0
+    assert single.displacements()[0] == pytest.approx(coupled.displacements()[0], rel=1e-12)
+
+
+def test_bad_inputs(kernel) -> None:
+    s = RailStream(kernel, 1)
+    with pytest.raises(ValueError, match="finite"):
+        s.start([np.nan], [0.0])
+    with pytest.raises(ValueError, match="expected 1"):
+        s.start([1.0, 2.0], [0.0, 0.0])
+    s.start([1.0], [0.0])
+    with pytest.raises(ValueError, match="at least one"):
+        s.advance(0)
