@@ -206,63 +206,22 @@ def long_run(fmu: str, h: float, seconds: float) -> dict:
     return {"rss_mb": rss, "w_end": w}
 
 
-def libcosim(fmu: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
-    """OSP libcosim (libcosimpy), fixed step h: inputs by an override manipulator, outputs by an observer."""
+def libcosim(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: str | None = None,
+             ssp: str | None = None) -> dict:
+    """OSP libcosim (libcosimpy), fixed step h, from the FMU through its API or from an SSP file
+    (component "rail"): inputs by an override manipulator, outputs by a last-value observer."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    execution = CosimExecution.from_step_size(step_size=int(round(h * 1e9)))
-    index = execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="rail"))
-    vr = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
-    manipulator = CosimManipulator.create_override()
-    observer = CosimObserver.create_last_value()
-    execution.add_manipulator(manipulator)
-    execution.add_observer(observer)
-    names = list(inputs)
-    samples = np.array([inputs[n] for n in names])
-    for name, value in zip(names, samples[:, 0]):
-        execution.real_initial_value(index, vr[name], float(value))
-    record = []
-    for k in range(samples.shape[1] - 1):
-        manipulator.slave_real_values(index, [vr[n] for n in names], samples[:, k].tolist())
-        if not execution.step():
-            raise RuntimeError(f"libcosim step {k} failed")
-        record.append(observer.last_real_values(index, [vr[n] for n in outputs]))
-    return {"outputs": np.array(record).T.tolist()}
-
-
-def ecos(fmu: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
-    """Ecos (ecospy), fixed step h: inputs set before each step, outputs read after it."""
-    from ecospy import EcosSimulation, EcosSimulationStructure
-
-    structure = EcosSimulationStructure()
-    structure.add_model("rail", fmu)
-    names = list(inputs)
-    samples = np.array([inputs[n] for n in names])
-    record = []
-    with EcosSimulation(step_size=h, structure=structure) as sim:
-        for name, value in zip(names, samples[:, 0]):
-            sim.set_real(f"rail::{name}", float(value))
-        sim.init()
-        for k in range(samples.shape[1] - 1):
-            for name, value in zip(names, samples[:, k]):
-                sim.set_real(f"rail::{name}", float(value))
-            sim.step()
-            record.append([sim.get_real(f"rail::{n}") for n in outputs])
-        sim.terminate()
-    return {"outputs": np.array(record).T.tolist()}
-
-
-def libcosim_ssp(ssp: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
-    """libcosim from an SSP file (component "rail")."""
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimManipulator import CosimManipulator
-    from libcosimpy.CosimObserver import CosimObserver
-
-    execution = CosimExecution.from_ssp_file(ssp_path=ssp, step_size=int(round(h * 1e9)))
-    index = execution.slave_index_from_instance_name("rail")
+    step = int(round(h * 1e9))
+    if ssp is not None:
+        execution = CosimExecution.from_ssp_file(ssp_path=ssp, step_size=step)
+        index = execution.slave_index_from_instance_name("rail")
+    else:
+        execution = CosimExecution.from_step_size(step_size=step)
+        index = execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="rail"))
     vr = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
     manipulator, observer = CosimManipulator.create_override(), CosimObserver.create_last_value()
     execution.add_manipulator(manipulator)
@@ -280,14 +239,21 @@ def libcosim_ssp(ssp: str, inputs: dict[str, list[float]], h: float, outputs: li
     return {"outputs": np.array(record).T.tolist()}
 
 
-def ecos_ssp(ssp: str, inputs: dict[str, list[float]], h: float, outputs: list[str]) -> dict:
-    """Ecos from an SSP file (component "rail")."""
-    from ecospy import EcosSimulation
+def ecos(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: str | None = None,
+         ssp: str | None = None) -> dict:
+    """Ecos (ecospy), fixed step h, from the FMU or an SSP file: inputs set before each step, outputs after."""
+    from ecospy import EcosSimulation, EcosSimulationStructure
 
+    if ssp is None:
+        structure = EcosSimulationStructure()
+        structure.add_model("rail", fmu)
+        source = {"structure": structure}
+    else:
+        source = {"ssp_path": ssp}
     names = list(inputs)
     samples = np.array([inputs[n] for n in names])
     record = []
-    with EcosSimulation(step_size=h, ssp_path=ssp) as sim:
+    with EcosSimulation(step_size=h, **source) as sim:
         for name, value in zip(names, samples[:, 0]):
             sim.set_real(f"rail::{name}", float(value))
         sim.init()

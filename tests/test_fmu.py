@@ -141,10 +141,10 @@ def test_masters_agree(single: dict, tmp_path: Path) -> None:
                              order="get_then_set")["outputs"])
     simulated = np.array(run("simulate", fmu=single["fmu"], inputs=inputs, h=dt, outputs=outputs)["outputs"])
     np.testing.assert_allclose(simulated, reference, rtol=1e-9, atol=0)
-    for master, source in (("libcosim", {"fmu": single["fmu"]}), ("libcosim_ssp", {"ssp": str(ssp)}),
-                           ("ecos", {"fmu": single["fmu"]}), ("ecos_ssp", {"ssp": str(ssp)})):
-        got = np.array(run(master, inputs=inputs, h=dt, outputs=outputs, **source)["outputs"])
-        np.testing.assert_allclose(got, reference[:, 1:], rtol=1e-9, atol=0, err_msg=master)
+    for master in ("libcosim", "ecos"):
+        for source in ({"fmu": single["fmu"]}, {"ssp": str(ssp)}):
+            got = np.array(run(master, inputs=inputs, h=dt, outputs=outputs, **source)["outputs"])
+            np.testing.assert_allclose(got, reference[:, 1:], rtol=1e-9, atol=0, err_msg=f"{master} {source}")
 
 
 def test_bad_steps_and_inputs_are_refused_with_a_message(single: dict) -> None:
