@@ -36,7 +36,7 @@ from railtrack_variables import Variable, railtrack_variables  # noqa: E402
 CORE = ROOT / "core"
 RUNTIME_MODULES = {"kernel.py": CORE / "kernel.py", "streaming.py": CORE / "streaming.py",
                    "variables.py": ROOT / "fmu_src" / "railtrack_variables.py"}
-UNITS = {"m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}}
+UNITS = {"m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}, "m/N": {"kg": "-1", "s": "2"}}
 LOG_CATEGORIES = {"logStatusWarning": "warnings", "logStatusDiscard": "refused steps", "logStatusError": "errors",
                   "logStatusFatal": "fatal errors", "logAll": "all messages"}
 
@@ -74,17 +74,17 @@ def model_description(variables: list[Variable], model_identifier: str, guid: st
             typed["start"] = str(var.start).lower() if var.kind == "Boolean" else repr(float(var.start))
         SubElement(node, var.kind, **typed)
     index = {var.name: str(i + 1) for i, var in enumerate(variables)}
-    inputs = [index[v.name] for v in variables if v.causality == "input"]
     structure = SubElement(root, "ModelStructure")
     outputs = SubElement(structure, "Outputs")
     initial = SubElement(structure, "InitialUnknowns")
-    switches = [index["start_static"], index["cross_coupling"]]
+    exact = [index[v.name] for v in variables if v.causality == "parameter"]
     for var in variables:
         if var.causality != "output":
             continue
-        kinds = " ".join(["dependent"] * len(inputs))
-        SubElement(outputs, "Unknown", index=index[var.name], dependencies=" ".join(inputs), dependenciesKind=kinds)
-        at_start = inputs + switches + ([index[f"x_obs[{var.name[6:-1]}]"]] if var.name.startswith("w_obs") else [])
+        direct = [index[v.name] for v in variables if v.causality == "input" and v.attribute in var.depends]
+        SubElement(outputs, "Unknown", index=index[var.name], dependencies=" ".join(direct),
+                   dependenciesKind=" ".join(["dependent"] * len(direct)))
+        at_start = [index[v.name] for v in variables if v.causality == "input"] + exact
         SubElement(initial, "Unknown", index=index[var.name], dependencies=" ".join(at_start),
                    dependenciesKind=" ".join(["dependent"] * len(at_start)))
     return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")

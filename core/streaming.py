@@ -92,7 +92,32 @@ class RailStream:
             self._cache = self._evaluate()
         return self._cache.copy()
 
+    def predicted(self, known_lag: int = 0) -> np.ndarray:
+        """Displacement at the contacts one sample ahead, counting the samples of stream lag >= 1 only.
+
+        known_lag: the newest stream lag whose input is final (0 when the inputs of the current time
+        are set; 1 when the current sample is still unknown, as in the delayed coupling mode).
+        Contact positions are extrapolated linearly from it. With :meth:`compliances` a wheel model
+        completes the displacement implicitly: w(t + dt) = predicted + C1 F(t) + C0 F(t + dt).
+        """
+        ahead = self._extrapolated(1, known_lag)
+        lags = np.arange(1, self.kernel.n_lags)
+        return self._evaluate_at(np.concatenate([ahead, self.observers]), lags, lead=1)[: self.n_contacts]
+
+    def compliances(self, known_lag: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(C0, C1), m/N: kernel weights of a contact's own force at lags 0 and 1, one sample ahead."""
+        ahead, now = self._extrapolated(1, known_lag), self._extrapolated(0, known_lag)
+        return (self.kernel.evaluate(ahead, ahead, np.zeros(self.n_contacts, int)),
+                self.kernel.evaluate(ahead, now, np.ones(self.n_contacts, int)))
+
     # ---- internals --------------------------------------------------------------------------------
+    def _extrapolated(self, samples: int, known_lag: int) -> np.ndarray:
+        """Contact positions `samples` dt after the current time, linear from lags known_lag and known_lag + 1."""
+        self._refresh_live()
+        slots = self._slots(np.array([known_lag, known_lag + 1]))
+        known, before = self.position[:, slots[0]], self.position[:, slots[1]]
+        return known + (samples + known_lag) * (known - before)
+
     def _checked(self, forces: np.ndarray, positions: np.ndarray) -> np.ndarray:
         values = np.array([np.asarray(forces, float).reshape(-1), np.asarray(positions, float).reshape(-1)])
         if values.shape != (2, self.n_contacts):
@@ -123,17 +148,22 @@ class RailStream:
 
     def _evaluate(self) -> np.ndarray:
         receivers = np.concatenate([self.inputs[1], self.observers])
-        lags = np.arange(self.kernel.n_lags)
+        return self._evaluate_at(receivers, np.arange(self.kernel.n_lags), lead=0)
+
+    def _evaluate_at(self, receivers: np.ndarray, lags: np.ndarray, lead: int) -> np.ndarray:
+        """sum over sources and the given stream lags of K_{lag + lead}(receiver, source) F (lags past M dropped)."""
+        lags = lags[lags + lead < self.kernel.n_lags]
         slots = self._slots(lags)
-        bay_s, p0, wp = (a[:, slots] for a in self._stencils)  # (N, M[, 4])
+        bay_s, p0, wp = (a[:, slots] for a in self._stencils)  # (N, L[, 4])
         xi, force = self.position[:, slots], self.force[:, slots]
         bay_r, y0, wy = self.kernel.source_stencil(receivers)
-        k = self.kernel
         shape = (receivers.size, self.n_contacts, lags.size)
-        values = k.combined(np.broadcast_to(lags, shape), bay_r[:, None, None] - bay_s[None],
-                            np.broadcast_to(p0[None], shape), np.broadcast_to(wp[None], shape + (4,)),
-                            np.broadcast_to(y0[:, None, None], shape), np.broadcast_to(wy[:, None, None], shape + (4,)),
-                            np.abs(receivers[:, None, None] - xi[None]))
+        kernel_lags = np.broadcast_to(lags + lead, shape)
+        values = self.kernel.combined(kernel_lags, bay_r[:, None, None] - bay_s[None],
+                                      np.broadcast_to(p0[None], shape), np.broadcast_to(wp[None], shape + (4,)),
+                                      np.broadcast_to(y0[:, None, None], shape),
+                                      np.broadcast_to(wy[:, None, None], shape + (4,)),
+                                      np.abs(receivers[:, None, None] - xi[None]))
         contributions = np.einsum("rjl,jl->rj", values, force)
         if not self.cross_coupling:
             contributions[: self.n_contacts] *= np.eye(self.n_contacts)

@@ -40,12 +40,15 @@ class RailTrack(Fmi2Slave):
         self.config = json.loads((resources / "railtrack.json").read_text())
         self.kernel = GreenKernel.load(resources / "kernel.npz", expected_hash=self.config["kernel_hash"])
         n = self.config["contacts"]
-        self.start_static, self.cross_coupling = True, True
+        self.start_static, self.cross_coupling, self.delayed_inputs = True, True, False
         self.x_obs = list(self.config["observers"])
         self.F = [0.0] * n
         self.x = list(self.config["initial_positions"])
         self.stream: RailStream | None = None
         self.initialized = False
+        self.steps_done = 0
+        self.started_with: tuple = ()
+        self.delayed_w = np.zeros(0)
         self.problem = ""  # why the last input was refused (reported at the next step)
         for var in railtrack_variables(n, tuple(self.x_obs), tuple(self.x)):
             self.register_variable(self._fmi_variable(var))
@@ -57,6 +60,8 @@ class RailTrack(Fmi2Slave):
         kind = Boolean if var.kind == "Boolean" else Real
         if var.attribute == "w":
             getter, setter = (lambda i=var.index: float(self._outputs()[i])), None
+        elif var.attribute == "coupling":
+            getter, setter = (lambda i=var.index: float(self._coupling()[i])), None
         elif var.index < 0:
             getter = lambda a=var.attribute: getattr(self, a)  # noqa: E731
             setter = lambda v, a=var.attribute: setattr(self, a, bool(v))  # noqa: E731
@@ -78,11 +83,22 @@ class RailTrack(Fmi2Slave):
     def _outputs(self) -> np.ndarray:
         if not self.initialized:  # initialization mode: the static (or resting) start with the current values
             self._start_stream()
+        if self.delayed_inputs and self.steps_done:
+            return self.delayed_w  # the displacement at the time of the (delayed) inputs
         return self.stream.displacements()
+
+    def _coupling(self) -> np.ndarray:
+        """(w_pred, C0, C1) per contact, interleaved, for the next contact solve."""
+        if not self.initialized:
+            self._start_stream()
+        known = 1 if (self.delayed_inputs and self.steps_done) else 0
+        predicted, (c0, c1) = self.stream.predicted(known), self.stream.compliances(known)
+        return np.column_stack([predicted, c0, c1]).ravel()
 
     def _start_stream(self) -> None:
         self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
         self.stream.start(self.F, self.x, static=self.start_static)
+        self.started_with = (tuple(self.F), tuple(self.x))
 
     # ---- FMI life cycle ---------------------------------------------------------------------------
     def exit_initialization_mode(self) -> None:
@@ -101,7 +117,24 @@ class RailTrack(Fmi2Slave):
             return False
         if not self.initialized:
             self.exit_initialization_mode()
+        if self.delayed_inputs:
+            return self._delayed_step(current_time, int(round(samples)))
         self.stream.advance(int(round(samples)))
+        self.steps_done += 1
+        return True
+
+    def _delayed_step(self, current_time: float, samples: int) -> bool:
+        """Delayed coupling: the inputs are the previous point's; commit them, move one sample on."""
+        if samples != 1:
+            self.log(f"step at t = {current_time} refused: with delayed_inputs the communication step must be "
+                     f"exactly the kernel time step {self.kernel.dt} s", Fmi2Status.error)
+            return False
+        if self.steps_done == 0 and self.started_with != (tuple(self.F), tuple(self.x)):
+            self._start_stream()  # the master set the inputs after initialization: start from those
+        self.stream.set_inputs(self.F, self.x)
+        self.delayed_w = self.stream.displacements()
+        self.stream.advance(1)
+        self.steps_done += 1
         return True
 
     # ---- FMU state: always the versioned bytes of RailStream.to_bytes ------------------------------
@@ -109,7 +142,8 @@ class RailTrack(Fmi2Slave):
         if not self.initialized:
             self.exit_initialization_mode()
         extra = {"F": self.F, "x": self.x, "x_obs": self.x_obs, "start_static": self.start_static,
-                 "cross_coupling": self.cross_coupling}
+                 "cross_coupling": self.cross_coupling, "delayed_inputs": self.delayed_inputs,
+                 "steps_done": self.steps_done, "delayed_w": [float(v) for v in self.delayed_w]}
         return self.stream.to_bytes(extra=extra)
 
     def _set_fmu_state(self, state: bytes) -> None:
@@ -122,6 +156,8 @@ class RailTrack(Fmi2Slave):
             raise
         self.F, self.x, self.x_obs = list(extra["F"]), list(extra["x"]), list(extra["x_obs"])
         self.start_static, self.cross_coupling = extra["start_static"], extra["cross_coupling"]
+        self.delayed_inputs, self.steps_done = extra["delayed_inputs"], extra["steps_done"]
+        self.delayed_w = np.array(extra["delayed_w"])
         self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
         self.stream.restore(restored)
         self.problem = ""

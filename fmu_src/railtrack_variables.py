@@ -20,6 +20,7 @@ class Variable:
     initial: str | None = None
     attribute: str = ""  # slave attribute that holds the value
     index: int = 0  # element of that attribute (list) or -1 for a scalar
+    depends: tuple[str, ...] = ()  # for outputs: the input attributes it depends on directly
 
 
 def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:
@@ -31,6 +32,10 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
         Variable("cross_coupling", "Boolean", "parameter", "include the waves each contact sends to the others "
                  "(false: each contact sees only its own force)", start=True, variability="fixed",
                  initial="exact", attribute="cross_coupling", index=-1),
+        Variable("delayed_inputs", "Boolean", "parameter", "coupling mode for wheel models that solve the contact "
+                 "themselves: F and x at a communication point are the values of the previous one, steps are "
+                 "one kernel dt, and w_pred, C0, C1 describe the displacement at the next point", start=False,
+                 variability="fixed", initial="exact", attribute="delayed_inputs", index=-1),
     ]
     out += [Variable(f"x_obs[{k + 1}]", "Real", "parameter", f"position of fixed observer {k + 1} along the rail",
                      unit="m", start=float(x), variability="fixed", initial="exact", attribute="x_obs", index=k)
@@ -41,8 +46,21 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
                      "between two sleepers, sleepers at (k + 1/2) d)", unit="m", start=float(initial_positions[i]),
                      attribute="x", index=i) for i in range(n_contacts)]
     out += [Variable(f"w[{i + 1}]", "Real", "output", f"rail vertical displacement at contact {i + 1}, positive down",
-                     unit="m", initial="calculated", attribute="w", index=i) for i in range(n_contacts)]
+                     unit="m", initial="calculated", attribute="w", index=i, depends=("F", "x")) for i in range(n_contacts)]
+    out += [Variable(f"w_pred[{i + 1}]", "Real", "output", f"coupling: displacement at contact {i + 1} at the next "
+                     "contact-solve time from all forces but the contact's own last two samples; "
+                     "w = w_pred + C1 F_last + C0 F_new", unit="m", initial="calculated", attribute="coupling", index=3 * i,
+                     depends=("x",))
+            for i in range(n_contacts)]
+    out += [Variable(f"C0[{i + 1}]", "Real", "output", f"coupling: compliance of contact {i + 1} to its new force "
+                     "(kernel weight at lag 0)", unit="m/N", initial="calculated", attribute="coupling", index=3 * i + 1,
+                     depends=("x",))
+            for i in range(n_contacts)]
+    out += [Variable(f"C1[{i + 1}]", "Real", "output", f"coupling: compliance of contact {i + 1} to its last force "
+                     "(kernel weight at lag 1)", unit="m/N", initial="calculated", attribute="coupling", index=3 * i + 2,
+                     depends=("x",))
+            for i in range(n_contacts)]
     out += [Variable(f"w_obs[{k + 1}]", "Real", "output", f"rail vertical displacement at observer {k + 1}, "
-                     "positive down", unit="m", initial="calculated", attribute="w", index=n_contacts + k)
+                     "positive down", unit="m", initial="calculated", attribute="w", index=n_contacts + k, depends=("F", "x"))
             for k in range(len(observers))]
     return out

@@ -58,24 +58,27 @@ def test_build_is_valid_small_and_documented(single: dict) -> None:
     assert single["kernel_accuracy"] < 1e-3
     with zipfile.ZipFile(single["fmu"]) as z:
         md = ElementTree.fromstring(z.read("modelDescription.xml"))
-        names = z.namelist()
+        files = z.namelist()
     cs = md.find("CoSimulation").attrib
     assert cs["canGetAndSetFMUstate"] == cs["canSerializeFMUstate"] == "true"
     assert cs["canInterpolateInputs"] == "false"  # not implemented, so not claimed
     variables = md.find("ModelVariables").findall("ScalarVariable")
+    units = {u.get("name") for u in md.find("UnitDefinitions").findall("Unit")}
     for var in variables:
         assert var.get("description")
         real = var.find("Real")
         if real is not None:
-            assert real.get("unit") in ("m", "N"), var.get("name")
+            assert real.get("unit") in units, var.get("name")
     index = {var.get("name"): str(i + 1) for i, var in enumerate(variables)}
-    outputs = md.find("ModelStructure/Outputs").findall("Unknown")
-    assert {o.get("index") for o in outputs} == {index["w[1]"], index["w_obs[1]"]}
-    for o in outputs:  # direct feedthrough, truthfully declared
-        assert set(o.get("dependencies").split()) == {index["F[1]"], index["x[1]"]}
+    outputs = {o.get("index"): o for o in md.find("ModelStructure/Outputs").findall("Unknown")}
+    names = ["w[1]", "w_obs[1]", "w_pred[1]", "C0[1]", "C1[1]"]
+    assert set(outputs) == {index[n] for n in names}
+    for name in names:  # direct feedthrough, truthfully declared: w from F and x, the coupling terms from x
+        expected = {index["F[1]"], index["x[1]"]} if name.startswith("w[") or name.startswith("w_obs") else {index["x[1]"]}
+        assert set(outputs[index[name]].get("dependencies").split()) == expected, name
     assert md.find("ModelStructure/InitialUnknowns") is not None
     module = cs["modelIdentifier"].replace("RailTrack_", "railtrack_")
-    assert f"resources/{module}.py" in names and f"binaries/linux64/{cs['modelIdentifier']}.so" in names
+    assert f"resources/{module}.py" in files and f"binaries/linux64/{cs['modelIdentifier']}.so" in files
 
 
 def test_builds_have_unique_module_names(single: dict, pair: dict) -> None:

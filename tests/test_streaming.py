@@ -86,3 +86,19 @@ def test_bad_inputs(kernel) -> None:
     s.start([1.0], [0.0])
     with pytest.raises(ValueError, match="at least one"):
         s.advance(0)
+
+
+def test_prediction_plus_compliances_is_the_next_displacement(kernel) -> None:
+    """w(t + dt) = predicted + C1 F(t) + C0 F(t + dt): the contract a wheel solves implicitly."""
+    s = RailStream(kernel, 1)
+    s.start([1.0], [0.0])
+    dt = kernel.dt
+    for k in range(1, 30):
+        s.advance(1)
+        s.set_inputs([1.0 + 0.5 * np.sin(0.3 * k)], [40.0 * k * dt])
+    predicted, (c0, c1) = s.predicted(), s.compliances()
+    f_now = s.inputs[0].copy()
+    s.advance(1)
+    f_next = 0.7
+    s.set_inputs([f_next], [40.0 * 30 * dt])
+    np.testing.assert_allclose(s.displacements()[0], predicted[0] + c1[0] * f_now[0] + c0[0] * f_next, rtol=1e-9)

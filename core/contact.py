@@ -1,0 +1,148 @@
+"""Wheel on the rail through a Hertz contact: the wheel model, its implicit contact step, and a
+monolithic wheel-rail simulation (the reference for co-simulation). numpy only (runs inside FMUs).
+
+Wheel (rigid unsprung mass, z positive down): M z'' = P0 - F, compression d = z - w + r,
+F = C_H max(d, 0)^(3/2), roughness r(x) = a sin(2 pi (x - x0) / lambda) (+ r_extra), x = x0 + v t.
+
+Time stepping (dt = the rail kernel's): Newmark average acceleration for z, and the rail's
+displacement at the new time as the affine map the rail stream provides,
+w_n = w_pred + C1 F_{n-1} + C0 F_n (see RailStream.predicted). The contact force F_n is then the
+root of one monotone scalar equation, solved by safeguarded Newton: the stiff Hertz spring never
+sees a delayed rail, which is what makes 25 us steps stable and accurate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .kernel import GreenKernel
+from .streaming import RailStream
+
+
+@dataclass(frozen=True)
+class WheelParameters:
+    """SI: mass kg, static_load N, hertz_constant N/m^1.5, speed m/s, x0 m, roughness m and m."""
+
+    mass: float = 600.0
+    static_load: float = 60000.0
+    hertz_constant: float = 9.4e10
+    speed: float = 40.0
+    x0: float = 0.0
+    roughness_amplitude: float = 0.0
+    roughness_wavelength: float = 0.05
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value)):
+                raise ValueError(f"wheel {f.name} must be a finite number, got {value!r}")
+        for name in ("mass", "static_load", "hertz_constant", "roughness_wavelength"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"wheel {name} must be > 0, got {getattr(self, name)!r}")
+        if self.roughness_amplitude < 0:
+            raise ValueError(f"wheel roughness_amplitude must be >= 0, got {self.roughness_amplitude!r}")
+
+    def position(self, t: float) -> float:
+        return self.x0 + self.speed * t
+
+    def roughness(self, x: float) -> float:
+        return self.roughness_amplitude * np.sin(2 * np.pi * (x - self.x0) / self.roughness_wavelength)
+
+    @property
+    def static_compression(self) -> float:
+        """(P0 / C_H)^(2/3), m."""
+        return (self.static_load / self.hertz_constant) ** (2 / 3)
+
+
+@dataclass
+class WheelState:
+    """z (m), z' (m/s), z'' (m/s^2) and the contact force F (N) at the last solved time."""
+
+    z: float
+    velocity: float
+    acceleration: float
+    force: float
+
+
+def static_state(wheel: WheelParameters, rail_displacement: float, x: float, r_extra: float = 0.0) -> WheelState:
+    """Static equilibrium on a rail displaced by rail_displacement (m) at x: F = P0, z'' = 0."""
+    z = rail_displacement + wheel.static_compression - wheel.roughness(x) - r_extra
+    return WheelState(z=z, velocity=0.0, acceleration=0.0, force=wheel.static_load)
+
+
+def implicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_known: float, c0: float,
+                  roughness: float) -> WheelState:
+    """Advance one dt: Newmark average acceleration, with the rail at w = w_known + c0 F (F the new force)."""
+    m, p0, ch = wheel.mass, wheel.static_load, wheel.hertz_constant
+    z_free = state.z + dt * state.velocity + dt * dt / 4 * (state.acceleration + p0 / m)
+    slope = dt * dt / (4 * m) + c0  # d(compression)/dF < 0 by this much
+    base = z_free - w_known + roughness  # compression if F = 0
+    force = _hertz_root(base, slope, ch)
+    acceleration = (p0 - force) / m
+    z = z_free - dt * dt / (4 * m) * force
+    velocity = state.velocity + dt / 2 * (state.acceleration + acceleration)
+    return WheelState(z=z, velocity=velocity, acceleration=acceleration, force=force)
+
+
+def explicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_rail: float,
+                  roughness: float) -> WheelState:
+    """The naive alternative: explicit update of z, force from the rail displacement of the last exchange."""
+    z = state.z + dt * state.velocity + dt * dt / 2 * state.acceleration
+    force = wheel.hertz_constant * max(z - w_rail + roughness, 0.0) ** 1.5
+    acceleration = (wheel.static_load - force) / wheel.mass
+    velocity = state.velocity + dt / 2 * (state.acceleration + acceleration)
+    return WheelState(z=z, velocity=velocity, acceleration=acceleration, force=force)
+
+
+def _hertz_root(base: float, slope: float, ch: float) -> float:
+    """F >= 0 with F = ch max(base - slope F, 0)^1.5 (unique: the right side decreases in F)."""
+    if base <= 0:
+        return 0.0  # loss of contact
+    lo, hi = 0.0, base / slope  # at hi the compression is zero
+    force = min(ch * base**1.5, 0.5 * (lo + hi))
+    for _ in range(100):
+        compression = base - slope * force
+        residual = force - ch * max(compression, 0.0) ** 1.5
+        if residual > 0:
+            hi = force
+        else:
+            lo = force
+        derivative = 1 + 1.5 * ch * slope * np.sqrt(max(compression, 0.0))
+        step = force - residual / derivative
+        force = step if lo < step < hi else 0.5 * (lo + hi)
+        if abs(residual) <= 1e-12 * max(force, 1.0) or hi - lo <= 1e-14 * max(hi, 1.0):
+            break
+    return float(force)
+
+
+def simulate_monolithic(kernel: GreenKernel, wheels: list[WheelParameters], duration: float,
+                        cross_coupling: bool = True) -> dict[str, np.ndarray]:
+    """Wheels and rail solved together, one kernel dt at a time; starts in static equilibrium.
+
+    Returns times (s), and per wheel the contact force F (N), rail displacement w (m) and z (m).
+    """
+    dt, n = kernel.dt, int(round(duration / kernel.dt))
+    positions0 = np.array([wh.position(-dt) for wh in wheels])  # the sample before t = 0
+    loads = np.array([wh.static_load for wh in wheels])
+    stream = RailStream(kernel, len(wheels), cross_coupling=cross_coupling)
+    stream.start(loads, positions0)
+    w_static = stream.displacements()
+    states = [static_state(wh, w_static[i], positions0[i]) for i, wh in enumerate(wheels)]
+    out = {"t": dt * np.arange(n), "F": np.zeros((n, len(wheels))), "w": np.zeros((n, len(wheels))),
+           "z": np.zeros((n, len(wheels)))}
+    for k in range(n):
+        predicted, (c0, c1) = stream.predicted(), stream.compliances()
+        forces, positions = np.zeros(len(wheels)), np.zeros(len(wheels))
+        for i, wh in enumerate(wheels):
+            positions[i] = wh.position(k * dt)
+            w_known = predicted[i] + c1[i] * states[i].force
+            states[i] = implicit_step(wh, states[i], dt, w_known, c0[i], wh.roughness(positions[i]))
+            forces[i] = states[i].force
+            out["w"][k, i] = w_known + c0[i] * forces[i]
+            out["z"][k, i] = states[i].z
+        out["F"][k] = forces
+        stream.advance(1)
+        stream.set_inputs(forces, positions)
+    return out
