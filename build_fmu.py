@@ -20,6 +20,7 @@ import tempfile
 import time
 import uuid
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, tostring
@@ -32,19 +33,23 @@ from railgreen.kernel_build import cached_kernel
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "fmu_src"))
 from railtrack_variables import Variable, railtrack_variables  # noqa: E402
+from wheel_variables import wheel_variables  # noqa: E402
 
 CORE = ROOT / "core"
 RUNTIME_MODULES = {"kernel.py": CORE / "kernel.py", "streaming.py": CORE / "streaming.py",
                    "variables.py": ROOT / "fmu_src" / "railtrack_variables.py"}
-UNITS = {"m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}, "m/N": {"kg": "-1", "s": "2"}}
+WHEEL_MODULES = {**RUNTIME_MODULES, "contact.py": CORE / "contact.py",
+                 "wheel_variables.py": ROOT / "fmu_src" / "wheel_variables.py"}
+UNITS = {"m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}, "m/N": {"kg": "-1", "s": "2"},
+         "kg": {"kg": "1"}, "m/s": {"m": "1", "s": "-1"}, "N/m1.5": {}}  # N/m^1.5 has no integer base-unit form
 LOG_CATEGORIES = {"logStatusWarning": "warnings", "logStatusDiscard": "refused steps", "logStatusError": "errors",
                   "logStatusFatal": "fatal errors", "logAll": "all messages"}
 
 
-def model_description(variables: list[Variable], model_identifier: str, guid: str, dt: float,
+def model_description(variables: list[Variable], model_name: str, model_identifier: str, guid: str, dt: float,
                       description: str) -> bytes:
     """The FMI 2.0 modelDescription.xml, generated from the variable list (value reference = position)."""
-    root = Element("fmiModelDescription", fmiVersion="2.0", modelName="RailTrack", guid=guid,
+    root = Element("fmiModelDescription", fmiVersion="2.0", modelName=model_name, guid=guid,
                    description=description, author="railgreen", version=__version__,
                    generationTool=f"railgreen {__version__} (pythonfmu {pythonfmu.__version__})",
                    generationDateAndTime=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -54,8 +59,12 @@ def model_description(variables: list[Variable], model_identifier: str, guid: st
                canBeInstantiatedOnlyOncePerProcess="false", canNotUseMemoryManagementFunctions="true",
                canGetAndSetFMUstate="true", canSerializeFMUstate="true", providesDirectionalDerivative="false")
     units = SubElement(root, "UnitDefinitions")
+    used = {v.unit for v in variables if v.unit}
     for name, base in UNITS.items():
-        SubElement(SubElement(units, "Unit", name=name), "BaseUnit", **base)
+        if name in used:
+            unit = SubElement(units, "Unit", name=name)
+            if base:
+                SubElement(unit, "BaseUnit", **base)
     categories = SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():
         SubElement(categories, "Category", name=name, description=text)
@@ -102,62 +111,68 @@ def _compile_status_shim(out: Path, inner_name: str) -> None:
         raise RuntimeError(f"compiling the status shim failed:\n{' '.join(command)}\n{result.stderr}")
 
 
-def _stage(staging: Path, tag: str, kernel_file: Path, config: dict) -> Path:
-    """Write the slave module, the vendored runtime package, kernel and config into ``staging``."""
-    package = staging / f"rgrt_{tag}"
-    package.mkdir()
-    (package / "__init__.py").write_text('"""railgreen runtime vendored into one RailTrack FMU (numpy only)."""\n')
-    for name, source in RUNTIME_MODULES.items():
-        shutil.copy2(source, package / name)
-    slave = (ROOT / "fmu_src" / "railtrack_slave.py").read_text()
-    for old, new in ((f"from railgreen.", f"from rgrt_{tag}."), ("from railtrack_variables ", f"from rgrt_{tag}.variables "),
-                     ("class RailTrack(Fmi2Slave):", f"class RailTrack_{tag}(Fmi2Slave):")):
-        if old not in slave:
-            raise RuntimeError(f"fmu_src/railtrack_slave.py no longer contains {old!r}")
-        slave = slave.replace(old, new)
-    script = staging / f"railtrack_{tag}.py"
+@dataclass(frozen=True)
+class FmuSpec:
+    """What goes into one FMU: the slave template and its class, vendored modules, resources, variables."""
+
+    name: str  # model name and class name in the template ("RailTrack", "Wheel")
+    template: Path
+    modules: dict[str, Path]  # vendored runtime: file name in the package -> source
+    resources: dict[str, Path | str]  # resource file name -> source file or text
+    variables: list[Variable]
+    description: str
+    step: float  # default experiment step size, s
+
+
+VENDORED_IMPORTS = (("from railgreen.", "from {pkg}."), ("from railtrack_variables ", "from {pkg}.variables "),
+                    ("from wheel_variables ", "from {pkg}.wheel_variables "))
+
+
+def _vendor(text: str, package: str) -> str:
+    """Point a module's imports at the FMU's own runtime package."""
+    for old, new in VENDORED_IMPORTS:
+        text = text.replace(old, new.format(pkg=package))
+    return text
+
+
+def _stage(staging: Path, spec: FmuSpec, tag: str) -> Path:
+    """Write the slave module, the vendored runtime package and the resources into ``staging``."""
+    package = f"rgrt_{tag}"
+    (staging / package).mkdir()
+    (staging / package / "__init__.py").write_text(f'"""railgreen runtime vendored into one {spec.name} FMU."""\n')
+    for name, source in spec.modules.items():
+        (staging / package / name).write_text(_vendor(source.read_text(), package))
+    slave = spec.template.read_text()
+    declaration = f"class {spec.name}(Fmi2Slave):"
+    if declaration not in slave:
+        raise RuntimeError(f"{spec.template} no longer declares {declaration!r}")
+    slave = _vendor(slave, package).replace(declaration, f"class {spec.name}_{tag}(Fmi2Slave):")
+    script = staging / f"{spec.name.lower()}_{tag}.py"
     script.write_text(slave)
-    shutil.copy2(kernel_file, staging / "kernel.npz")
-    (staging / "railtrack.json").write_text(json.dumps(config, indent=2))
+    for name, source in spec.resources.items():
+        if isinstance(source, Path):
+            shutil.copy2(source, staging / name)
+        else:
+            (staging / name).write_text(source)
     return script
 
 
-def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int = 1,
-                        observers: tuple[float, ...] = (), out: Path = ROOT / "dist" / "RailTrack.fmu",
-                        settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
-                        initial_positions: tuple[float, ...] | None = None, progress: bool = True) -> dict:
-    """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings)."""
+def _package(spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
+    """Build the FMU with pythonfmu, then replace the model description and wrap the binary in the status shim."""
     from fmpy.validation import validate_fmu
 
-    if contacts < 1:
-        raise ValueError(f"--contacts must be >= 1, got {contacts}")
-    started = time.perf_counter()
-    track = TrackParameters.from_toml(track_file)
-    kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
-    positions = tuple(initial_positions) if initial_positions else tuple(-2.5 * i for i in range(contacts))
-    if len(positions) != contacts:
-        raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
-    tag_source = json.dumps([kernel.metadata["kernel_hash"], contacts, list(observers), list(positions), __version__])
-    tag = hashlib.sha256(tag_source.encode()).hexdigest()[:10]
-    model_identifier = f"RailTrack_{tag}"
-    config = {"contacts": contacts, "observers": list(observers), "initial_positions": list(positions),
-              "kernel_hash": kernel.metadata["kernel_hash"], "model_identifier": model_identifier}
-    variables = railtrack_variables(contacts, tuple(observers), positions)
-    accuracy = kernel.metadata["accuracy"]["max_error_over_peak"]
-    description = (f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel dt "
-                   f"{settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
-                   f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak")
+    model_identifier = f"{spec.name}_{tag}"
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="railtrack_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="railgreen_fmu_") as tmp:
         staging = Path(tmp) / "stage"
         staging.mkdir()
-        script = _stage(staging, tag, kernel_file, config)
+        script = _stage(staging, spec, tag)
         built = Path(tmp) / f"{model_identifier}.fmu"
-        pythonfmu.FmuBuilder.build_FMU(script, dest=built, project_files=[staging / f"rgrt_{tag}", staging / "kernel.npz",
-                                                                          staging / "railtrack.json"])
-        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "railgreen:" + tag_source)) + "}"
-        xml = model_description(variables, model_identifier, guid, settings.dt, description)
+        extra = [staging / f"rgrt_{tag}"] + [staging / name for name in spec.resources]
+        pythonfmu.FmuBuilder.build_FMU(script, dest=built, project_files=extra)
+        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"railgreen:{model_identifier}")) + "}"
+        xml = model_description(spec.variables, spec.name, model_identifier, guid, spec.step, spec.description)
         binary = f"binaries/linux64/{model_identifier}.so"
         inner = f"{model_identifier}_python.so"
         shim = Path(tmp) / "shim.so"
@@ -172,11 +187,50 @@ def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int =
             dst.write(shim, binary)
             dst.writestr("modelDescription.xml", xml)
         partial.replace(out)
-    problems = validate_fmu(str(out))
-    return {"fmu": str(out), "bytes": out.stat().st_size, "model_identifier": model_identifier,
+    return model_identifier, validate_fmu(str(out))
+
+
+def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int = 1,
+                        observers: tuple[float, ...] = (), out: Path = ROOT / "dist" / "RailTrack.fmu",
+                        settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
+                        initial_positions: tuple[float, ...] | None = None, progress: bool = True) -> dict:
+    """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings)."""
+    if contacts < 1:
+        raise ValueError(f"--contacts must be >= 1, got {contacts}")
+    started = time.perf_counter()
+    track = TrackParameters.from_toml(track_file)
+    kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
+    positions = tuple(initial_positions) if initial_positions else tuple(-2.5 * i for i in range(contacts))
+    if len(positions) != contacts:
+        raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
+    tag_source = json.dumps([kernel.metadata["kernel_hash"], contacts, list(observers), list(positions), __version__])
+    tag = hashlib.sha256(tag_source.encode()).hexdigest()[:10]
+    config = {"contacts": contacts, "observers": list(observers), "initial_positions": list(positions),
+              "kernel_hash": kernel.metadata["kernel_hash"]}
+    accuracy = kernel.metadata["accuracy"]["max_error_over_peak"]
+    spec = FmuSpec(
+        name="RailTrack", template=ROOT / "fmu_src" / "railtrack_slave.py", modules=RUNTIME_MODULES,
+        resources={"kernel.npz": kernel_file, "railtrack.json": json.dumps(config, indent=2)},
+        variables=railtrack_variables(contacts, tuple(observers), positions), step=settings.dt,
+        description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
+                     f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
+                     f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak"))
+    model_identifier, problems = _package(spec, tag, out)
+    return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
             "kernel_file": str(kernel_file), "kernel_accuracy": accuracy, "kernel_bytes": kernel.metadata["stored_bytes"],
             "kernel_build_seconds": kernel.metadata.get("build_seconds"),
             "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
+            "problems": problems}
+
+
+def build_wheel_fmu(out: Path = ROOT / "dist" / "Wheel.fmu", step: float = KernelSettings().dt) -> dict:
+    """Build and validate the reference Wheel FMU (Hertz contact, implicit or naive coupling)."""
+    tag = hashlib.sha256(json.dumps(["wheel", __version__, step]).encode()).hexdigest()[:10]
+    spec = FmuSpec(name="Wheel", template=ROOT / "fmu_src" / "wheel_slave.py", modules=WHEEL_MODULES, resources={},
+                   variables=wheel_variables(), step=step,
+                   description="Rigid unsprung wheel mass on the rail through a nonlinear Hertz contact (railgreen)")
+    model_identifier, problems = _package(spec, tag, out)
+    return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
             "problems": problems}
 
 
@@ -218,8 +272,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grid-step", type=float, default=defaults.grid_step, help="kernel grid step in a bay, m")
     parser.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "kernels", help="kernel cache")
     parser.add_argument("--system", choices=sorted(SYSTEMS), help="also pack an SSP system (--out then names the .ssp)")
+    parser.add_argument("--model", choices=["railtrack", "wheel"], default="railtrack", help="which FMU to build")
     args = parser.parse_args(argv)
     settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
+    if args.model == "wheel":
+        out = args.out if args.out.name != "RailTrack.fmu" else args.out.with_name("Wheel.fmu")
+        summary = build_wheel_fmu(out, args.dt)
+        print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, model identifier {summary['model_identifier']})")
+        print(f"  fmpy validate: {'no problems' if not summary['problems'] else summary['problems']}")
+        return 1 if summary["problems"] else 0
     fmu_out = args.out.with_suffix(".fmu") if args.system else args.out
     summary = build_railtrack_fmu(args.track, args.contacts, args.observers, fmu_out, settings, args.cache_dir,
                                   args.positions)

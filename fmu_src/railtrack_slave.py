@@ -17,13 +17,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
-from pythonfmu.variables import Boolean
 
 from railgreen.kernel import GreenKernel
 from railgreen.streaming import RailStream, StreamStateError
-from railtrack_variables import railtrack_variables
+from railtrack_variables import fmi_variable, railtrack_variables
 
 STEP_TOLERANCE = 1e-9  # relative tolerance on "step is an integer multiple of dt"
 
@@ -55,9 +54,6 @@ class RailTrack(Fmi2Slave):
 
     # ---- variables --------------------------------------------------------------------------------
     def _fmi_variable(self, var):
-        causality = getattr(Fmi2Causality, var.causality)
-        variability = getattr(Fmi2Variability, var.variability)
-        kind = Boolean if var.kind == "Boolean" else Real
         if var.attribute == "w":
             getter, setter = (lambda i=var.index: float(self._outputs()[i])), None
         elif var.attribute == "coupling":
@@ -68,8 +64,7 @@ class RailTrack(Fmi2Slave):
         else:
             getter = lambda a=var.attribute, i=var.index: getattr(self, a)[i]  # noqa: E731
             setter = lambda v, a=var.attribute, i=var.index: self._set_element(a, i, v)  # noqa: E731
-        return kind(var.name, causality=causality, variability=variability, description=var.description,
-                    getter=getter, setter=setter)
+        return fmi_variable(var, getter, setter)
 
     def _set_element(self, attribute: str, index: int, value: float) -> None:
         if not np.isfinite(value):

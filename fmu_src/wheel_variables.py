@@ -1,0 +1,44 @@
+"""The Wheel FMU's variables (value reference = position), read by the slave and the model-description generator."""
+
+from __future__ import annotations
+
+from railtrack_variables import Variable
+
+#: (name, unit, default, description): the wheel's parameters, as railgreen.contact.WheelParameters
+WHEEL_PARAMETERS = (
+    ("mass", "kg", 600.0, "unsprung mass of the wheel"),
+    ("static_load", "N", 60000.0, "static wheel load P0 (part of the vehicle weight carried by this wheel)"),
+    ("hertz_constant", "N/m1.5", 9.4e10, "Hertz contact constant C_H in F = C_H d^(3/2)"),
+    ("speed", "m/s", 40.0, "running speed v: x(t) = x0 + v t"),
+    ("x0", "m", 0.0, "position along the rail at t = 0"),
+    ("roughness_amplitude", "m", 0.0, "amplitude a of the roughness r = a sin(2 pi (x - x0) / lambda)"),
+    ("roughness_wavelength", "m", 0.05, "wavelength lambda of the roughness"),
+)
+
+
+def wheel_variables() -> list[Variable]:
+    """All variables of the Wheel FMU."""
+    out = [Variable(name, "Real", "parameter", text, unit=unit, start=default, variability="fixed",
+                    initial="exact", attribute=name, index=-1) for name, unit, default, text in WHEEL_PARAMETERS]
+    out.append(Variable("implicit_contact", "Boolean", "parameter", "solve the contact implicitly against the "
+                        "rail's w_pred, C0, C1 (rail with delayed_inputs); false: the naive explicit exchange with w",
+                        start=True, variability="fixed", initial="exact", attribute="implicit_contact", index=-1))
+    out += [
+        Variable("w_pred", "Real", "input", "rail's predicted displacement at the contact (RailTrack w_pred)",
+                 unit="m", start=0.0, attribute="w_pred", index=-1),
+        Variable("C0", "Real", "input", "rail's compliance to the new contact force (RailTrack C0)", unit="m/N",
+                 start=0.0, attribute="C0", index=-1),
+        Variable("C1", "Real", "input", "rail's compliance to the last contact force (RailTrack C1)", unit="m/N",
+                 start=0.0, attribute="C1", index=-1),
+        Variable("w", "Real", "input", "rail displacement at the contact, positive down (naive coupling only)",
+                 unit="m", start=0.0, attribute="w", index=-1),
+        Variable("r_extra", "Real", "input", "additional roughness at the contact, m (positive: a bump toward the "
+                 "wheel)", unit="m", start=0.0, attribute="r_extra", index=-1),
+        Variable("F", "Real", "output", "contact force on the rail, positive down", unit="N", initial="calculated",
+                 attribute="F", index=-1),
+        Variable("x", "Real", "output", "contact position along the rail (time of F)", unit="m", initial="calculated",
+                 attribute="x", index=-1),
+        Variable("z", "Real", "output", "wheel vertical displacement, positive down", unit="m", initial="calculated",
+                 attribute="z", index=-1),
+    ]
+    return out
