@@ -14,6 +14,7 @@ import datetime
 import hashlib
 import json
 import shutil
+import string
 import subprocess
 import sys
 import tempfile
@@ -27,20 +28,21 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 
 import pythonfmu
 from railgreen import TrackParameters, __version__, default_track_path
+from railgreen.contact import WheelParameters
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import cached_kernel
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "fmu_src"))
 from railtrack_variables import Variable, railtrack_variables  # noqa: E402
-from wheel_variables import wheel_variables  # noqa: E402
+from wheel_variables import WHEEL_PARAMETERS, wheel_variables  # noqa: E402
 
 CORE = ROOT / "core"
 RUNTIME_MODULES = {"kernel.py": CORE / "kernel.py", "streaming.py": CORE / "streaming.py",
                    "variables.py": ROOT / "fmu_src" / "railtrack_variables.py"}
 WHEEL_MODULES = {**RUNTIME_MODULES, "contact.py": CORE / "contact.py",
                  "wheel_variables.py": ROOT / "fmu_src" / "wheel_variables.py"}
-UNITS = {"m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}, "m/N": {"kg": "-1", "s": "2"},
+UNITS = {"s": {"s": "1"}, "m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}, "m/N": {"kg": "-1", "s": "2"},
          "kg": {"kg": "1"}, "m/s": {"m": "1", "s": "-1"}, "N/m1.5": {}}  # N/m^1.5 has no integer base-unit form
 LOG_CATEGORIES = {"logStatusWarning": "warnings", "logStatusDiscard": "refused steps", "logStatusError": "errors",
                   "logStatusFatal": "fatal errors", "logAll": "all messages"}
@@ -227,31 +229,54 @@ def build_wheel_fmu(out: Path = ROOT / "dist" / "Wheel.fmu", step: float = Kerne
     """Build and validate the reference Wheel FMU (Hertz contact, implicit or naive coupling)."""
     tag = hashlib.sha256(json.dumps(["wheel", __version__, step]).encode()).hexdigest()[:10]
     spec = FmuSpec(name="Wheel", template=ROOT / "fmu_src" / "wheel_slave.py", modules=WHEEL_MODULES, resources={},
-                   variables=wheel_variables(), step=step,
+                   variables=wheel_variables(step), step=step,
                    description="Rigid unsprung wheel mass on the rail through a nonlinear Hertz contact (railgreen)")
     model_identifier, problems = _package(spec, tag, out)
     return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
             "problems": problems}
 
 
-SYSTEMS = {"rail": (ROOT / "examples" / "ssp" / "rail.ssd", {"RailTrack.fmu": "rail"})}
+SYSTEMS = {"rail": (ROOT / "examples" / "ssp" / "rail.ssd", ("RailTrack.fmu",)),
+           "one_wheel": (ROOT / "examples" / "ssp" / "one_wheel.ssd", ("RailTrack.fmu", "Wheel.fmu")),
+           "bogie": (ROOT / "examples" / "ssp" / "bogie.ssd", ("RailTrack.fmu", "Wheel.fmu"))}
 
 
-def build_ssp(system: str, out: Path, fmus: dict[str, Path]) -> Path:
-    """Pack examples/ssp/<system>.ssd with the FMUs it names (resources/<file>) into an .ssp file."""
+def build_ssp(system: str, out: Path, fmus: dict[str, Path], fields: dict[str, str] | None = None) -> Path:
+    """Pack examples/ssp/<system>.ssd (its ${...} fields filled in) with the FMUs it names into an .ssp file."""
     ssd, needed = SYSTEMS[system]
     missing = set(needed) - set(fmus)
     if missing:
         raise ValueError(f"system {system!r} needs FMUs {sorted(missing)}")
+    text = string.Template(ssd.read_text()).substitute(fields or {})
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(out.name + ".partial")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as ssp:
-        ssp.write(ssd, "SystemStructure.ssd")
+        ssp.writestr("SystemStructure.ssd", text)
         for name in needed:
             ssp.write(fmus[name], f"resources/{name}")
     partial.replace(out)
     return out
+
+
+def build_coupled_system(system: str, out: Path, wheel: WheelParameters = WheelParameters(), wheelbase: float = 2.5,
+                         implicit: bool = True, cross_coupling: bool = True, track_file: Path = default_track_path(),
+                         settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
+                         progress: bool = True) -> dict:
+    """RailTrack + Wheel FMUs and the one_wheel or bogie SSP (components rail, wheel1[, wheel2])."""
+    if wheelbase <= 0:
+        raise ValueError(f"--wheelbase must be > 0 m, got {wheelbase}")
+    n = 1 if system == "one_wheel" else 2
+    positions = (wheel.x0, wheel.x0 - wheelbase)[:n]
+    out = Path(out)
+    rail = build_railtrack_fmu(track_file, n, (), out.with_name(out.stem + "_RailTrack.fmu"), settings, cache_dir,
+                               positions, progress)
+    wheel_fmu = build_wheel_fmu(out.with_name(out.stem + "_Wheel.fmu"), settings.dt)
+    fields = {name.upper(): repr(float(getattr(wheel, name))) for name, *_ in WHEEL_PARAMETERS}
+    fields.update(X0_REAR=repr(float(wheel.x0 - wheelbase)), IMPLICIT=str(implicit).lower(),
+                  CROSS_COUPLING=str(cross_coupling).lower())
+    ssp = build_ssp(system, out, {"RailTrack.fmu": Path(rail["fmu"]), "Wheel.fmu": Path(wheel_fmu["fmu"])}, fields)
+    return {"ssp": str(ssp), "rail": rail, "wheel": wheel_fmu, "problems": rail["problems"] + wheel_fmu["problems"]}
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -273,6 +298,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "kernels", help="kernel cache")
     parser.add_argument("--system", choices=sorted(SYSTEMS), help="also pack an SSP system (--out then names the .ssp)")
     parser.add_argument("--model", choices=["railtrack", "wheel"], default="railtrack", help="which FMU to build")
+    parser.add_argument("--wheelbase", type=float, default=2.5, help="bogie wheelbase, m (--system bogie)")
+    parser.add_argument("--naive", action="store_true", help="coupled systems: naive explicit exchange of w")
+    for name, unit, default, text in WHEEL_PARAMETERS:
+        parser.add_argument(f"--{name.replace('_', '-')}", type=float, default=default, help=f"wheel {text}, {unit}")
     args = parser.parse_args(argv)
     settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
     if args.model == "wheel":
@@ -280,6 +309,13 @@ def main(argv: list[str] | None = None) -> int:
         summary = build_wheel_fmu(out, args.dt)
         print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, model identifier {summary['model_identifier']})")
         print(f"  fmpy validate: {'no problems' if not summary['problems'] else summary['problems']}")
+        return 1 if summary["problems"] else 0
+    if args.system in ("one_wheel", "bogie"):
+        wheel = WheelParameters(**{name: getattr(args, name) for name, *_ in WHEEL_PARAMETERS})
+        summary = build_coupled_system(args.system, args.out, wheel, args.wheelbase, not args.naive, True,
+                                       args.track, settings, args.cache_dir)
+        print(f"packed {summary['ssp']} (rail {summary['rail']['model_identifier']}, wheel "
+              f"{summary['wheel']['model_identifier']}); fmpy validate: {summary['problems'] or 'no problems'}")
         return 1 if summary["problems"] else 0
     fmu_out = args.out.with_suffix(".fmu") if args.system else args.out
     summary = build_railtrack_fmu(args.track, args.contacts, args.observers, fmu_out, settings, args.cache_dir,

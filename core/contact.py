@@ -132,8 +132,9 @@ def simulate_monolithic(kernel: GreenKernel, wheels: list[WheelParameters], dura
     states = [static_state(wh, w_static[i], positions0[i]) for i, wh in enumerate(wheels)]
     out = {"t": dt * np.arange(n), "F": np.zeros((n, len(wheels))), "w": np.zeros((n, len(wheels))),
            "z": np.zeros((n, len(wheels)))}
+    speeds = np.array([wh.speed for wh in wheels])
     for k in range(n):
-        predicted, (c0, c1) = stream.predicted(), stream.compliances()
+        predicted, (c0, c1) = stream.predicted(0, speeds), stream.compliances(0, speeds)
         forces, positions = np.zeros(len(wheels)), np.zeros(len(wheels))
         for i, wh in enumerate(wheels):
             positions[i] = wh.position(k * dt)

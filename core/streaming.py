@@ -92,31 +92,33 @@ class RailStream:
             self._cache = self._evaluate()
         return self._cache.copy()
 
-    def predicted(self, known_lag: int = 0) -> np.ndarray:
+    def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
         """Displacement at the contacts one sample ahead, counting the samples of stream lag >= 1 only.
 
         known_lag: the newest stream lag whose input is final (0 when the inputs of the current time
         are set; 1 when the current sample is still unknown, as in the delayed coupling mode).
-        Contact positions are extrapolated linearly from it. With :meth:`compliances` a wheel model
-        completes the displacement implicitly: w(t + dt) = predicted + C1 F(t) + C0 F(t + dt).
+        Contact positions are extrapolated linearly from it, with the contact speeds (m/s) if given,
+        else from the last two known samples. With :meth:`compliances` a wheel model completes the
+        displacement implicitly: w(t + dt) = predicted + C1 F(t) + C0 F(t + dt).
         """
-        ahead = self._extrapolated(1, known_lag)
+        ahead = self._extrapolated(1, known_lag, velocity)
         lags = np.arange(1, self.kernel.n_lags)
         return self._evaluate_at(np.concatenate([ahead, self.observers]), lags, lead=1)[: self.n_contacts]
 
-    def compliances(self, known_lag: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    def compliances(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(C0, C1), m/N: kernel weights of a contact's own force at lags 0 and 1, one sample ahead."""
-        ahead, now = self._extrapolated(1, known_lag), self._extrapolated(0, known_lag)
+        ahead, now = self._extrapolated(1, known_lag, velocity), self._extrapolated(0, known_lag, velocity)
         return (self.kernel.evaluate(ahead, ahead, np.zeros(self.n_contacts, int)),
                 self.kernel.evaluate(ahead, now, np.ones(self.n_contacts, int)))
 
     # ---- internals --------------------------------------------------------------------------------
-    def _extrapolated(self, samples: int, known_lag: int) -> np.ndarray:
-        """Contact positions `samples` dt after the current time, linear from lags known_lag and known_lag + 1."""
+    def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
+        """Contact positions `samples` dt after the current time, linear from lag known_lag (speed or last two)."""
         self._refresh_live()
         slots = self._slots(np.array([known_lag, known_lag + 1]))
-        known, before = self.position[:, slots[0]], self.position[:, slots[1]]
-        return known + (samples + known_lag) * (known - before)
+        known = self.position[:, slots[0]]
+        per_sample = known - self.position[:, slots[1]] if velocity is None else np.asarray(velocity) * self.kernel.dt
+        return known + (samples + known_lag) * per_sample
 
     def _checked(self, forces: np.ndarray, positions: np.ndarray) -> np.ndarray:
         values = np.array([np.asarray(forces, float).reshape(-1), np.asarray(positions, float).reshape(-1)])

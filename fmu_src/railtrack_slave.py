@@ -43,6 +43,7 @@ class RailTrack(Fmi2Slave):
         self.x_obs = list(self.config["observers"])
         self.F = [0.0] * n
         self.x = list(self.config["initial_positions"])
+        self.v = [0.0] * n
         self.stream: RailStream | None = None
         self.initialized = False
         self.steps_done = 0
@@ -87,7 +88,8 @@ class RailTrack(Fmi2Slave):
         if not self.initialized:
             self._start_stream()
         known = 1 if (self.delayed_inputs and self.steps_done) else 0
-        predicted, (c0, c1) = self.stream.predicted(known), self.stream.compliances(known)
+        speeds = np.array(self.v) if self.delayed_inputs else None
+        predicted, (c0, c1) = self.stream.predicted(known, speeds), self.stream.compliances(known, speeds)
         return np.column_stack([predicted, c0, c1]).ravel()
 
     def _start_stream(self) -> None:
@@ -136,7 +138,7 @@ class RailTrack(Fmi2Slave):
     def _get_fmu_state(self) -> bytes:
         if not self.initialized:
             self.exit_initialization_mode()
-        extra = {"F": self.F, "x": self.x, "x_obs": self.x_obs, "start_static": self.start_static,
+        extra = {"F": self.F, "x": self.x, "v": self.v, "x_obs": self.x_obs, "start_static": self.start_static,
                  "cross_coupling": self.cross_coupling, "delayed_inputs": self.delayed_inputs,
                  "steps_done": self.steps_done, "delayed_w": [float(v) for v in self.delayed_w]}
         return self.stream.to_bytes(extra=extra)
@@ -150,6 +152,7 @@ class RailTrack(Fmi2Slave):
             self.log(f"FMU state rejected: {err}", Fmi2Status.error)
             raise
         self.F, self.x, self.x_obs = list(extra["F"]), list(extra["x"]), list(extra["x_obs"])
+        self.v = list(extra["v"])
         self.start_static, self.cross_coupling = extra["start_static"], extra["cross_coupling"]
         self.delayed_inputs, self.steps_done = extra["delayed_inputs"], extra["steps_done"]
         self.delayed_w = np.array(extra["delayed_w"])

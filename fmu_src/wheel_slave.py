@@ -5,7 +5,7 @@ Hertz contact together with the rail's affine response w = w_pred + C1 F_last + 
 outputs that force and its position; the rail takes them one step late, so a fixed-step master
 reproduces the monolithic solution. Naive coupling (implicit_contact = false): explicit update,
 force from the last exchanged rail displacement w. The wheel starts in static equilibrium on the
-rail displacement it receives at its first step. Refused steps: see railtrack_slave.py.
+rail displacement w it receives at its first step (connect the rail's w in both modes). Refused steps: see railtrack_slave.py.
 """
 
 from __future__ import annotations
@@ -35,8 +35,9 @@ class Wheel(Fmi2Slave):
         for name, _, default, _ in WHEEL_PARAMETERS:
             setattr(self, name, default)
         self.implicit_contact = True
+        self.time_step = 2.5e-5
         self.w_pred = self.C0 = self.C1 = self.w = self.r_extra = 0.0
-        self.F, self.x, self.z = self.static_load, self.x0, 0.0
+        self.F, self.x, self.z = self.static_load, self.x0 - self.speed * self.time_step, 0.0
         self.state: WheelState | None = None
         self.params: WheelParameters | None = None
         self.problem = ""
@@ -55,8 +56,8 @@ class Wheel(Fmi2Slave):
             self.log(self.problem, Fmi2Status.error)
             return
         setattr(self, name, float(value))
-        if name in ("x0", "static_load"):
-            self.F, self.x = self.static_load, self.x0
+        if self.state is None:  # before the first step: the static state, one step before t = 0
+            self.F, self.x = self.static_load, self.x0 - self.speed * self.time_step
 
     def exit_initialization_mode(self) -> None:
         try:
@@ -68,6 +69,9 @@ class Wheel(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.params is None and not self.problem:
             self.exit_initialization_mode()
+        if not self.problem and abs(step_size - self.time_step) > 1e-9 * self.time_step:
+            self.problem = (f"communication step {step_size!r} s differs from the time_step parameter "
+                            f"{self.time_step!r} s (set time_step to the step the master uses)")
         if self.problem or not step_size > 0:
             self.log(f"step at t = {current_time} refused: {self.problem or f'step size {step_size!r} s'}",
                      Fmi2Status.error)
@@ -75,9 +79,8 @@ class Wheel(Fmi2Slave):
         p = self.params
         x = p.position(current_time)
         roughness = p.roughness(x) + self.r_extra
-        if self.state is None:  # static equilibrium on the rail as it is now
-            w_rail = self.w_pred + (self.C0 + self.C1) * p.static_load if self.implicit_contact else self.w
-            self.state = static_state(p, w_rail, p.position(current_time - step_size), self.r_extra)
+        if self.state is None:  # static equilibrium on the rail as it is now, one step before this one
+            self.state = static_state(p, self.w, p.position(current_time - step_size), self.r_extra)
         if self.implicit_contact:
             w_known = self.w_pred + self.C1 * self.state.force
             self.state = implicit_step(p, self.state, step_size, w_known, self.C0, roughness)

@@ -16,13 +16,16 @@ WHEEL_PARAMETERS = (
 )
 
 
-def wheel_variables() -> list[Variable]:
+def wheel_variables(step: float = 2.5e-5) -> list[Variable]:
     """All variables of the Wheel FMU."""
     out = [Variable(name, "Real", "parameter", text, unit=unit, start=default, variability="fixed",
                     initial="exact", attribute=name, index=-1) for name, unit, default, text in WHEEL_PARAMETERS]
     out.append(Variable("implicit_contact", "Boolean", "parameter", "solve the contact implicitly against the "
                         "rail's w_pred, C0, C1 (rail with delayed_inputs); false: the naive explicit exchange with w",
                         start=True, variability="fixed", initial="exact", attribute="implicit_contact", index=-1))
+    out.append(Variable("time_step", "Real", "parameter", "communication step the master uses (the rail kernel's "
+                        "dt): the wheel's standing start is placed one step before t = 0", unit="s", start=step,
+                        variability="fixed", initial="exact", attribute="time_step", index=-1))
     out += [
         Variable("w_pred", "Real", "input", "rail's predicted displacement at the contact (RailTrack w_pred)",
                  unit="m", start=0.0, attribute="w_pred", index=-1),
@@ -30,7 +33,7 @@ def wheel_variables() -> list[Variable]:
                  start=0.0, attribute="C0", index=-1),
         Variable("C1", "Real", "input", "rail's compliance to the last contact force (RailTrack C1)", unit="m/N",
                  start=0.0, attribute="C1", index=-1),
-        Variable("w", "Real", "input", "rail displacement at the contact, positive down (naive coupling only)",
+        Variable("w", "Real", "input", "rail displacement at the contact, positive down (naive coupling; both modes: the static start)",
                  unit="m", start=0.0, attribute="w", index=-1),
         Variable("r_extra", "Real", "input", "additional roughness at the contact, m (positive: a bump toward the "
                  "wheel)", unit="m", start=0.0, attribute="r_extra", index=-1),
@@ -38,6 +41,8 @@ def wheel_variables() -> list[Variable]:
                  attribute="F", index=-1),
         Variable("x", "Real", "output", "contact position along the rail (time of F)", unit="m", initial="calculated",
                  attribute="x", index=-1),
+        Variable("v", "Real", "output", "contact speed along the rail (the speed parameter)", unit="m/s",
+                 initial="calculated", attribute="speed", index=-1),
         Variable("z", "Real", "output", "wheel vertical displacement, positive down", unit="m", initial="calculated",
                  attribute="z", index=-1),
     ]

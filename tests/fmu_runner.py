@@ -15,12 +15,14 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+EXIT_AFTER_RESULT: list[bool] = []  # set by drivers whose master cannot shut down cleanly
 
 
 def run(function: str, timeout: float = 600, **kwargs) -> dict:
     """Run fmu_runner.<function>(**kwargs) in a subprocess; return its JSON result (errors re-raised)."""
-    code = (f"import json, sys; sys.path.insert(0, {str(HERE)!r}); import fmu_runner; "
-            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.stdin.read()))))")
+    code = (f"import json, os, sys; sys.path.insert(0, {str(HERE)!r}); import fmu_runner; "
+            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.stdin.read()))), flush=True); "
+            f"os._exit(0) if fmu_runner.EXIT_AFTER_RESULT else None")
     proc = subprocess.run([sys.executable, "-c", code], input=json.dumps(kwargs), capture_output=True, text=True,
                           timeout=timeout, cwd=HERE)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT")]
@@ -264,3 +266,49 @@ def ecos(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: str 
             record.append([sim.get_real(f"rail::{n}") for n in outputs])
         sim.terminate()
     return {"outputs": np.array(record).T.tolist()}
+
+
+def libcosim_system(ssp: str, h: float, steps: int, outputs: list[list[str]], start: dict | None = None) -> dict:
+    """A coupled SSP system in libcosim; outputs [[component, variable], ...] after every step."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    execution = CosimExecution.from_ssp_file(ssp_path=ssp, step_size=int(round(h * 1e9)))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {c: execution.slave_index_from_instance_name(c) for c, _ in outputs}
+    refs = {c: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for c, i in index.items()}
+    for (component, name), value in (start or {}).items() if isinstance(start, dict) else []:
+        execution.real_initial_value(index[component], refs[component][name], value)
+    record = []
+    for k in range(steps):
+        if not execution.step():
+            raise RuntimeError(f"libcosim step {k} failed")
+        record.append([observer.last_real_values(index[c], [refs[c][n]])[0] for c, n in outputs])
+    return {"outputs": np.array(record).T.tolist()}
+
+
+def ecos_system(ssp: str, h: float, steps: int, outputs: list[list[str]]) -> dict:
+    """A coupled SSP system in Ecos; outputs [[component, variable], ...] after every step."""
+    from ecospy import EcosSimulation
+
+    record = []
+    sim = EcosSimulation(step_size=h, ssp_path=ssp)
+    sim.init(parameter_set="initialValues")
+    for _ in range(steps):
+        sim.step()
+        record.append([sim.get_real(f"{c}::{n}") for c, n in outputs])
+    sim.terminate()
+    # not freed: Ecos corrupts the heap when it unloads two pythonfmu FMUs at teardown (seen with
+    # ecospy 0.7.2); the subprocess ends right after printing the result
+    EXIT_AFTER_RESULT.append(True)
+    return {"outputs": np.array(record).T.tolist()}
+
+
+def fmpy_system(rail: str, wheels: list[str], h: float, steps: int, implicit: bool = True,
+                wheel_start: list[dict] | None = None) -> dict:
+    """The coupled system with fmpy and the example's own fixed-step master loop."""
+    sys.path.insert(0, str(HERE.parent / "examples"))
+    from coupled_fmpy import run_coupled
+
+    return run_coupled(rail, wheels, h, steps, implicit, wheel_start)
