@@ -312,3 +312,17 @@ def fmpy_system(rail: str, wheels: list[str], h: float, steps: int, implicit: bo
     from coupled_fmpy import run_coupled
 
     return run_coupled(rail, wheels, h, steps, implicit, wheel_start)
+
+
+def wheel_bad_mass(fmu: str) -> dict:
+    """A Wheel FMU with a negative mass: its first step is refused (status) with a logged reason."""
+    from fmpy.fmi1 import FMICallException
+
+    slave = Slave(fmu, {"mass": -1.0})
+    try:
+        slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=2.5e-5)
+        status = 0
+    except FMICallException as err:
+        status = int(err.status)
+    slave.close()
+    return {"status": status}

@@ -1,0 +1,108 @@
+"""Wheel-rail coupling: the contact step, the Wheel FMU, and co-simulation against the monolithic solution."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmu_runner import run
+
+from railgreen import TrackParameters
+from railgreen.contact import WheelParameters, implicit_step, simulate_monolithic, static_state
+from railgreen.kernel import KernelSettings
+from railgreen.kernel_build import cached_kernel
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from build_fmu import build_coupled_system  # noqa: E402
+
+SETTINGS = KernelSettings()  # the paper's 25 us: what fixed-step masters use here
+STEPS = 400  # 10 ms of co-simulation per master: enough to see any drift, cheap in Python
+
+
+def test_contact_step_static_and_loss_of_contact() -> None:
+    wheel = WheelParameters()
+    state = static_state(wheel, 3e-4, 0.0)
+    same = implicit_step(wheel, state, 2.5e-5, 3e-4 - 1e-10 * wheel.static_load, 1e-10, 0.0)
+    assert same.force == pytest.approx(wheel.static_load, rel=1e-12)
+    lifted = implicit_step(wheel, state, 2.5e-5, 3e-4 + 1e-3, 1e-10, 0.0)  # rail drops away by 1 mm
+    assert lifted.force == 0.0 and np.isfinite(lifted.z)
+    with pytest.raises(ValueError, match="mass"):
+        WheelParameters(mass=-1.0)
+
+
+@pytest.fixture(scope="module")
+def kernel(track: TrackParameters):
+    return cached_kernel(track, SETTINGS, ROOT / ".cache" / "kernels")[0]
+
+
+@pytest.fixture(scope="module")
+def one_wheel(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    out = tmp_path_factory.mktemp("system") / "one_wheel.ssp"
+    return build_coupled_system("one_wheel", out, settings=SETTINGS, progress=False)
+
+
+def _wheel_start(amplitude: float, frequency: float) -> dict:
+    return {"roughness_amplitude": amplitude, "roughness_wavelength": 40.0 / frequency}
+
+
+@pytest.mark.parametrize("frequency", [100.0, 772.0])
+def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict, frequency: float) -> None:
+    """fmpy (own master), libcosim and Ecos from the SSP: the monolithic contact force, step for step."""
+    assert one_wheel["problems"] == []
+    h, amplitude = SETTINGS.dt, 1e-5
+    wheel = WheelParameters(**_wheel_start(amplitude, frequency))
+    monolithic = simulate_monolithic(kernel, [wheel], STEPS * h)["F"][:, 0]
+    amplitude_f = (monolithic.max() - monolithic.min()) / 2
+    ssp = str(Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}.ssp"))
+    build_coupled_system("one_wheel", Path(ssp), wheel, settings=SETTINGS, progress=False)
+    fmus = {"rail": str(Path(ssp).with_name(Path(ssp).stem + "_RailTrack.fmu")),
+            "wheel": str(Path(ssp).with_name(Path(ssp).stem + "_Wheel.fmu"))}
+    outputs = [["wheel1", "F"]]
+    forces = {
+        "fmpy": run("fmpy_system", rail=fmus["rail"], wheels=[fmus["wheel"]], h=h, steps=STEPS,
+                    wheel_start=[_wheel_start(amplitude, frequency)])["F"][0],
+        "libcosim": run("libcosim_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs)["outputs"][0],
+        "ecos": run("ecos_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs)["outputs"][0],
+    }
+    for master, force in forces.items():
+        force = np.asarray(force)
+        assert np.all(np.isfinite(force)), master
+        # identical to the monolithic solution of the same discretisation (1e-9 of the force; Ecos
+        # differs in the last bits of its time points)
+        assert np.max(np.abs(force - monolithic)) < 1e-9 * np.max(np.abs(monolithic)), master
+        assert np.max(np.abs(force - monolithic)) < 1e-6 * amplitude_f, master
+
+
+def test_loss_of_contact_is_handled(kernel, one_wheel: dict) -> None:
+    """2e-4 m roughness at 772 Hz: the wheel leaves the rail and lands again; no NaN, no failure."""
+    h = SETTINGS.dt
+    wheel = WheelParameters(**_wheel_start(2e-4, 772.0))
+    monolithic = simulate_monolithic(kernel, [wheel], STEPS * h)["F"][:, 0]
+    assert np.all(np.isfinite(monolithic)) and monolithic.min() == 0.0 and monolithic.max() > 0
+    ssp = Path(one_wheel["ssp"]).with_name("rough.ssp")
+    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
+    force = np.asarray(run("libcosim_system", ssp=str(ssp), h=h, steps=STEPS, outputs=[["wheel1", "F"]])["outputs"][0])
+    assert np.all(np.isfinite(force)) and np.all(force >= 0) and np.any(force == 0)
+
+
+def test_naive_coupling_is_visibly_off(kernel, one_wheel: dict) -> None:
+    """The naive explicit exchange (rail w one step late, explicit wheel) misses the monolithic force by >5 %."""
+    h = SETTINGS.dt
+    wheel = WheelParameters(**_wheel_start(1e-5, 772.0))
+    monolithic = simulate_monolithic(kernel, [wheel], STEPS * h)["F"][:, 0]
+    ssp = Path(one_wheel["ssp"])
+    naive = run("fmpy_system", rail=str(ssp.with_name(ssp.stem + "_RailTrack.fmu")),
+                wheels=[str(ssp.with_name(ssp.stem + "_Wheel.fmu"))], h=h, steps=STEPS, implicit=False,
+                wheel_start=[_wheel_start(1e-5, 772.0)])["F"][0]
+    error = np.max(np.abs(np.asarray(naive) - monolithic)) / ((monolithic.max() - monolithic.min()) / 2)
+    assert error > 0.05, error
+
+
+def test_wheel_fmu_refuses_bad_parameters(one_wheel: dict) -> None:
+    ssp = Path(one_wheel["ssp"])
+    result = run("wheel_bad_mass", fmu=str(ssp.with_name(ssp.stem + "_Wheel.fmu")))
+    assert result["status"] == 3  # fmi2Error
+    assert any("mass must be > 0" in line for line in result["_log"])
