@@ -39,7 +39,8 @@ from wheel_variables import WHEEL_PARAMETERS, wheel_variables  # noqa: E402
 
 CORE = ROOT / "core"
 RUNTIME_MODULES = {"kernel.py": CORE / "kernel.py", "streaming.py": CORE / "streaming.py",
-                   "variables.py": ROOT / "fmu_src" / "railtrack_variables.py"}
+                   "variables.py": ROOT / "fmu_src" / "railtrack_variables.py",
+                   "fmi_adapter.py": ROOT / "fmu_src" / "fmi_adapter.py"}
 WHEEL_MODULES = {**RUNTIME_MODULES, "contact.py": CORE / "contact.py",
                  "wheel_variables.py": ROOT / "fmu_src" / "wheel_variables.py"}
 UNITS = {"s": {"s": "1"}, "m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}, "m/N": {"kg": "-1", "s": "2"},
@@ -127,7 +128,7 @@ class FmuSpec:
 
 
 VENDORED_IMPORTS = (("from railgreen.", "from {pkg}."), ("from railtrack_variables ", "from {pkg}.variables "),
-                    ("from wheel_variables ", "from {pkg}.wheel_variables "))
+                    ("from wheel_variables ", "from {pkg}.wheel_variables "), ("from fmi_adapter ", "from {pkg}.fmi_adapter "))
 
 
 def _vendor(text: str, package: str) -> str:

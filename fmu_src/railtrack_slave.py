@@ -22,7 +22,8 @@ from pythonfmu.enums import Fmi2Status
 
 from railgreen.kernel import GreenKernel
 from railgreen.streaming import RailStream, StreamStateError
-from railtrack_variables import fmi_variable, railtrack_variables
+from fmi_adapter import fmi_variable
+from railtrack_variables import railtrack_variables
 
 STEP_TOLERANCE = 1e-9  # relative tolerance on "step is an integer multiple of dt"
 

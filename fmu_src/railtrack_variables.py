@@ -23,17 +23,6 @@ class Variable:
     depends: tuple[str, ...] = ()  # for outputs: the input attributes it depends on directly
 
 
-def fmi_variable(var: Variable, getter, setter):
-    """The pythonfmu ScalarVariable for ``var`` with the given getter/setter (pythonfmu imported lazily)."""
-    from pythonfmu import Fmi2Causality, Fmi2Variability, Real
-    from pythonfmu.variables import Boolean
-
-    kind = Boolean if var.kind == "Boolean" else Real
-    return kind(var.name, causality=getattr(Fmi2Causality, var.causality),
-                variability=getattr(Fmi2Variability, var.variability), description=var.description,
-                getter=getter, setter=setter)
-
-
 def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:
     """All variables of a RailTrack FMU with n contacts and the given observer positions (m)."""
     out = [

@@ -17,7 +17,7 @@ from pythonfmu.enums import Fmi2Status
 
 from railgreen.contact import WheelParameters, WheelState, explicit_step, implicit_step, static_state
 from wheel_variables import WHEEL_PARAMETERS, wheel_variables
-from railtrack_variables import fmi_variable
+from fmi_adapter import fmi_variable
 
 STATE_MAGIC = b"RGWHEEL\0"
 STATE_VERSION = 1

@@ -107,11 +107,13 @@ def test_settings_are_validated() -> None:
         KernelSettings(dt=0.1, memory=0.1)
 
 
-@pytest.mark.parametrize("module", ["core/kernel.py", "core/streaming.py", "fmu_src/railtrack_variables.py"])
+@pytest.mark.parametrize("module", ["core/kernel.py", "core/streaming.py", "core/contact.py",
+                                    "fmu_src/railtrack_variables.py", "fmu_src/wheel_variables.py"])
 def test_fmu_runtime_imports_numpy_only(module: str) -> None:
     tree = ast.parse((ROOT / module).read_text())
     imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     imported |= {node.module.split(".")[0] for node in ast.walk(tree)
                  if isinstance(node, ast.ImportFrom) and node.module and node.level == 0}
-    allowed = {"numpy", "__future__", "dataclasses", "hashlib", "io", "json", "pathlib", "struct", "zipfile"}
+    allowed = {"numpy", "__future__", "dataclasses", "hashlib", "io", "json", "pathlib", "struct", "zipfile",
+               "railtrack_variables"}  # the wheel's spec reuses the Variable record
     assert imported <= allowed, imported - allowed

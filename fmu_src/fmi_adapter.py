@@ -1,0 +1,14 @@
+"""pythonfmu ScalarVariables from the FMUs' variable specs (the only FMI-specific piece the slaves share)."""
+
+from __future__ import annotations
+
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
+from pythonfmu.variables import Boolean
+
+
+def fmi_variable(var, getter, setter):
+    """The pythonfmu ScalarVariable for a railtrack_variables.Variable with the given getter/setter."""
+    kind = Boolean if var.kind == "Boolean" else Real
+    return kind(var.name, causality=getattr(Fmi2Causality, var.causality),
+                variability=getattr(Fmi2Variability, var.variability), description=var.description,
+                getter=getter, setter=setter)
