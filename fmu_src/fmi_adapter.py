@@ -12,3 +12,8 @@ def fmi_variable(var, getter, setter):
     return kind(var.name, causality=getattr(Fmi2Causality, var.causality),
                 variability=getattr(Fmi2Variability, var.variability), description=var.description,
                 getter=getter, setter=setter)
+
+
+def state_bytes(state: bytes) -> bytes:
+    """The slaves keep their FMU state as versioned bytes already: (de)serialising is the identity."""
+    return bytes(state)

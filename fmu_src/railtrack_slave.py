@@ -22,7 +22,7 @@ from pythonfmu.enums import Fmi2Status
 
 from railgreen.kernel import GreenKernel
 from railgreen.streaming import RailStream, StreamStateError
-from fmi_adapter import fmi_variable
+from fmi_adapter import fmi_variable, state_bytes
 from railtrack_variables import railtrack_variables
 
 STEP_TOLERANCE = 1e-9  # relative tolerance on "step is an integer multiple of dt"
@@ -161,10 +161,5 @@ class RailTrack(Fmi2Slave):
         self.stream.restore(restored)
         self.problem = ""
 
-    @staticmethod
-    def _fmu_state_to_bytes(state: bytes) -> bytes:
-        return bytes(state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> bytes:
-        return bytes(state)
+    _fmu_state_to_bytes = staticmethod(state_bytes)
+    _fmu_state_from_bytes = staticmethod(state_bytes)

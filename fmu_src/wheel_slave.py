@@ -17,7 +17,7 @@ from pythonfmu.enums import Fmi2Status
 
 from railgreen.contact import WheelParameters, WheelState, explicit_step, implicit_step, static_state
 from wheel_variables import WHEEL_PARAMETERS, wheel_variables
-from fmi_adapter import fmi_variable
+from fmi_adapter import fmi_variable, state_bytes
 
 STATE_MAGIC = b"RGWHEEL\0"
 STATE_VERSION = 1
@@ -113,10 +113,5 @@ class Wheel(Fmi2Slave):
         self.state = WheelState(z, v, a, force) if started else None
         self.F, self.x, self.z = force if started else self.static_load, x, z_out
 
-    @staticmethod
-    def _fmu_state_to_bytes(state: bytes) -> bytes:
-        return bytes(state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> bytes:
-        return bytes(state)
+    _fmu_state_to_bytes = staticmethod(state_bytes)
+    _fmu_state_from_bytes = staticmethod(state_bytes)

@@ -2,18 +2,23 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
+
+from railgreen.contact import WheelParameters
 from railtrack_variables import Variable
 
-#: (name, unit, default, description): the wheel's parameters, as railgreen.contact.WheelParameters
-WHEEL_PARAMETERS = (
-    ("mass", "kg", 600.0, "unsprung mass of the wheel"),
-    ("static_load", "N", 60000.0, "static wheel load P0 (part of the vehicle weight carried by this wheel)"),
-    ("hertz_constant", "N/m1.5", 9.4e10, "Hertz contact constant C_H in F = C_H d^(3/2)"),
-    ("speed", "m/s", 40.0, "running speed v: x(t) = x0 + v t"),
-    ("x0", "m", 0.0, "position along the rail at t = 0"),
-    ("roughness_amplitude", "m", 0.0, "amplitude a of the roughness r = a sin(2 pi (x - x0) / lambda)"),
-    ("roughness_wavelength", "m", 0.05, "wavelength lambda of the roughness"),
-)
+_UNITS_AND_MEANINGS = {
+    "mass": ("kg", "unsprung mass of the wheel"),
+    "static_load": ("N", "static wheel load P0 (part of the vehicle weight carried by this wheel)"),
+    "hertz_constant": ("N/m1.5", "Hertz contact constant C_H in F = C_H d^(3/2)"),
+    "speed": ("m/s", "running speed v: x(t) = x0 + v t"),
+    "x0": ("m", "position along the rail at t = 0"),
+    "roughness_amplitude": ("m", "amplitude a of the roughness r = a sin(2 pi (x - x0) / lambda)"),
+    "roughness_wavelength": ("m", "wavelength lambda of the roughness"),
+}
+#: (name, unit, default, description) of the wheel's parameters; defaults from railgreen.contact.WheelParameters
+WHEEL_PARAMETERS = tuple((f.name, *_UNITS_AND_MEANINGS[f.name][:1], f.default, _UNITS_AND_MEANINGS[f.name][1])
+                         for f in fields(WheelParameters))
 
 
 def wheel_variables(step: float = 2.5e-5) -> list[Variable]:

@@ -115,5 +115,5 @@ def test_fmu_runtime_imports_numpy_only(module: str) -> None:
     imported |= {node.module.split(".")[0] for node in ast.walk(tree)
                  if isinstance(node, ast.ImportFrom) and node.module and node.level == 0}
     allowed = {"numpy", "__future__", "dataclasses", "hashlib", "io", "json", "pathlib", "struct", "zipfile",
-               "railtrack_variables"}  # the wheel's spec reuses the Variable record
+               "railtrack_variables", "railgreen"}  # the wheel's spec reuses the Variable record and WheelParameters
     assert imported <= allowed, imported - allowed
