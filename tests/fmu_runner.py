@@ -326,3 +326,38 @@ def wheel_bad_mass(fmu: str) -> dict:
         status = int(err.status)
     slave.close()
     return {"status": status}
+
+
+def wheel_states(rail: str, wheel: str, h: float, steps: int, wheel_start: dict) -> dict:
+    """Coupled one-wheel run: save both FMUs' states, run on, restore, run again; serialize into new instances."""
+    sys.path.insert(0, str(HERE.parent / "examples"))
+    from coupled_fmpy import Instance
+
+    def couple(r, w, k0: int, n: int) -> list[float]:
+        out = []
+        for k in range(k0, k0 + n):
+            wo, ro = w.get(["F", "x", "v"]), r.get(["w_pred[1]", "C0[1]", "C1[1]", "w[1]"])
+            r.set({"F[1]": wo[0], "x[1]": wo[1], "v[1]": wo[2]})
+            w.set(dict(zip(("w_pred", "C0", "C1", "w"), ro)))
+            for inst in (r, w):
+                inst.slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            out.append(w.get(["F"])[0])
+        return out
+
+    w = Instance(wheel, "wheel1", wheel_start)
+    first = w.get(["F", "x", "v"])
+    r = Instance(rail, "rail", {"delayed_inputs": True, "F[1]": first[0], "x[1]": first[1], "v[1]": first[2]})
+    couple(r, w, 0, steps)
+    saved = (r.slave.getFMUstate(), w.slave.getFMUstate())
+    blobs = (bytes(r.slave.serializeFMUstate(saved[0])), bytes(w.slave.serializeFMUstate(saved[1])))
+    once = couple(r, w, steps, steps)
+    r.slave.setFMUstate(saved[0])
+    w.slave.setFMUstate(saved[1])
+    again = couple(r, w, steps, steps)
+    r2, w2 = Instance(rail, "rail2", {"delayed_inputs": True}), Instance(wheel, "wheel2")
+    r2.slave.setFMUstate(r2.slave.deSerializeFMUstate(blobs[0]))
+    w2.slave.setFMUstate(w2.slave.deSerializeFMUstate(blobs[1]))
+    other = couple(r2, w2, steps, steps)
+    for inst in (r, w, r2, w2):
+        inst.close()
+    return {"once": once, "again": again, "other": other}

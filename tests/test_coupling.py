@@ -106,3 +106,28 @@ def test_wheel_fmu_refuses_bad_parameters(one_wheel: dict) -> None:
     result = run("wheel_bad_mass", fmu=str(ssp.with_name(ssp.stem + "_Wheel.fmu")))
     assert result["status"] == 3  # fmi2Error
     assert any("mass must be > 0" in line for line in result["_log"])
+
+
+def test_coupled_state_save_restore_and_serialize(one_wheel: dict) -> None:
+    ssp = Path(one_wheel["ssp"])
+    result = run("wheel_states", rail=str(ssp.with_name(ssp.stem + "_RailTrack.fmu")),
+                 wheel=str(ssp.with_name(ssp.stem + "_Wheel.fmu")), h=SETTINGS.dt, steps=40,
+                 wheel_start=_wheel_start(1e-5, 772.0))
+    assert result["again"] == result["once"]  # bit-identical after restoring both FMUs
+    assert result["other"] == result["once"]  # and in new instances from the serialized states
+
+
+def test_bogie_system_runs_and_couples_the_wheels(tmp_path: Path) -> None:
+    """The bogie SSP in libcosim: with roughness under both wheels, the rear wheel's force differs when
+    the rail's cross terms are switched off (SSP parameter), i.e. the coupling is real and switchable."""
+    wheel = WheelParameters(**_wheel_start(1e-5, 772.0))
+    forces = {}
+    for coupled in (True, False):
+        ssp = tmp_path / f"bogie_{coupled}.ssp"
+        build_coupled_system("bogie", ssp, wheel, wheelbase=2.5, cross_coupling=coupled, settings=SETTINGS,
+                             progress=False)
+        out = run("libcosim_system", ssp=str(ssp), h=SETTINGS.dt, steps=300,
+                  outputs=[["wheel1", "F"], ["wheel2", "F"]])["outputs"]
+        forces[coupled] = np.asarray(out)
+    assert np.all(np.isfinite(forces[True]))
+    assert np.max(np.abs(forces[True][1] - forces[False][1])) > 1.0  # N: waves from the front wheel
