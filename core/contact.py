@@ -102,17 +102,18 @@ def _hertz_root(base: float, slope: float, ch: float) -> float:
         return 0.0  # loss of contact
     lo, hi = 0.0, base / slope  # at hi the compression is zero
     force = min(ch * base**1.5, 0.5 * (lo + hi))
-    for _ in range(100):
-        compression = base - slope * force
-        residual = force - ch * max(compression, 0.0) ** 1.5
+    for _ in range(200):
+        compression = max(base - slope * force, 0.0)
+        residual = force - ch * compression**1.5
+        if abs(residual) <= 1e-12 * max(force, 1.0):
+            break  # converged: return the force whose residual was checked
         if residual > 0:
             hi = force
         else:
             lo = force
-        derivative = 1 + 1.5 * ch * slope * np.sqrt(max(compression, 0.0))
-        step = force - residual / derivative
+        step = force - residual / (1 + 1.5 * ch * slope * np.sqrt(compression))
         force = step if lo < step < hi else 0.5 * (lo + hi)
-        if abs(residual) <= 1e-12 * max(force, 1.0) or hi - lo <= 1e-14 * max(hi, 1.0):
+        if hi - lo <= 1e-15 * max(hi, 1.0):
             break
     return float(force)
 
