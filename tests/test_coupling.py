@@ -145,3 +145,31 @@ def test_contact_root_is_exact_even_when_started_on_it() -> None:
         base = (force / wheel.hertz_constant) ** (2 / 3) + slope * force * (1 + rng.uniform(-1e-15, 1e-15))
         root = _hertz_root(base, slope, wheel.hertz_constant)
         assert abs(root - wheel.hertz_constant * max(base - slope * root, 0) ** 1.5) <= 1e-9 * max(root, 1.0)
+
+
+@pytest.mark.slow
+def test_monolithic_solution_is_converged_at_25_us(track: TrackParameters) -> None:
+    """25 us against 12.5 us for 60 ms at 772 Hz: past the start-up (30 ms) within 1 % of the amplitude."""
+    wheel = WheelParameters(**_wheel_start(1e-5, 772.0))
+    coarse = simulate_monolithic(cached_kernel(track, SETTINGS, ROOT / ".cache" / "kernels")[0], [wheel], 0.06)["F"][:, 0]
+    fine_kernel = cached_kernel(track, KernelSettings(dt=SETTINGS.dt / 2), ROOT / ".cache" / "kernels")[0]
+    fine = simulate_monolithic(fine_kernel, [wheel], 0.06)["F"][::2, 0]
+    steady = slice(coarse.size // 2, coarse.size)
+    amplitude = (fine[steady].max() - fine[steady].min()) / 2
+    assert np.max(np.abs(coarse[steady] - fine[steady])) < 0.01 * amplitude
+
+
+@pytest.mark.slow
+def test_one_second_in_libcosim_is_stable_and_monolithic(kernel, one_wheel: dict) -> None:
+    """1 s of the one-wheel SSP in libcosim at 25 us, 772 Hz roughness: the monolithic force throughout."""
+    h, steps = SETTINGS.dt, int(round(1.0 / SETTINGS.dt))
+    wheel = WheelParameters(**_wheel_start(1e-5, 772.0))
+    monolithic = simulate_monolithic(kernel, [wheel], 1.0)["F"][:, 0]
+    ssp = Path(one_wheel["ssp"]).with_name("one_wheel_772.ssp")
+    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
+    force = np.asarray(run("libcosim_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
+                           outputs=[["wheel1", "F"]])["outputs"][0])
+    assert np.all(np.isfinite(force))
+    assert np.max(np.abs(force - monolithic)) < 1e-9 * np.max(np.abs(monolithic))
+    quarter = steps // 4
+    assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])  # no growth: stable
