@@ -82,11 +82,11 @@ def moving_receiver_response(track: TrackParameters, receiver_path: np.ndarray, 
     f, c = band.frequencies, band.weights
     out = np.zeros(len(samples))
     for i, n in enumerate(np.asarray(samples, dtype=int)):
+        if n == 0:
+            continue  # no history yet: w(t_0) = 0
         tau = dt * np.arange(n + 1)
         weights = np.full(n + 1, dt)
         weights[[0, -1]] *= 0.5
-        if n == 0:
-            continue
         phase = np.cos(2 * np.pi * f[:, None] * (tau[-1] - tau)[None, :])  # (nf, n+1)
         for force, path in zip(forces, paths):
             positions, index = np.unique(path[: n + 1], return_inverse=True)
