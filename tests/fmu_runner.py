@@ -268,18 +268,23 @@ def ecos(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: str 
     return {"outputs": np.array(record).T.tolist()}
 
 
-def libcosim_system(ssp: str, h: float, steps: int, outputs: list[list[str]], start: dict | None = None) -> dict:
-    """A coupled SSP system in libcosim; outputs [[component, variable], ...] after every step."""
+def libcosim_system(ssp: str, h: float, steps: int, outputs: list[list[str]],
+                    initial: list[list] | None = None) -> dict:
+    """A coupled SSP system in libcosim; outputs [[component, variable], ...] after every step.
+
+    initial: [[component, variable, value], ...] set by the master as initial values (over the SSP's).
+    """
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
 
     execution = CosimExecution.from_ssp_file(ssp_path=ssp, step_size=int(round(h * 1e9)))
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
-    index = {c: execution.slave_index_from_instance_name(c) for c, _ in outputs}
+    components = {c for c, _ in outputs} | {c for c, _, _ in initial or []}
+    index = {c: execution.slave_index_from_instance_name(c) for c in components}
     refs = {c: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for c, i in index.items()}
-    for (component, name), value in (start or {}).items() if isinstance(start, dict) else []:
-        execution.real_initial_value(index[component], refs[component][name], value)
+    for component, name, value in initial or []:
+        execution.real_initial_value(index[component], refs[component][name], float(value))
     record = []
     for k in range(steps):
         if not execution.step():

@@ -101,6 +101,18 @@ def test_naive_coupling_is_visibly_off(kernel, one_wheel: dict) -> None:
     assert error > 0.05, error
 
 
+def test_smooth_rail_starts_without_a_drop(one_wheel: dict) -> None:
+    """No roughness, 40 m/s: the contact force starts at P0 (no drop transient) and then only follows
+    the sleeper-passing modulation; and the master can still set wheel parameters as initial values."""
+    h, load = SETTINGS.dt, WheelParameters().static_load
+    force = np.asarray(run("libcosim_system", ssp=one_wheel["ssp"], h=h, steps=200,
+                           outputs=[["wheel1", "F"]])["outputs"][0])
+    assert np.max(np.abs(force[:20] - load)) < 0.01 * load
+    heavier = np.asarray(run("libcosim_system", ssp=one_wheel["ssp"], h=h, steps=20, outputs=[["wheel1", "F"]],
+                             initial=[["wheel1", "static_load", 80000.0]])["outputs"][0])
+    assert np.max(np.abs(heavier - 80000.0)) < 0.01 * 80000.0
+
+
 def test_wheel_fmu_refuses_bad_parameters(one_wheel: dict) -> None:
     ssp = Path(one_wheel["ssp"])
     result = run("wheel_bad_mass", fmu=str(ssp.with_name(ssp.stem + "_Wheel.fmu")))
@@ -173,3 +185,19 @@ def test_one_second_in_libcosim_is_stable_and_monolithic(kernel, one_wheel: dict
     assert np.max(np.abs(force - monolithic)) < 1e-9 * np.max(np.abs(monolithic))
     quarter = steps // 4
     assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])  # no growth: stable
+
+
+@pytest.mark.slow
+def test_one_second_in_ecos_is_stable_and_monolithic(kernel, one_wheel: dict) -> None:
+    """1 s of the one-wheel SSP in Ecos at 25 us, 100 Hz roughness: the monolithic force throughout."""
+    h, steps = SETTINGS.dt, int(round(1.0 / SETTINGS.dt))
+    wheel = WheelParameters(**_wheel_start(1e-5, 100.0))
+    monolithic = simulate_monolithic(kernel, [wheel], 1.0)["F"][:, 0]
+    ssp = Path(one_wheel["ssp"]).with_name("one_wheel_100.ssp")
+    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
+    force = np.asarray(run("ecos_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
+                           outputs=[["wheel1", "F"]])["outputs"][0])
+    assert np.all(np.isfinite(force))
+    assert np.max(np.abs(force - monolithic)) < 1e-9 * np.max(np.abs(monolithic))
+    quarter = steps // 4
+    assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])
