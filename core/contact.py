@@ -50,6 +50,11 @@ class WheelParameters:
     def roughness(self, x: float) -> float:
         return self.roughness_amplitude * np.sin(2 * np.pi * (x - self.x0) / self.roughness_wavelength)
 
+    def roughness_slope(self, x: float) -> float:
+        """dr/dx at x."""
+        k = 2 * np.pi / self.roughness_wavelength
+        return self.roughness_amplitude * k * np.cos(k * (x - self.x0))
+
     @property
     def static_compression(self) -> float:
         """(P0 / C_H)^(2/3), m."""
@@ -67,9 +72,10 @@ class WheelState:
 
 
 def static_state(wheel: WheelParameters, rail_displacement: float, x: float, r_extra: float = 0.0) -> WheelState:
-    """Static equilibrium on a rail displaced by rail_displacement (m) at x: F = P0, z'' = 0."""
+    """Equilibrium start on a rail displaced by rail_displacement (m) at x: F = P0, z'' = 0, and the wheel
+    already following the roughness (z' = -v dr/dx), so the start is smooth rather than an impact."""
     z = rail_displacement + wheel.static_compression - wheel.roughness(x) - r_extra
-    return WheelState(z=z, velocity=0.0, acceleration=0.0, force=wheel.static_load)
+    return WheelState(z=z, velocity=-wheel.speed * wheel.roughness_slope(x), acceleration=0.0, force=wheel.static_load)
 
 
 def implicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_known: float, c0: float,
@@ -127,13 +133,13 @@ def simulate_monolithic(kernel: GreenKernel, wheels: list[WheelParameters], dura
     dt, n = kernel.dt, int(round(duration / kernel.dt))
     positions0 = np.array([wh.position(-dt) for wh in wheels])  # the sample before t = 0
     loads = np.array([wh.static_load for wh in wheels])
+    speeds = np.array([wh.speed for wh in wheels])
     stream = RailStream(kernel, len(wheels), cross_coupling=cross_coupling)
-    stream.start(loads, positions0)
+    stream.start(loads, positions0, speeds=speeds)  # steady moving loads up to t = 0
     w_static = stream.displacements()
     states = [static_state(wh, w_static[i], positions0[i]) for i, wh in enumerate(wheels)]
     out = {"t": dt * np.arange(n), "F": np.zeros((n, len(wheels))), "w": np.zeros((n, len(wheels))),
            "z": np.zeros((n, len(wheels)))}
-    speeds = np.array([wh.speed for wh in wheels])
     for k in range(n):
         predicted, (c0, c1) = stream.predicted(0, speeds), stream.compliances(0, speeds)
         forces, positions = np.zeros(len(wheels)), np.zeros(len(wheels))

@@ -58,12 +58,19 @@ class RailStream:
         self._cache: np.ndarray | None = None
 
     # ---- driving ----------------------------------------------------------------------------------
-    def start(self, forces: np.ndarray, positions: np.ndarray, static: bool = True) -> None:
-        """Reset the history: initial forces standing at initial positions for ever (static) or none."""
+    def start(self, forces: np.ndarray, positions: np.ndarray, static: bool = True,
+              speeds: np.ndarray | None = None) -> None:
+        """Reset the history: the initial forces have acted for ever (static) or never (rail at rest).
+
+        speeds (m/s): with them the forces have moved at those speeds up to the initial positions
+        (a steady moving load); without, they have stood at the initial positions.
+        """
         self.inputs = self._checked(forces, positions)
         self.anchor = np.array([self.inputs[0] if static else np.zeros(self.n_contacts), self.inputs[1]])
         self.force[:] = self.anchor[0][:, None]
-        self.position[:] = self.anchor[1][:, None]
+        lags = np.arange(self.kernel.n_lags)
+        back = np.zeros(self.n_contacts) if speeds is None else np.asarray(speeds, float) * self.kernel.dt
+        self.position[:, self._slots(lags)] = self.anchor[1][:, None] - back[:, None] * lags[None, :]
         self.head, self.interval, self.steps = 0, 1, 0
         self._refresh_live()
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))

@@ -95,8 +95,9 @@ class RailTrack(Fmi2Slave):
 
     def _start_stream(self) -> None:
         self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
-        self.stream.start(self.F, self.x, static=self.start_static)
-        self.started_with = (tuple(self.F), tuple(self.x))
+        self.stream.start(self.F, self.x, static=self.start_static,
+                          speeds=np.array(self.v) if self.delayed_inputs else None)
+        self.started_with = (tuple(self.F), tuple(self.x), tuple(self.v))
 
     # ---- FMI life cycle ---------------------------------------------------------------------------
     def exit_initialization_mode(self) -> None:
@@ -127,7 +128,7 @@ class RailTrack(Fmi2Slave):
             self.log(f"step at t = {current_time} refused: with delayed_inputs the communication step must be "
                      f"exactly the kernel time step {self.kernel.dt} s", Fmi2Status.error)
             return False
-        if self.steps_done == 0 and self.started_with != (tuple(self.F), tuple(self.x)):
+        if self.steps_done == 0 and self.started_with != (tuple(self.F), tuple(self.x), tuple(self.v)):
             self._start_stream()  # the master set the inputs after initialization: start from those
         self.stream.set_inputs(self.F, self.x)
         self.delayed_w = self.stream.displacements()

@@ -46,7 +46,8 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
                      "between two sleepers, sleepers at (k + 1/2) d)", unit="m", start=float(initial_positions[i]),
                      attribute="x", index=i) for i in range(n_contacts)]
     out += [Variable(f"v[{i + 1}]", "Real", "input", f"speed of contact {i + 1} along the rail; used with "
-                     "delayed_inputs to place the next contact solve (else positions are extrapolated)", unit="m/s",
+                     "delayed_inputs to place the next contact solve and for the start (the forces have moved at "
+                     "this speed up to the initial positions)", unit="m/s",
                      start=0.0, attribute="v", index=i) for i in range(n_contacts)]
     out += [Variable(f"w[{i + 1}]", "Real", "output", f"rail vertical displacement at contact {i + 1}, positive down",
                      unit="m", initial="calculated", attribute="w", index=i, depends=("F", "x")) for i in range(n_contacts)]

@@ -161,14 +161,13 @@ def test_contact_root_is_exact_even_when_started_on_it() -> None:
 
 @pytest.mark.slow
 def test_monolithic_solution_is_converged_at_25_us(track: TrackParameters) -> None:
-    """25 us against 12.5 us for 60 ms at 772 Hz: past the start-up (30 ms) within 1 % of the amplitude."""
+    """25 us against 12.5 us for 60 ms at 772 Hz, start-up included: within 1 % of the dynamic amplitude."""
     wheel = WheelParameters(**_wheel_start(1e-5, 772.0))
     coarse = simulate_monolithic(cached_kernel(track, SETTINGS, ROOT / ".cache" / "kernels")[0], [wheel], 0.06)["F"][:, 0]
     fine_kernel = cached_kernel(track, KernelSettings(dt=SETTINGS.dt / 2), ROOT / ".cache" / "kernels")[0]
     fine = simulate_monolithic(fine_kernel, [wheel], 0.06)["F"][::2, 0]
-    steady = slice(coarse.size // 2, coarse.size)
-    amplitude = (fine[steady].max() - fine[steady].min()) / 2
-    assert np.max(np.abs(coarse[steady] - fine[steady])) < 0.01 * amplitude
+    amplitude = (fine[coarse.size // 2:].max() - fine[coarse.size // 2:].min()) / 2
+    assert np.max(np.abs(coarse - fine)) < 0.01 * amplitude
 
 
 @pytest.mark.slow
