@@ -276,6 +276,9 @@ def build_coupled_system(system: str, out: Path, wheel: WheelParameters = WheelP
     fields = {name.upper(): repr(float(getattr(wheel, name))) for name, *_ in WHEEL_PARAMETERS}
     fields.update(X0_REAR=repr(float(wheel.x0 - wheelbase)), IMPLICIT=str(implicit).lower(),
                   CROSS_COUPLING=str(cross_coupling).lower())
+    for i in (1, 2):  # the naive wheel reads the rail's w; the implicit one does not need it
+        fields[f"W_CONNECTION_{i}"] = "" if implicit else (
+            f'      <ssd:Connection startElement="rail" startConnector="w[{i}]" endElement="wheel{i}" endConnector="w"/>')
     ssp = build_ssp(system, out, {"RailTrack.fmu": Path(rail["fmu"]), "Wheel.fmu": Path(wheel_fmu["fmu"])}, fields)
     return {"ssp": str(ssp), "rail": rail, "wheel": wheel_fmu, "problems": rail["problems"] + wheel_fmu["problems"]}
 

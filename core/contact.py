@@ -136,8 +136,9 @@ def simulate_monolithic(kernel: GreenKernel, wheels: list[WheelParameters], dura
     speeds = np.array([wh.speed for wh in wheels])
     stream = RailStream(kernel, len(wheels), cross_coupling=cross_coupling)
     stream.start(loads, positions0, speeds=speeds)  # steady moving loads up to t = 0
-    w_static = stream.displacements()
-    states = [static_state(wh, w_static[i], positions0[i]) for i, wh in enumerate(wheels)]
+    c0, c1 = stream.compliances(0, speeds)
+    w_start = stream.predicted(0, speeds) + (c0 + c1) * loads  # the rail under the steady moving loads
+    states = [static_state(wh, w_start[i], positions0[i]) for i, wh in enumerate(wheels)]
     out = {"t": dt * np.arange(n), "F": np.zeros((n, len(wheels))), "w": np.zeros((n, len(wheels))),
            "z": np.zeros((n, len(wheels)))}
     for k in range(n):

@@ -99,6 +99,14 @@ class RailStream:
             self._cache = self._evaluate()
         return self._cache.copy()
 
+    def previous_displacements(self) -> np.ndarray:
+        """w one sample before the current time, at the positions of then, from the samples up to then
+        (the current, still unknown sample left out): the delayed coupling mode's w. The oldest sample
+        of then has been overwritten by the step, so its static tail (about 1e-4 of w) is missing."""
+        self._refresh_live()
+        receivers = np.concatenate([self.position[:, self._slots(np.array([1]))[0]], self.observers])
+        return self._evaluate_at(receivers, np.arange(1, self.kernel.n_lags), lead=-1)
+
     def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
         """Displacement at the contacts one sample ahead, counting the samples of stream lag >= 1 only.
 
@@ -161,7 +169,7 @@ class RailStream:
 
     def _evaluate_at(self, receivers: np.ndarray, lags: np.ndarray, lead: int) -> np.ndarray:
         """sum over sources and the given stream lags of K_{lag + lead}(receiver, source) F (lags past M dropped)."""
-        lags = lags[lags + lead < self.kernel.n_lags]
+        lags = lags[(lags + lead < self.kernel.n_lags) & (lags + lead >= 0)]
         slots = self._slots(lags)
         bay_s, p0, wp = (a[:, slots] for a in self._stencils)  # (N, L[, 4])
         xi, force = self.position[:, slots], self.force[:, slots]

@@ -49,7 +49,6 @@ class RailTrack(Fmi2Slave):
         self.initialized = False
         self.steps_done = 0
         self.started_with: tuple = ()
-        self.delayed_w = np.zeros(0)
         self.problem = ""  # why the last input was refused (reported at the next step)
         for var in railtrack_variables(n, tuple(self.x_obs), tuple(self.x)):
             self.register_variable(self._fmi_variable(var))
@@ -81,7 +80,7 @@ class RailTrack(Fmi2Slave):
         if not self.initialized:  # initialization mode: the static (or resting) start with the current values
             self._start_stream()
         if self.delayed_inputs and self.steps_done:
-            return self.delayed_w  # the displacement at the time of the (delayed) inputs
+            return self.stream.previous_displacements()  # at the time of the (delayed) inputs
         return self.stream.displacements()
 
     def _coupling(self) -> np.ndarray:
@@ -131,7 +130,6 @@ class RailTrack(Fmi2Slave):
         if self.steps_done == 0 and self.started_with != (tuple(self.F), tuple(self.x), tuple(self.v)):
             self._start_stream()  # the master set the inputs after initialization: start from those
         self.stream.set_inputs(self.F, self.x)
-        self.delayed_w = self.stream.displacements()
         self.stream.advance(1)
         self.steps_done += 1
         return True
@@ -142,7 +140,7 @@ class RailTrack(Fmi2Slave):
             self.exit_initialization_mode()
         extra = {"F": self.F, "x": self.x, "v": self.v, "x_obs": self.x_obs, "start_static": self.start_static,
                  "cross_coupling": self.cross_coupling, "delayed_inputs": self.delayed_inputs,
-                 "steps_done": self.steps_done, "delayed_w": [float(v) for v in self.delayed_w]}
+                 "steps_done": self.steps_done}
         return self.stream.to_bytes(extra=extra)
 
     def _set_fmu_state(self, state: bytes) -> None:
@@ -157,7 +155,6 @@ class RailTrack(Fmi2Slave):
         self.v = list(extra["v"])
         self.start_static, self.cross_coupling = extra["start_static"], extra["cross_coupling"]
         self.delayed_inputs, self.steps_done = extra["delayed_inputs"], extra["steps_done"]
-        self.delayed_w = np.array(extra["delayed_w"])
         self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
         self.stream.restore(restored)
         self.problem = ""

@@ -5,7 +5,8 @@ Hertz contact together with the rail's affine response w = w_pred + C1 F_last + 
 outputs that force and its position; the rail takes them one step late, so a fixed-step master
 reproduces the monolithic solution. Naive coupling (implicit_contact = false): explicit update,
 force from the last exchanged rail displacement w. The wheel starts in static equilibrium on the
-rail displacement w it receives at its first step (connect the rail's w in both modes). Refused steps: see railtrack_slave.py.
+rail displacement it receives at its first step (implicit: w_pred + (C0 + C1) P0, the rail under
+the steady moving load; naive: w). Refused steps: see railtrack_slave.py.
 """
 
 from __future__ import annotations
@@ -79,8 +80,9 @@ class Wheel(Fmi2Slave):
         p = self.params
         x = p.position(current_time)
         roughness = p.roughness(x) + self.r_extra
-        if self.state is None:  # static equilibrium on the rail as it is now, one step before this one
-            self.state = static_state(p, self.w, p.position(current_time - step_size), self.r_extra)
+        if self.state is None:  # equilibrium on the rail as it is now, one step before this one
+            w_rail = self.w_pred + (self.C0 + self.C1) * p.static_load if self.implicit_contact else self.w
+            self.state = static_state(p, w_rail, p.position(current_time - step_size), self.r_extra)
         if self.implicit_contact:
             w_known = self.w_pred + self.C1 * self.state.force
             self.state = implicit_step(p, self.state, step_size, w_known, self.C0, roughness)

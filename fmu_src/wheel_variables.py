@@ -38,7 +38,7 @@ def wheel_variables(step: float = 2.5e-5) -> list[Variable]:
                  start=0.0, attribute="C0", index=-1),
         Variable("C1", "Real", "input", "rail's compliance to the last contact force (RailTrack C1)", unit="m/N",
                  start=0.0, attribute="C1", index=-1),
-        Variable("w", "Real", "input", "rail displacement at the contact, positive down (naive coupling; both modes: the static start)",
+        Variable("w", "Real", "input", "rail displacement at the contact, positive down (naive coupling only)",
                  unit="m", start=0.0, attribute="w", index=-1),
         Variable("r_extra", "Real", "input", "additional roughness at the contact, m (positive: a bump toward the "
                  "wheel)", unit="m", start=0.0, attribute="r_extra", index=-1),

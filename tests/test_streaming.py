@@ -102,3 +102,16 @@ def test_prediction_plus_compliances_is_the_next_displacement(kernel) -> None:
     f_next = 0.7
     s.set_inputs([f_next], [40.0 * 30 * dt])
     np.testing.assert_allclose(s.displacements()[0], predicted[0] + c1[0] * f_now[0] + c0[0] * f_next, rtol=1e-9)
+
+
+def test_previous_displacement_is_the_displacement_one_step_back(kernel) -> None:
+    s = RailStream(kernel, 1)
+    s.start([1.0], [0.0])
+    for k in range(1, 12):
+        s.advance(1)
+        s.set_inputs([1.0 + 0.3 * np.sin(k)], [0.01 * k])
+    before = s.displacements()
+    s.advance(1)  # the new sample is unknown (held): previous_displacements must not depend on it
+    s.set_inputs([123.0], [5.0])
+    # all but the oldest sample, which the step has overwritten: it carried the static tail (1e-4 of w)
+    np.testing.assert_allclose(s.previous_displacements(), before, rtol=2e-4)
