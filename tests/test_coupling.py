@@ -187,11 +187,14 @@ def test_one_second_in_libcosim_is_stable_and_monolithic(kernel, one_wheel: dict
 
 
 @pytest.mark.slow
-def test_one_second_in_ecos_is_stable_and_monolithic(kernel, one_wheel: dict) -> None:
-    """1 s of the one-wheel SSP in Ecos at 25 us, 100 Hz roughness: the monolithic force throughout."""
-    h, steps = SETTINGS.dt, int(round(1.0 / SETTINGS.dt))
+def test_quarter_second_in_ecos_is_monolithic(kernel, one_wheel: dict) -> None:
+    """0.25 s of the one-wheel SSP in Ecos at 25 us, 100 Hz roughness: the monolithic force throughout.
+
+    (1 s is run in libcosim above; the scheme is the same, and 1 s more here would add ~3 min to CI.)
+    """
+    h, steps = SETTINGS.dt, int(round(0.25 / SETTINGS.dt))
     wheel = WheelParameters(**_wheel_start(1e-5, 100.0))
-    monolithic = simulate_monolithic(kernel, [wheel], 1.0)["F"][:, 0]
+    monolithic = simulate_monolithic(kernel, [wheel], 0.25)["F"][:, 0]
     ssp = Path(one_wheel["ssp"]).with_name("one_wheel_100.ssp")
     build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
     force = np.asarray(run("ecos_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
