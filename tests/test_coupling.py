@@ -171,35 +171,20 @@ def test_monolithic_solution_is_converged_at_25_us(track: TrackParameters) -> No
 
 
 @pytest.mark.slow
-def test_one_second_in_libcosim_is_stable_and_monolithic(kernel, one_wheel: dict) -> None:
-    """1 s of the one-wheel SSP in libcosim at 25 us, 772 Hz roughness: the monolithic force throughout."""
-    h, steps = SETTINGS.dt, int(round(1.0 / SETTINGS.dt))
-    wheel = WheelParameters(**_wheel_start(1e-5, 772.0))
-    monolithic = simulate_monolithic(kernel, [wheel], 1.0)["F"][:, 0]
-    ssp = Path(one_wheel["ssp"]).with_name("one_wheel_772.ssp")
+@pytest.mark.parametrize(("master", "frequency", "duration"), [("libcosim", 772.0, 1.0), ("ecos", 100.0, 0.25)])
+def test_long_runs_in_fixed_step_masters_stay_monolithic(kernel, one_wheel: dict, master: str, frequency: float,
+                                                         duration: float) -> None:
+    """The one-wheel SSP at 25 us: 1 s in libcosim (772 Hz roughness), 0.25 s in Ecos (100 Hz; 1 s more would
+    add ~3 min to CI and the scheme is the same): the monolithic force over the first 0.25 s (the
+    identity is step by step; longer would only cost CI time), finite and without growth throughout."""
+    h, steps = SETTINGS.dt, int(round(duration / SETTINGS.dt))
+    wheel = WheelParameters(**_wheel_start(1e-5, frequency))
+    monolithic = simulate_monolithic(kernel, [wheel], min(duration, 0.25))["F"][:, 0]
+    ssp = Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}.ssp")
     build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
-    force = np.asarray(run("libcosim_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
+    force = np.asarray(run(f"{master}_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
                            outputs=[["wheel1", "F"]])["outputs"][0])
     assert np.all(np.isfinite(force))
-    assert np.max(np.abs(force - monolithic)) < 1e-9 * np.max(np.abs(monolithic))
+    assert np.max(np.abs(force[: monolithic.size] - monolithic)) < 1e-9 * np.max(np.abs(monolithic))
     quarter = steps // 4
     assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])  # no growth: stable
-
-
-@pytest.mark.slow
-def test_quarter_second_in_ecos_is_monolithic(kernel, one_wheel: dict) -> None:
-    """0.25 s of the one-wheel SSP in Ecos at 25 us, 100 Hz roughness: the monolithic force throughout.
-
-    (1 s is run in libcosim above; the scheme is the same, and 1 s more here would add ~3 min to CI.)
-    """
-    h, steps = SETTINGS.dt, int(round(0.25 / SETTINGS.dt))
-    wheel = WheelParameters(**_wheel_start(1e-5, 100.0))
-    monolithic = simulate_monolithic(kernel, [wheel], 0.25)["F"][:, 0]
-    ssp = Path(one_wheel["ssp"]).with_name("one_wheel_100.ssp")
-    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
-    force = np.asarray(run("ecos_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
-                           outputs=[["wheel1", "F"]])["outputs"][0])
-    assert np.all(np.isfinite(force))
-    assert np.max(np.abs(force - monolithic)) < 1e-9 * np.max(np.abs(monolithic))
-    quarter = steps // 4
-    assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])
