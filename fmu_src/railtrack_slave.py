@@ -47,6 +47,7 @@ class RailTrack(Fmi2Slave):
         self.v = [0.0] * n
         self.stream: RailStream | None = None
         self.initialized = False
+        self.coupling_cache: np.ndarray | None = None  # invalidated by every input, step and state change
         self.steps_done = 0
         self.started_with: tuple = ()
         self.problem = ""  # why the last input was refused (reported at the next step)
@@ -73,6 +74,7 @@ class RailTrack(Fmi2Slave):
             self.log(self.problem, Fmi2Status.error)
             return
         getattr(self, attribute)[index] = float(value)
+        self.coupling_cache = None
         if self.stream is not None and attribute in ("F", "x"):
             self.stream.set_inputs(self.F, self.x)
 
@@ -84,13 +86,16 @@ class RailTrack(Fmi2Slave):
         return self.stream.displacements()
 
     def _coupling(self) -> np.ndarray:
-        """(w_pred, C0, C1) per contact, interleaved, for the next contact solve."""
+        """(w_pred, C0, C1) per contact, interleaved, for the next contact solve (computed once per state)."""
         if not self.initialized:
             self._start_stream()
-        known = 1 if (self.delayed_inputs and self.steps_done) else 0
-        speeds = np.array(self.v) if self.delayed_inputs else None
-        predicted, (c0, c1) = self.stream.predicted(known, speeds), self.stream.compliances(known, speeds)
-        return np.column_stack([predicted, c0, c1]).ravel()
+            self.coupling_cache = None
+        if self.coupling_cache is None:
+            known = 1 if (self.delayed_inputs and self.steps_done) else 0
+            speeds = np.array(self.v) if self.delayed_inputs else None
+            predicted, (c0, c1) = self.stream.predicted(known, speeds), self.stream.compliances(known, speeds)
+            self.coupling_cache = np.column_stack([predicted, c0, c1]).ravel()
+        return self.coupling_cache
 
     def _start_stream(self) -> None:
         self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
@@ -104,6 +109,7 @@ class RailTrack(Fmi2Slave):
         self.initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        self.coupling_cache = None
         samples = step_size / self.kernel.dt if np.isfinite(step_size) else float("nan")
         if self.problem:
             self.log(f"step at t = {current_time} refused: {self.problem}", Fmi2Status.error)
@@ -158,6 +164,7 @@ class RailTrack(Fmi2Slave):
         self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
         self.stream.restore(restored)
         self.problem = ""
+        self.coupling_cache = None
 
     _fmu_state_to_bytes = staticmethod(state_bytes)
     _fmu_state_from_bytes = staticmethod(state_bytes)
