@@ -2,6 +2,7 @@
 
     python build_fmu.py [--track FILE.toml] [--contacts N] [--observers X,...] [--out PATH.fmu]
                         [--dt S] [--memory S] [--range M] [--grid-step M] [--cache-dir DIR]
+                        [--runtime python|native]
 
 Defaults: the paper's track, one contact, no observer, dist/RailTrack.fmu, dt = 1/40000 s,
 memory 0.1 s, influence range 6 m. The run prints what it built and the kernel's measured accuracy.
@@ -34,6 +35,7 @@ from railgreen.kernel_build import cached_kernel
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "fmu_src"))
+from native_build import KERNEL_FILE, compile_library, config_header, source_files, write_kernel_bin  # noqa: E402
 from railtrack_variables import Variable, railtrack_variables  # noqa: E402
 from wheel_variables import WHEEL_PARAMETERS, wheel_variables  # noqa: E402
 
@@ -50,17 +52,26 @@ LOG_CATEGORIES = {"logStatusWarning": "warnings", "logStatusDiscard": "refused s
 
 
 def model_description(variables: list[Variable], model_name: str, model_identifier: str, guid: str, dt: float,
-                      description: str) -> bytes:
-    """The FMI 2.0 modelDescription.xml, generated from the variable list (value reference = position)."""
+                      description: str, source_files: tuple[str, ...] = ()) -> bytes:
+    """The FMI 2.0 modelDescription.xml, generated from the variable list (value reference = position).
+
+    source_files: the C sources in sources/ of a native FMU (then no Python is needed to run it)."""
+    native = bool(source_files)
+    tool = "native C runtime" if native else f"pythonfmu {pythonfmu.__version__}"
     root = Element("fmiModelDescription", fmiVersion="2.0", modelName=model_name, guid=guid,
                    description=description, author="railgreen", version=__version__,
-                   generationTool=f"railgreen {__version__} (pythonfmu {pythonfmu.__version__})",
+                   generationTool=f"railgreen {__version__} ({tool})",
                    generationDateAndTime=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                    variableNamingConvention="structured", numberOfEventIndicators="0")
-    SubElement(root, "CoSimulation", modelIdentifier=model_identifier, needsExecutionTool="true",
-               canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
-               canBeInstantiatedOnlyOncePerProcess="false", canNotUseMemoryManagementFunctions="true",
-               canGetAndSetFMUstate="true", canSerializeFMUstate="true", providesDirectionalDerivative="false")
+    cosim = SubElement(root, "CoSimulation", modelIdentifier=model_identifier,
+                       needsExecutionTool="false" if native else "true",
+                       canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
+                       canBeInstantiatedOnlyOncePerProcess="false", canNotUseMemoryManagementFunctions="true",
+                       canGetAndSetFMUstate="true", canSerializeFMUstate="true", providesDirectionalDerivative="false")
+    if native:
+        files = SubElement(cosim, "SourceFiles")
+        for name in source_files:
+            SubElement(files, "File", name=name)
     units = SubElement(root, "UnitDefinitions")
     used = {v.unit for v in variables if v.unit}
     for name, base in UNITS.items():
@@ -174,7 +185,7 @@ def _package(spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
         built = Path(tmp) / f"{model_identifier}.fmu"
         extra = [staging / f"rgrt_{tag}"] + [staging / name for name in spec.resources]
         pythonfmu.FmuBuilder.build_FMU(script, dest=built, project_files=extra)
-        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"railgreen:{model_identifier}")) + "}"
+        guid = _guid(model_identifier)
         xml = model_description(spec.variables, spec.name, model_identifier, guid, spec.step, spec.description)
         binary = f"binaries/linux64/{model_identifier}.so"
         inner = f"{model_identifier}_python.so"
@@ -193,20 +204,71 @@ def _package(spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
     return model_identifier, validate_fmu(str(out))
 
 
+def _guid(model_identifier: str) -> str:
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"railgreen:{model_identifier}")) + "}"
+
+
+def _package_native(spec: FmuSpec, tag: str, out: Path, kernel_file: Path, contacts: int,
+                    observers: tuple[float, ...], kernel_hash: str) -> tuple[str, list[str]]:
+    """Build the FMU with the native C runtime: sources/ (with the generated configuration), the compiled
+    binaries/linux64 library, resources/kernel.bin; no Python is needed to run it."""
+    from fmpy.validation import validate_fmu
+
+    model_identifier = f"{spec.name}_{tag}"
+    guid = _guid(model_identifier)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="railgreen_native_") as tmp:
+        sources = Path(tmp) / "sources"
+        sources.mkdir()
+        for source in source_files():
+            shutil.copy2(source, sources / source.name)
+        (sources / "railtrack_config.h").write_text(
+            config_header(spec.variables, guid, kernel_hash, contacts, observers))
+        library = Path(tmp) / f"{model_identifier}.so"
+        compile_library(sources, library)
+        kernel_bin = Path(tmp) / KERNEL_FILE
+        write_kernel_bin(kernel_file, kernel_bin)
+        c_files = tuple(sorted(p.name for p in sources.glob("*.c")))
+        xml = model_description(spec.variables, spec.name, model_identifier, guid, spec.step, spec.description,
+                                source_files=c_files)
+        partial = out.with_name(out.name + ".partial")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
+            fmu.writestr("modelDescription.xml", xml)
+            fmu.write(library, f"binaries/linux64/{model_identifier}.so")
+            fmu.write(kernel_bin, f"resources/{KERNEL_FILE}")
+            for name, source in spec.resources.items():
+                if not isinstance(source, Path):
+                    fmu.writestr(f"resources/{name}", source)
+            for source in sorted(sources.iterdir()):
+                fmu.write(source, f"sources/{source.name}")
+        partial.replace(out)
+    return model_identifier, validate_fmu(str(out))
+
+
+RUNTIMES = ("python", "native")
+
+
 def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int = 1,
                         observers: tuple[float, ...] = (), out: Path = ROOT / "dist" / "RailTrack.fmu",
                         settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
-                        initial_positions: tuple[float, ...] | None = None, progress: bool = True) -> dict:
-    """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings)."""
+                        initial_positions: tuple[float, ...] | None = None, progress: bool = True,
+                        runtime: str = "python") -> dict:
+    """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings).
+
+    runtime: "python" (pythonfmu, numpy) or "native" (compiled C, needs no Python in the host)."""
     if contacts < 1:
         raise ValueError(f"--contacts must be >= 1, got {contacts}")
+    if runtime not in RUNTIMES:
+        raise ValueError(f"--runtime must be one of {RUNTIMES}, got {runtime!r}")
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
     kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
     positions = tuple(initial_positions) if initial_positions else tuple(-2.5 * i for i in range(contacts))
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
-    tag_source = json.dumps([kernel.metadata["kernel_hash"], contacts, list(observers), list(positions), __version__])
+    tag_source = json.dumps([kernel.metadata["kernel_hash"], contacts, list(observers), list(positions), __version__,
+                             runtime])
     tag = hashlib.sha256(tag_source.encode()).hexdigest()[:10]
     config = {"contacts": contacts, "observers": list(observers), "initial_positions": list(positions),
               "kernel_hash": kernel.metadata["kernel_hash"]}
@@ -218,9 +280,13 @@ def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int =
         description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
                      f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
                      f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak"))
-    model_identifier, problems = _package(spec, tag, out)
+    if runtime == "native":
+        model_identifier, problems = _package_native(spec, tag, out, kernel_file, contacts, tuple(observers),
+                                                     kernel.metadata["kernel_hash"])
+    else:
+        model_identifier, problems = _package(spec, tag, out)
     return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
-            "kernel_file": str(kernel_file), "kernel_accuracy": accuracy, "kernel_bytes": kernel.metadata["stored_bytes"],
+            "runtime": runtime, "kernel_file": str(kernel_file), "kernel_accuracy": accuracy, "kernel_bytes": kernel.metadata["stored_bytes"],
             "kernel_build_seconds": kernel.metadata.get("build_seconds"),
             "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
             "problems": problems}
@@ -263,7 +329,7 @@ def build_ssp(system: str, out: Path, fmus: dict[str, Path], fields: dict[str, s
 def build_coupled_system(system: str, out: Path, wheel: WheelParameters = WheelParameters(), wheelbase: float = 2.5,
                          implicit: bool = True, cross_coupling: bool = True, track_file: Path = default_track_path(),
                          settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
-                         progress: bool = True) -> dict:
+                         progress: bool = True, runtime: str = "python") -> dict:
     """RailTrack + Wheel FMUs and the one_wheel or bogie SSP (components rail, wheel1[, wheel2])."""
     if wheelbase <= 0:
         raise ValueError(f"--wheelbase must be > 0 m, got {wheelbase}")
@@ -271,7 +337,7 @@ def build_coupled_system(system: str, out: Path, wheel: WheelParameters = WheelP
     positions = (wheel.x0, wheel.x0 - wheelbase)[:n]
     out = Path(out)
     rail = build_railtrack_fmu(track_file, n, (), out.with_name(out.stem + "_RailTrack.fmu"), settings, cache_dir,
-                               positions, progress)
+                               positions, progress, runtime)
     wheel_fmu = build_wheel_fmu(out.with_name(out.stem + "_Wheel.fmu"), settings.dt)
     fields = {name.upper(): repr(float(getattr(wheel, name))) for name, *_ in WHEEL_PARAMETERS}
     fields.update(X0_REAR=repr(float(wheel.x0 - wheelbase)), IMPLICIT=str(implicit).lower(),
@@ -304,6 +370,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--model", choices=["railtrack", "wheel"], default="railtrack", help="which FMU to build")
     parser.add_argument("--wheelbase", type=float, default=2.5, help="bogie wheelbase, m (--system bogie)")
     parser.add_argument("--naive", action="store_true", help="coupled systems: naive explicit exchange of w")
+    parser.add_argument("--runtime", choices=RUNTIMES, default="python",
+                        help="RailTrack runtime: python (pythonfmu) or native (compiled C, no Python in the host)")
     for name, unit, default, text in WHEEL_PARAMETERS:
         parser.add_argument(f"--{name.replace('_', '-')}", type=float, default=default, help=f"wheel {text}, {unit}")
     args = parser.parse_args(argv)
@@ -317,16 +385,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.system in ("one_wheel", "bogie"):
         wheel = WheelParameters(**{name: getattr(args, name) for name, *_ in WHEEL_PARAMETERS})
         summary = build_coupled_system(args.system, args.out, wheel, args.wheelbase, not args.naive, True,
-                                       args.track, settings, args.cache_dir)
+                                       args.track, settings, args.cache_dir, runtime=args.runtime)
         print(f"packed {summary['ssp']} (rail {summary['rail']['model_identifier']}, wheel "
               f"{summary['wheel']['model_identifier']}); fmpy validate: {summary['problems'] or 'no problems'}")
         return 1 if summary["problems"] else 0
     fmu_out = args.out.with_suffix(".fmu") if args.system else args.out
     summary = build_railtrack_fmu(args.track, args.contacts, args.observers, fmu_out, settings, args.cache_dir,
-                                  args.positions)
+                                  args.positions, runtime=args.runtime)
     if args.system:
         print(f"packed {build_ssp(args.system, args.out, {'RailTrack.fmu': Path(summary['fmu'])})}")
-    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, model identifier {summary['model_identifier']})")
+    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, {args.runtime} runtime, model identifier "
+          f"{summary['model_identifier']})")
     print(f"  kernel {summary['kernel_file']}: {summary['kernel_bytes'] / 1e6:.2f} MB, measured interpolation error "
           f"{summary['kernel_accuracy']:.2e} of the kernel peak")
     print(f"  contributions beyond +-{settings.influence_range} m are dropped; there the kernel is still "

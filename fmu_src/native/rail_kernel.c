@@ -1,0 +1,197 @@
+/* railgreen native runtime: kernel file, expansion and evaluation (see rail_kernel.h). */
+#include "rail_kernel.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define EXPAND_BLOCK 8 /* lags expanded together: one cache line of each lag-innermost row */
+
+typedef struct {
+    int64_t n_lags, rank, offsets, half, nodes, ref_rank, ref_nodes;
+} file_shape;
+
+static int fail(char *error, size_t size, const char *what, const char *path)
+{
+    snprintf(error, size, "kernel file %s: %s", path, what);
+    return -1;
+}
+
+static int read_exact(FILE *file, void *data, size_t bytes)
+{
+    return fread(data, 1, bytes, file) == bytes ? 0 : -1;
+}
+
+/* Position-weighted sum of the payload's 32-bit words (mod 2^64): build_fmu.py writes the same. */
+static uint64_t payload_checksum(const uint32_t *words, size_t count)
+{
+    uint64_t sum = 0;
+    for (size_t i = 0; i < count; i++) {
+        sum += (uint64_t)words[i] * (2u * (uint64_t)i + 1u);
+    }
+    return sum;
+}
+
+/* rows[l][c] = sum_r time[l][r] space[r][c] for lags l0 .. l0+count-1 (float32 inputs, double sums). */
+static void expand_rows(const float *time, const float *space, int64_t rank, int64_t columns, int64_t l0,
+                        int64_t count, double *rows)
+{
+    for (int64_t b = 0; b < count; b++) {
+        double *row = rows + b * columns;
+        memset(row, 0, (size_t)columns * sizeof(double));
+        for (int64_t r = 0; r < rank; r++) {
+            double t = (double)time[(l0 + b) * rank + r];
+            const float *basis = space + r * columns;
+            for (int64_t c = 0; c < columns; c++) {
+                row[c] += t * (double)basis[c];
+            }
+        }
+    }
+}
+
+/* Full support table: stored sources p_j, j < half, and their mirror g(p, y, n) = g(d - p, d - y, -n). */
+static void expand_support(rg_kernel *k, const file_shape *s, const float *time, const float *space, double *rows)
+{
+    int64_t m = s->n_lags, nn = s->nodes, nb = s->offsets, half = s->half, columns = nb * half * nn;
+    for (int64_t l0 = 0; l0 < m; l0 += EXPAND_BLOCK) {
+        int64_t count = m - l0 < EXPAND_BLOCK ? m - l0 : EXPAND_BLOCK;
+        expand_rows(time, space, s->rank, columns, l0, count, rows);
+        for (int64_t n = 0; n < nb; n++) {
+            for (int64_t j = 0; j < half; j++) {
+                for (int64_t y = 0; y < nn; y++) {
+                    int64_t c = (n * half + j) * nn + y;
+                    double *direct = k->support + ((n * nn + j) * nn + y) * m + l0;
+                    int64_t mirror_p = nn - 1 - j;
+                    double *mirror = k->support + (((nb - 1 - n) * nn + mirror_p) * nn + (nn - 1 - y)) * m + l0;
+                    for (int64_t b = 0; b < count; b++) {
+                        direct[b] = rows[b * columns + c];
+                        if (mirror_p >= half) {
+                            mirror[b] = rows[b * columns + c];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+static void expand_reference(rg_kernel *k, const file_shape *s, const float *time, const float *space, double *rows)
+{
+    int64_t m = s->n_lags, columns = s->ref_nodes;
+    for (int64_t l0 = 0; l0 < m; l0 += EXPAND_BLOCK) {
+        int64_t count = m - l0 < EXPAND_BLOCK ? m - l0 : EXPAND_BLOCK;
+        expand_rows(time, space, s->ref_rank, columns, l0, count, rows);
+        for (int64_t c = 0; c < columns; c++) {
+            for (int64_t b = 0; b < count; b++) {
+                k->reference[c * m + l0 + b] = rows[b * columns + c];
+            }
+        }
+    }
+}
+
+static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint64_t *checksum)
+{
+    char magic[8];
+    uint32_t version_and_pad[2];
+    double reals[4];
+    if (read_exact(file, magic, 8) || memcmp(magic, RG_KERNEL_MAGIC, 8) != 0) {
+        return -1;
+    }
+    if (read_exact(file, version_and_pad, sizeof version_and_pad) || version_and_pad[0] != RG_KERNEL_VERSION) {
+        return -2;
+    }
+    if (read_exact(file, s, sizeof *s) || read_exact(file, reals, sizeof reals) ||
+        read_exact(file, k->hash, RG_HASH_LENGTH) || read_exact(file, checksum, sizeof *checksum)) {
+        return -3;
+    }
+    k->hash[RG_HASH_LENGTH] = '\0';
+    k->spacing = reals[0];
+    k->dt = reals[1];
+    k->reference_step = reals[2];
+    k->influence_range = reals[3];
+    k->n_lags = s->n_lags;
+    k->bays = (s->offsets - 1) / 2;
+    k->nodes = s->nodes;
+    k->ref_nodes = s->ref_nodes;
+    k->node_step = k->spacing / (double)(k->nodes - 1);
+    int sane = s->n_lags >= 2 && s->rank >= 1 && s->offsets >= 1 && s->offsets % 2 == 1 && s->nodes >= 4 &&
+               s->half >= 1 && s->half <= s->nodes && 2 * s->half >= s->nodes && s->ref_rank >= 1 &&
+               s->ref_nodes >= 4 && k->spacing > 0 && k->dt > 0 && k->reference_step > 0 && k->influence_range > 0 &&
+               s->n_lags < 100000000 && s->rank < 100000 && s->offsets < 100000 && s->nodes < 10000 &&
+               s->ref_nodes < 10000000 && s->ref_rank < 100000;
+    return sane ? 0 : -4;
+}
+
+int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_size)
+{
+    static const char *header_errors[] = {"", "not a railgreen kernel (bad magic)",
+                                          "kernel format version differs from this runtime's",
+                                          "truncated header", "header values out of range"};
+    memset(k, 0, sizeof *k);
+    FILE *file = fopen(path, "rb");
+    if (file == NULL) {
+        return fail(error, error_size, "cannot be opened", path);
+    }
+    file_shape s;
+    uint64_t checksum;
+    int header = read_header(file, k, &s, &checksum);
+    if (header != 0) {
+        fclose(file);
+        return fail(error, error_size, header_errors[-header], path);
+    }
+    size_t n_time = (size_t)(s.n_lags * s.rank), n_space = (size_t)(s.rank * s.offsets * s.half * s.nodes);
+    size_t n_rtime = (size_t)(s.n_lags * s.ref_rank), n_rspace = (size_t)(s.ref_rank * s.ref_nodes);
+    size_t words = n_time + n_space + n_rtime + n_rspace;
+    float *payload = malloc(words * sizeof(float));
+    int short_read = payload == NULL || read_exact(file, payload, words * sizeof(float));
+    int trailing = !short_read && fgetc(file) != EOF;
+    fclose(file);
+    if (short_read || trailing) {
+        free(payload);
+        return fail(error, error_size, short_read ? "truncated arrays" : "unexpected bytes after the arrays", path);
+    }
+    if (payload_checksum((const uint32_t *)payload, words) != checksum) {
+        free(payload);
+        return fail(error, error_size, "arrays do not match their checksum (corrupt file)", path);
+    }
+    int64_t widest = s.offsets * s.half * s.nodes > s.ref_nodes ? s.offsets * s.half * s.nodes : s.ref_nodes;
+    double *rows = malloc((size_t)(EXPAND_BLOCK * widest) * sizeof(double));
+    k->support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.n_lags) * sizeof(double));
+    k->reference = malloc((size_t)(s.ref_nodes * s.n_lags) * sizeof(double));
+    if (rows == NULL || k->support == NULL || k->reference == NULL) {
+        free(payload);
+        free(rows);
+        rg_kernel_free(k);
+        return fail(error, error_size, "not enough memory for the expanded tables", path);
+    }
+    expand_support(k, &s, payload, payload + n_time, rows);
+    expand_reference(k, &s, payload + n_time + n_space, payload + n_time + n_space + n_rtime, rows);
+    free(rows);
+    free(payload);
+    return 0;
+}
+
+void rg_kernel_free(rg_kernel *k)
+{
+    free(k->support);
+    free(k->reference);
+    k->support = NULL;
+    k->reference = NULL;
+}
+
+void rg_bay_stencil(const rg_kernel *k, double x, int64_t *bay, int64_t *first, double w[4])
+{
+    *bay = (int64_t)floor(x / k->spacing + 0.5);
+    double local = x - ((double)*bay - 0.5) * k->spacing;
+    rg_stencil(local / k->node_step, k->nodes - 1, first, w);
+}
+
+double rg_kernel_evaluate(const rg_kernel *k, double x, double xi, int64_t lag)
+{
+    int64_t bay_r, bay_s, y0, p0;
+    double wy[4], wp[4];
+    rg_bay_stencil(k, xi, &bay_s, &p0, wp);
+    rg_bay_stencil(k, x, &bay_r, &y0, wy);
+    return rg_kernel_value(k, lag, bay_r - bay_s, p0, wp, y0, wy, fabs(x - xi));
+}

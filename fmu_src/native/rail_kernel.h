@@ -1,0 +1,85 @@
+/*
+ * railgreen native runtime: the tabulated discrete kernel K_l(x, xi) of one track (m/N per sample).
+ *
+ * The C twin of core/kernel.py (GreenKernel): the same tables, stencils and range cut, so the native
+ * and the Python runtimes give the same numbers. The file resources/kernel.bin (written by
+ * build_fmu.py) holds the SVD-compressed float32 arrays of kernel.npz; they are expanded here once,
+ * into a lag-innermost layout so that a source that stays on one stencil reads memory in sequence.
+ */
+#ifndef RAIL_KERNEL_H
+#define RAIL_KERNEL_H
+
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define RG_KERNEL_MAGIC "RGKERNEL"
+#define RG_KERNEL_VERSION 1u
+#define RG_HASH_LENGTH 64
+
+typedef struct {
+    int64_t n_lags;        /* M: lags 0..M-1, one per kernel dt */
+    int64_t bays;          /* B: support part for bay offsets -B..B */
+    int64_t nodes;         /* J+1: support nodes per bay, covering [0, d] */
+    int64_t ref_nodes;     /* Jr+1: reference nodes, r = 0 .. Jr * reference_step */
+    double spacing;        /* d, m */
+    double dt;             /* s */
+    double reference_step; /* m */
+    double influence_range;/* m */
+    double node_step;      /* d / J, m */
+    char hash[RG_HASH_LENGTH + 1];
+    double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N */
+    double *reference;     /* [Jr+1][M], m/N */
+} rg_kernel;
+
+/* Read and expand a kernel file; 0 on success, else -1 with a reason in `error`. */
+int rg_kernel_load(rg_kernel *kernel, const char *path, char *error, size_t error_size);
+void rg_kernel_free(rg_kernel *kernel);
+
+/* First node (0..last-3) and 4 cubic Lagrange weights for coordinate u in node units. */
+static inline void rg_stencil(double u, int64_t last, int64_t *first, double w[4])
+{
+    int64_t f = (int64_t)floor(u) - 1;
+    f = f < 0 ? 0 : (f > last - 3 ? last - 3 : f);
+    double s = u - (double)f;
+    w[0] = -(s - 1) * (s - 2) * (s - 3) / 6;
+    w[1] = s * (s - 2) * (s - 3) / 2;
+    w[2] = -s * (s - 1) * (s - 3) / 2;
+    w[3] = s * (s - 1) * (s - 2) / 6;
+    *first = f;
+}
+
+/* Bay index, first node and weights of position x (m) in its bay (the bay of x is [(b-1/2) d, (b+1/2) d]). */
+void rg_bay_stencil(const rg_kernel *kernel, double x, int64_t *bay, int64_t *first, double weights[4]);
+
+/* K_lag(x, xi), m/N: support part from stencils + reference part, zero beyond the influence range.
+ * offset = receiver bay - source bay; p0/wp the source's stencil, y0/wy the receiver's. */
+static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t offset, int64_t p0, const double wp[4], int64_t y0,
+                       const double wy[4], double distance)
+{
+    if (!(distance <= k->influence_range)) {
+        return 0.0;
+    }
+    int64_t m = k->n_lags, nn = k->nodes;
+    double total = 0.0;
+    if (offset >= -k->bays && offset <= k->bays) {
+        const double *block = k->support + (((offset + k->bays) * nn + p0) * nn + y0) * m + lag;
+        for (int a = 0; a < 4; a++) {
+            const double *row = block + a * nn * m;
+            total += wp[a] * (wy[0] * row[0] + wy[1] * row[m] + wy[2] * row[2 * m] + wy[3] * row[3 * m]);
+        }
+    }
+    if (distance <= (double)(k->ref_nodes - 1) * k->reference_step) {
+        int64_t r0;
+        double wr[4];
+        rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
+        const double *column = k->reference + r0 * m + lag;
+        total += wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
+    }
+    return total;
+}
+
+/* K_lag(x, xi) from positions, m/N. */
+double rg_kernel_evaluate(const rg_kernel *kernel, double x, double xi, int64_t lag);
+
+#endif
