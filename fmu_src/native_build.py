@@ -27,7 +27,6 @@ KERNEL_FILE = "kernel.bin"
 # strict IEEE arithmetic (no FMA contraction, no fast-math): the stencils' floor() must see the numbers
 # numpy sees, so both runtimes pick the same table nodes
 CFLAGS = ("-std=c11", "-O3", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror",
-          "-Wno-format-truncation",  # long paths in log messages are cut, by design
           "-D_POSIX_C_SOURCE=200809L")
 SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
 

@@ -22,7 +22,7 @@ from railgreen.receptance import static_receptance
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from build_fmu import build_railtrack_fmu, build_ssp  # noqa: E402
+from build_fmu import RUNTIMES, build_railtrack_fmu, build_ssp  # noqa: E402
 
 COARSE = KernelSettings(dt=1e-4)  # 1000 lags: fast, same physics
 SPEED = 40.0
@@ -33,17 +33,19 @@ def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("kernels")
 
 
-@pytest.fixture(scope="session")
-def single(tmp_path_factory: pytest.TempPathFactory, cache: Path) -> dict:
+@pytest.fixture(scope="session", params=RUNTIMES)
+def single(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory, cache: Path) -> dict:
+    """One contact and an observer at O; every test using it runs with both runtimes."""
     out = tmp_path_factory.mktemp("fmu") / "RailTrack.fmu"
     return build_railtrack_fmu(contacts=1, observers=(0.0,), out=out, settings=COARSE, cache_dir=cache,
-                               initial_positions=(0.0,), progress=False)
+                               initial_positions=(0.0,), progress=False, runtime=request.param)
 
 
-@pytest.fixture(scope="session")
-def pair(tmp_path_factory: pytest.TempPathFactory, cache: Path) -> dict:
+@pytest.fixture(scope="session", params=RUNTIMES)
+def pair(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory, cache: Path) -> dict:
     out = tmp_path_factory.mktemp("fmu2") / "RailTrack2.fmu"
-    return build_railtrack_fmu(contacts=2, out=out, settings=COARSE, cache_dir=cache, progress=False)
+    return build_railtrack_fmu(contacts=2, out=out, settings=COARSE, cache_dir=cache, progress=False,
+                               runtime=request.param)
 
 
 def _sliding(n: int, dt: float, start: float, speed: float, freq: float | None) -> tuple[np.ndarray, np.ndarray]:
@@ -77,8 +79,15 @@ def test_build_is_valid_small_and_documented(single: dict) -> None:
         expected = {index["F[1]"], index["x[1]"]} if name.startswith("w[") or name.startswith("w_obs") else {index["x[1]"]}
         assert set(outputs[index[name]].get("dependencies").split()) == expected, name
     assert md.find("ModelStructure/InitialUnknowns") is not None
-    module = cs["modelIdentifier"].replace("RailTrack_", "railtrack_")
-    assert f"resources/{module}.py" in files and f"binaries/linux64/{cs['modelIdentifier']}.so" in files
+    assert f"binaries/linux64/{cs['modelIdentifier']}.so" in files
+    if single["runtime"] == "python":
+        module = cs["modelIdentifier"].replace("RailTrack_", "railtrack_")
+        assert f"resources/{module}.py" in files and cs["needsExecutionTool"] == "true"
+    else:  # compiled C: the sources the FMU lists are in sources/, the kernel in resources/
+        listed = [f.get("name") for f in md.find("CoSimulation/SourceFiles").findall("File")]
+        assert listed and all(f"sources/{name}" in files for name in listed)
+        assert "sources/railtrack_config.h" in files and "resources/kernel.bin" in files
+        assert cs["needsExecutionTool"] == "false"
 
 
 def test_builds_have_unique_module_names(single: dict, pair: dict) -> None:

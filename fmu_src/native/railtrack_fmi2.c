@@ -404,7 +404,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 {
     (void)visible;
     const char *name = instanceName ? instanceName : "RailTrack";
-    char folder[4096], path[4200], error[MESSAGE_SIZE];
+    char folder[4096], path[4200], error[2 * sizeof path];
     if (fmuType != fmi2CoSimulation) {
         log_message(functions, name, fmi2Error, "logStatusError", "this FMU supports co-simulation only");
         return NULL;

@@ -1,0 +1,190 @@
+/*
+ * A plain-C master for the native RailTrack FMU, compiled together with the FMU's own sources/ (and,
+ * in the sanitizer test, with AddressSanitizer + UBSan): a test simulation through the FMI 2.0 API
+ * with states, reset, the delayed-input mode and bad inputs.
+ *
+ *     native_driver RESOURCE_FOLDER DT STEPS
+ *
+ * Prints the logger's messages and "w <values>" lines; exits 0 only if every call returned what it should.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "railtrack_variables.h"
+#include "railtrack_config.h"
+
+static int failures = 0;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                   fmi2String message, ...)
+{
+    (void)env;
+    char text[4096];
+    va_list args;
+    va_start(args, message);
+    vsnprintf(text, sizeof text, message, args);
+    va_end(args);
+    printf("log [%s] %d %s: %s\n", name, (int)status, category, text);
+}
+
+static void expect(int ok, const char *what)
+{
+    if (!ok) {
+        printf("FAILED: %s\n", what);
+        failures++;
+    }
+}
+
+static fmi2ValueReference vr_of(const char *name)
+{
+    for (unsigned vr = 0; vr < RG_N_VARIABLES; vr++) {
+        if (strcmp(RG_VARIABLES[vr].name, name) == 0) {
+            return vr;
+        }
+    }
+    printf("FAILED: no variable %s\n", name);
+    exit(2);
+}
+
+static void set_real(fmi2Component c, const char *name, double value)
+{
+    fmi2ValueReference vr = vr_of(name);
+    expect(fmi2SetReal(c, &vr, 1, &value) == fmi2OK, name);
+}
+
+static double get_real(fmi2Component c, const char *name)
+{
+    fmi2ValueReference vr = vr_of(name);
+    double value = NAN;
+    expect(fmi2GetReal(c, &vr, 1, &value) == fmi2OK, name);
+    return value;
+}
+
+static void set_boolean(fmi2Component c, const char *name, int value)
+{
+    fmi2ValueReference vr = vr_of(name);
+    fmi2Boolean b = value ? fmi2True : fmi2False;
+    expect(fmi2SetBoolean(c, &vr, 1, &b) == fmi2OK, name);
+}
+
+/* Moving harmonic force on contact 1 (40 m/s, 772 Hz), the others 2.5 m behind with a constant force. */
+static void set_inputs(fmi2Component c, double t)
+{
+    char name[32];
+    for (int i = 1; i <= RG_CONTACTS; i++) {
+        snprintf(name, sizeof name, "F[%d]", i);
+        set_real(c, name, i == 1 ? 1e5 * (1 + 0.1 * sin(2 * 3.14159265358979323846 * 772 * t)) : 8e4);
+        snprintf(name, sizeof name, "x[%d]", i);
+        set_real(c, name, -1.0 + 40.0 * t - 2.5 * (i - 1));
+        snprintf(name, sizeof name, "v[%d]", i);
+        set_real(c, name, 40.0);
+    }
+}
+
+static double run_steps(fmi2Component c, double dt, int k0, int steps, int print)
+{
+    double last = 0.0;
+    for (int k = k0; k < k0 + steps; k++) {
+        expect(fmi2DoStep(c, k * dt, dt, fmi2True) == fmi2OK, "doStep");
+        set_inputs(c, (k + 1) * dt);
+        last = get_real(c, "w[1]");
+        if (print) {
+            printf("w %d %.17g %.17g %.17g\n", k + 1, last, get_real(c, "w_pred[1]"), get_real(c, "C0[1]"));
+        }
+    }
+    return last;
+}
+
+static fmi2Component start(const char *uri, int delayed)
+{
+    static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = fmi2Instantiate("rail", fmi2CoSimulation, RG_GUID, uri, &callbacks, fmi2False, fmi2False);
+    expect(c != NULL, "instantiate");
+    if (c == NULL) {
+        exit(1);
+    }
+    expect(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK, "setup");
+    expect(fmi2EnterInitializationMode(c) == fmi2OK, "enter init");
+    set_boolean(c, "delayed_inputs", delayed);
+    set_inputs(c, 0.0);
+    expect(fmi2ExitInitializationMode(c) == fmi2OK, "exit init");
+    return c;
+}
+
+static void check_states(fmi2Component c, const char *uri, double dt, int steps)
+{
+    fmi2FMUstate saved = NULL, copy = NULL;
+    size_t size = 0;
+    expect(fmi2GetFMUstate(c, &saved) == fmi2OK, "get state");
+    expect(fmi2SerializedFMUstateSize(c, saved, &size) == fmi2OK && size > 0, "state size");
+    fmi2Byte *bytes = malloc(size);
+    expect(fmi2SerializeFMUstate(c, saved, bytes, size) == fmi2OK, "serialize");
+    double once = run_steps(c, dt, steps, steps, 0);
+    expect(fmi2SetFMUstate(c, saved) == fmi2OK, "set state");
+    expect(run_steps(c, dt, steps, steps, 0) == once, "restored state continues bit-identically");
+    fmi2Component other = start(uri, 0);
+    expect(fmi2DeSerializeFMUstate(other, bytes, size, &copy) == fmi2OK, "deserialize");
+    expect(fmi2SetFMUstate(other, copy) == fmi2OK, "set deserialized state");
+    expect(run_steps(other, dt, steps, steps, 0) == once, "deserialized state continues bit-identically");
+    fmi2FMUstate rejected = NULL;
+    expect(fmi2DeSerializeFMUstate(other, bytes, size - 8, &rejected) == fmi2Error && rejected == NULL,
+           "truncated state refused");
+    bytes[0] ^= 0x55;
+    expect(fmi2DeSerializeFMUstate(other, bytes, size, &rejected) == fmi2Error, "bad magic refused");
+    expect(fmi2FreeFMUstate(c, &saved) == fmi2OK && fmi2FreeFMUstate(other, &copy) == fmi2OK, "free states");
+    free(bytes);
+    fmi2FreeInstance(other);
+}
+
+static void check_bad_inputs(fmi2Component c, double dt)
+{
+    expect(fmi2DoStep(c, 0.0, 1.5 * dt, fmi2True) == fmi2Error, "fractional step refused");
+    expect(fmi2DoStep(c, 0.0, -dt, fmi2True) == fmi2Error, "negative step refused");
+    expect(fmi2DoStep(c, 0.0, NAN, fmi2True) == fmi2Error, "NaN step refused");
+    set_real(c, "F[1]", NAN);  /* kept; the next step is refused */
+    expect(fmi2DoStep(c, 0.0, dt, fmi2True) == fmi2Error, "step after a NaN force refused");
+    expect(fmi2DoStep(c, 0.0, dt, fmi2True) == fmi2OK, "carries on afterwards");
+    fmi2ValueReference w = vr_of("w[1]"), past_end = RG_N_VARIABLES;
+    double value = 1.0;
+    expect(fmi2SetReal(c, &w, 1, &value) == fmi2Error, "setting an output refused");
+    expect(fmi2GetReal(c, &past_end, 1, &value) == fmi2Error, "unknown value reference refused");
+    fmi2String unknown[] = {"noSuchCategory"};
+    expect(fmi2SetDebugLogging(c, fmi2True, 1, unknown) == fmi2Error, "unknown log category refused");
+    expect(fmi2CancelStep(c) == fmi2Error, "cancel step refused");
+}
+
+int main(int argc, char **argv)
+{
+    if (argc != 4) {
+        fprintf(stderr, "usage: %s RESOURCE_FOLDER DT STEPS\n", argv[0]);
+        return 2;
+    }
+    char uri[4200];
+    snprintf(uri, sizeof uri, "file://%s", argv[1]);
+    double dt = atof(argv[2]);
+    int steps = atoi(argv[3]);
+    static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    expect(fmi2Instantiate("bad", fmi2CoSimulation, "{wrong}", uri, &callbacks, fmi2False, fmi2False) == NULL,
+           "wrong GUID refused");
+    expect(fmi2Instantiate("bad", fmi2CoSimulation, RG_GUID, "file:///no/such/folder", &callbacks, fmi2False,
+                           fmi2False) == NULL, "missing kernel refused");
+    fmi2Component c = start(uri, 0);
+    run_steps(c, dt, 0, steps, 1);
+    check_states(c, uri, dt, steps);
+    check_bad_inputs(c, dt);
+    expect(fmi2Reset(c) == fmi2OK, "reset");
+    expect(fmi2EnterInitializationMode(c) == fmi2OK, "enter init after reset");
+    set_boolean(c, "delayed_inputs", 1);
+    set_inputs(c, 0.0);
+    expect(fmi2ExitInitializationMode(c) == fmi2OK, "exit init after reset");
+    run_steps(c, dt, 0, steps, 1);  /* delayed mode: one kernel step per communication step */
+    expect(fmi2DoStep(c, steps * dt, 2 * dt, fmi2True) == fmi2Error, "delayed mode refuses 2 dt");
+    expect(fmi2Terminate(c) == fmi2OK, "terminate");
+    fmi2FreeInstance(c);
+    printf("%s: %d failure(s)\n", failures ? "FAILED" : "OK", failures);
+    return failures ? 1 : 0;
+}
