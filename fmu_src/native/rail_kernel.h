@@ -4,7 +4,8 @@
  * The C twin of core/kernel.py (GreenKernel): the same tables, stencils and range cut, so the native
  * and the Python runtimes give the same numbers. The file resources/kernel.bin (written by
  * build_fmu.py) holds the SVD-compressed float32 arrays of kernel.npz; they are expanded here once,
- * into a lag-innermost layout so that a source that stays on one stencil reads memory in sequence.
+ * with the receiver nodes innermost, so that a 4-node receiver stencil reads contiguous memory and a
+ * source that stays on one stencil moves through memory in sequence from lag to lag.
  */
 #ifndef RAIL_KERNEL_H
 #define RAIL_KERNEL_H
@@ -28,18 +29,22 @@ typedef struct {
     double influence_range;/* m */
     double node_step;      /* d / J, m */
     char hash[RG_HASH_LENGTH + 1];
-    double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N */
-    double *reference;     /* [Jr+1][M], m/N */
+    double *support;       /* [2B+1][J+1 source p][M][J+1 receiver y], m/N */
+    double *reference;     /* [M][Jr+1], m/N */
 } rg_kernel;
 
 /* Read and expand a kernel file; 0 on success, else -1 with a reason in `error`. */
 int rg_kernel_load(rg_kernel *kernel, const char *path, char *error, size_t error_size);
 void rg_kernel_free(rg_kernel *kernel);
 
-/* First node (0..last-3) and 4 cubic Lagrange weights for coordinate u in node units. */
+/* First node (0..last-3) and 4 cubic Lagrange weights for coordinate u in node units.
+ * The node is clip(floor(u) - 1, 0, last - 3) as in kernel.py; truncation gives the same after the clip
+ * (it differs from floor only for negative u, which clips to 0 either way) and, unlike floor() on
+ * baseline x86-64, needs no library call. u is bounded first so that the conversion is defined. */
 static inline void rg_stencil(double u, int64_t last, int64_t *first, double w[4])
 {
-    int64_t f = (int64_t)floor(u) - 1;
+    double bounded = u > (double)(last + 2) ? (double)(last + 2) : (u < -2.0 ? -2.0 : u);
+    int64_t f = (int64_t)bounded - 1;
     f = f < 0 ? 0 : (f > last - 3 ? last - 3 : f);
     double s = u - (double)f;
     w[0] = -(s - 1) * (s - 2) * (s - 3) / 6;
@@ -63,18 +68,17 @@ static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t of
     int64_t m = k->n_lags, nn = k->nodes;
     double total = 0.0;
     if (offset >= -k->bays && offset <= k->bays) {
-        const double *block = k->support + (((offset + k->bays) * nn + p0) * nn + y0) * m + lag;
-        for (int a = 0; a < 4; a++) {
-            const double *row = block + a * nn * m;
-            total += wp[a] * (wy[0] * row[0] + wy[1] * row[m] + wy[2] * row[2 * m] + wy[3] * row[3 * m]);
+        const double *row = k->support + (((offset + k->bays) * nn + p0) * m + lag) * nn + y0;
+        for (int a = 0; a < 4; a++, row += m * nn) {
+            total += wp[a] * (wy[0] * row[0] + wy[1] * row[1] + wy[2] * row[2] + wy[3] * row[3]);
         }
     }
     if (distance <= (double)(k->ref_nodes - 1) * k->reference_step) {
         int64_t r0;
         double wr[4];
         rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
-        const double *column = k->reference + r0 * m + lag;
-        total += wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
+        const double *nodes = k->reference + lag * k->ref_nodes + r0;
+        total += wr[0] * nodes[0] + wr[1] * nodes[1] + wr[2] * nodes[2] + wr[3] * nodes[3];
     }
     return total;
 }
