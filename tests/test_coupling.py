@@ -48,16 +48,19 @@ def _wheel_start(amplitude: float, frequency: float) -> dict:
     return {"roughness_amplitude": amplitude, "roughness_wavelength": 40.0 / frequency}
 
 
+@pytest.mark.parametrize("runtime", ["python", "native"])
 @pytest.mark.parametrize("frequency", [100.0, 772.0])
-def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict, frequency: float) -> None:
-    """fmpy (own master), libcosim and Ecos from the SSP: the monolithic contact force, step for step."""
+def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict, frequency: float,
+                                                         runtime: str) -> None:
+    """fmpy (own master), libcosim and Ecos from the SSP: the monolithic contact force, step for step,
+    with the RailTrack FMU's Python or native runtime."""
     assert one_wheel["problems"] == []
     h, amplitude = SETTINGS.dt, 1e-5
     wheel = WheelParameters(**_wheel_start(amplitude, frequency))
     monolithic = simulate_monolithic(kernel, [wheel], STEPS * h)["F"][:, 0]
     amplitude_f = (monolithic.max() - monolithic.min()) / 2
-    ssp = str(Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}.ssp"))
-    build_coupled_system("one_wheel", Path(ssp), wheel, settings=SETTINGS, progress=False)
+    ssp = str(Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}_{runtime}.ssp"))
+    build_coupled_system("one_wheel", Path(ssp), wheel, settings=SETTINGS, progress=False, runtime=runtime)
     fmus = {"rail": str(Path(ssp).with_name(Path(ssp).stem + "_RailTrack.fmu")),
             "wheel": str(Path(ssp).with_name(Path(ssp).stem + "_Wheel.fmu"))}
     outputs = [["wheel1", "F"]]
@@ -171,17 +174,20 @@ def test_monolithic_solution_is_converged_at_25_us(track: TrackParameters) -> No
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("master", "frequency", "duration"), [("libcosim", 772.0, 1.0), ("ecos", 100.0, 0.25)])
+@pytest.mark.parametrize(("master", "frequency", "duration", "runtime"),
+                         [("libcosim", 772.0, 1.0, "native"), ("ecos", 100.0, 1.0, "native"),
+                          ("libcosim", 772.0, 0.25, "python")])
 def test_long_runs_in_fixed_step_masters_stay_monolithic(kernel, one_wheel: dict, master: str, frequency: float,
-                                                         duration: float) -> None:
-    """The one-wheel SSP at 25 us: 1 s in libcosim (772 Hz roughness), 0.25 s in Ecos (100 Hz; 1 s more would
-    add ~3 min to CI and the scheme is the same): the monolithic force over the first 0.25 s (the
-    identity is step by step; longer would only cost CI time), finite and without growth throughout."""
+                                                         duration: float, runtime: str) -> None:
+    """The one-wheel SSP at 25 us: 1 s in libcosim (772 Hz roughness) and Ecos (100 Hz) with the native rail,
+    0.25 s with the Python rail (the runtimes agree to 1e-12, test_native.py; the Python one costs ~1 ms a
+    step): the monolithic force over the first 0.25 s (the identity is step by step; longer would only
+    cost CI time), finite and without growth throughout."""
     h, steps = SETTINGS.dt, int(round(duration / SETTINGS.dt))
     wheel = WheelParameters(**_wheel_start(1e-5, frequency))
     monolithic = simulate_monolithic(kernel, [wheel], min(duration, 0.25))["F"][:, 0]
-    ssp = Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}.ssp")
-    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
+    ssp = Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}_{runtime}.ssp")
+    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False, runtime=runtime)
     force = np.asarray(run(f"{master}_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
                            outputs=[["wheel1", "F"]])["outputs"][0])
     assert np.all(np.isfinite(force))
