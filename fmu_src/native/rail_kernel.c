@@ -6,7 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define EXPAND_BLOCK 8 /* lags expanded together */
+#define EXPAND_BLOCK 8 /* lags expanded together: one cache line of each lag-innermost row */
 
 typedef struct {
     int64_t n_lags, rank, offsets, half, nodes, ref_rank, ref_nodes;
@@ -57,17 +57,17 @@ static void expand_support(rg_kernel *k, const file_shape *s, const float *time,
     for (int64_t l0 = 0; l0 < m; l0 += EXPAND_BLOCK) {
         int64_t count = m - l0 < EXPAND_BLOCK ? m - l0 : EXPAND_BLOCK;
         expand_rows(time, space, s->rank, columns, l0, count, rows);
-        for (int64_t b = 0; b < count; b++) {
-            for (int64_t n = 0; n < nb; n++) {
-                for (int64_t j = 0; j < half; j++) {
-                    const double *row = rows + b * columns + (n * half + j) * nn;  /* receiver nodes y = 0..J */
-                    double *direct = k->support + ((n * nn + j) * m + l0 + b) * nn;
-                    memcpy(direct, row, (size_t)nn * sizeof(double));
+        for (int64_t n = 0; n < nb; n++) {
+            for (int64_t j = 0; j < half; j++) {
+                for (int64_t y = 0; y < nn; y++) {
+                    int64_t c = (n * half + j) * nn + y;
+                    double *direct = k->support + ((n * nn + j) * nn + y) * m + l0;
                     int64_t mirror_p = nn - 1 - j;
-                    if (mirror_p >= half) {
-                        double *mirror = k->support + (((nb - 1 - n) * nn + mirror_p) * m + l0 + b) * nn;
-                        for (int64_t y = 0; y < nn; y++) {
-                            mirror[nn - 1 - y] = row[y];
+                    double *mirror = k->support + (((nb - 1 - n) * nn + mirror_p) * nn + (nn - 1 - y)) * m + l0;
+                    for (int64_t b = 0; b < count; b++) {
+                        direct[b] = rows[b * columns + c];
+                        if (mirror_p >= half) {
+                            mirror[b] = rows[b * columns + c];
                         }
                     }
                 }
@@ -76,12 +76,17 @@ static void expand_support(rg_kernel *k, const file_shape *s, const float *time,
     }
 }
 
-static void expand_reference(rg_kernel *k, const file_shape *s, const float *time, const float *space)
+static void expand_reference(rg_kernel *k, const file_shape *s, const float *time, const float *space, double *rows)
 {
-    int64_t m = s->n_lags;
+    int64_t m = s->n_lags, columns = s->ref_nodes;
     for (int64_t l0 = 0; l0 < m; l0 += EXPAND_BLOCK) {
         int64_t count = m - l0 < EXPAND_BLOCK ? m - l0 : EXPAND_BLOCK;
-        expand_rows(time, space, s->ref_rank, s->ref_nodes, l0, count, k->reference + l0 * s->ref_nodes);
+        expand_rows(time, space, s->ref_rank, columns, l0, count, rows);
+        for (int64_t c = 0; c < columns; c++) {
+            for (int64_t b = 0; b < count; b++) {
+                k->reference[c * m + l0 + b] = rows[b * columns + c];
+            }
+        }
     }
 }
 
@@ -150,7 +155,8 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
         free(payload);
         return fail(error, error_size, "arrays do not match their checksum (corrupt file)", path);
     }
-    double *rows = malloc((size_t)(EXPAND_BLOCK * s.offsets * s.half * s.nodes) * sizeof(double));
+    int64_t widest = s.offsets * s.half * s.nodes > s.ref_nodes ? s.offsets * s.half * s.nodes : s.ref_nodes;
+    double *rows = malloc((size_t)(EXPAND_BLOCK * widest) * sizeof(double));
     k->support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.n_lags) * sizeof(double));
     k->reference = malloc((size_t)(s.ref_nodes * s.n_lags) * sizeof(double));
     if (rows == NULL || k->support == NULL || k->reference == NULL) {
@@ -160,7 +166,7 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
         return fail(error, error_size, "not enough memory for the expanded tables", path);
     }
     expand_support(k, &s, payload, payload + n_time, rows);
-    expand_reference(k, &s, payload + n_time + n_space, payload + n_time + n_space + n_rtime);
+    expand_reference(k, &s, payload + n_time + n_space, payload + n_time + n_space + n_rtime, rows);
     free(rows);
     free(payload);
     return 0;

@@ -4,8 +4,9 @@
  * The C twin of core/kernel.py (GreenKernel): the same tables, stencils and range cut, so the native
  * and the Python runtimes give the same numbers. The file resources/kernel.bin (written by
  * build_fmu.py) holds the SVD-compressed float32 arrays of kernel.npz; they are expanded here once,
- * with the receiver nodes innermost, so that a 4-node receiver stencil reads contiguous memory and a
- * source that stays on one stencil moves through memory in sequence from lag to lag.
+ * into a lag-innermost layout: a source stays on one stencil for many samples, so from lag to lag the
+ * 16 + 4 table values it needs move through memory in sequence (2.5 cache lines a lag; a layout
+ * with the receiver nodes innermost reads 6.5 and was measured 1.8x slower for 4 contacts).
  */
 #ifndef RAIL_KERNEL_H
 #define RAIL_KERNEL_H
@@ -29,8 +30,8 @@ typedef struct {
     double influence_range;/* m */
     double node_step;      /* d / J, m */
     char hash[RG_HASH_LENGTH + 1];
-    double *support;       /* [2B+1][J+1 source p][M][J+1 receiver y], m/N */
-    double *reference;     /* [M][Jr+1], m/N */
+    double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N */
+    double *reference;     /* [Jr+1][M], m/N */
 } rg_kernel;
 
 /* Read and expand a kernel file; 0 on success, else -1 with a reason in `error`. */
@@ -68,17 +69,18 @@ static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t of
     int64_t m = k->n_lags, nn = k->nodes;
     double total = 0.0;
     if (offset >= -k->bays && offset <= k->bays) {
-        const double *row = k->support + (((offset + k->bays) * nn + p0) * m + lag) * nn + y0;
-        for (int a = 0; a < 4; a++, row += m * nn) {
-            total += wp[a] * (wy[0] * row[0] + wy[1] * row[1] + wy[2] * row[2] + wy[3] * row[3]);
+        const double *block = k->support + (((offset + k->bays) * nn + p0) * nn + y0) * m + lag;
+        for (int a = 0; a < 4; a++) {
+            const double *row = block + a * nn * m;
+            total += wp[a] * (wy[0] * row[0] + wy[1] * row[m] + wy[2] * row[2 * m] + wy[3] * row[3 * m]);
         }
     }
     if (distance <= (double)(k->ref_nodes - 1) * k->reference_step) {
         int64_t r0;
         double wr[4];
         rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
-        const double *nodes = k->reference + lag * k->ref_nodes + r0;
-        total += wr[0] * nodes[0] + wr[1] * nodes[1] + wr[2] * nodes[2] + wr[3] * nodes[3];
+        const double *column = k->reference + r0 * m + lag;
+        total += wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
     }
     return total;
 }
