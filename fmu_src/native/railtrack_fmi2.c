@@ -573,29 +573,18 @@ static fmi2Status no_such_variables(fmi2Component c, size_t nvr, const char *typ
     return refuse(c, "this FMU has no %s variables", type);
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-{
-    (void)vr, (void)value;
-    return no_such_variables(c, nvr, "Integer");
-}
+/* Integer and String access: this FMU has no such variables (value references must not be used). */
+#define NO_VARIABLES(function, type, qualifier, name)                                                    \
+    fmi2Status function(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, qualifier type value[]) \
+    {                                                                                                     \
+        (void)vr, (void)value;                                                                            \
+        return no_such_variables(c, nvr, name);                                                           \
+    }
 
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
-{
-    (void)vr, (void)value;
-    return no_such_variables(c, nvr, "Integer");
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
-{
-    (void)vr, (void)value;
-    return no_such_variables(c, nvr, "String");
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
-{
-    (void)vr, (void)value;
-    return no_such_variables(c, nvr, "String");
-}
+NO_VARIABLES(fmi2GetInteger, fmi2Integer, , "Integer")
+NO_VARIABLES(fmi2SetInteger, fmi2Integer, const, "Integer")
+NO_VARIABLES(fmi2GetString, fmi2String, , "String")
+NO_VARIABLES(fmi2SetString, fmi2String, const, "String")
 
 /* ---- FMU state ---------------------------------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
@@ -752,32 +741,16 @@ static fmi2Status no_status(fmi2Component c, fmi2StatusKind s)
     return refuse(c, "%s", "fmi2DoStep never returns fmi2Pending, so there is no status to query");
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)value;
-    return no_status(c, s);
-}
+/* The five status getters of FMI 2.0, all refused the same way. */
+#define STATUS_GETTER(function, type)                                                 \
+    fmi2Status function(fmi2Component c, const fmi2StatusKind s, type *value)       \
+    {                                                                                 \
+        (void)value;                                                                  \
+        return no_status(c, s);                                                       \
+    }
 
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
-{
-    (void)value;
-    return no_status(c, s);
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    (void)value;
-    return no_status(c, s);
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    (void)value;
-    return no_status(c, s);
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    (void)value;
-    return no_status(c, s);
-}
+STATUS_GETTER(fmi2GetStatus, fmi2Status)
+STATUS_GETTER(fmi2GetRealStatus, fmi2Real)
+STATUS_GETTER(fmi2GetIntegerStatus, fmi2Integer)
+STATUS_GETTER(fmi2GetBooleanStatus, fmi2Boolean)
+STATUS_GETTER(fmi2GetStringStatus, fmi2String)
