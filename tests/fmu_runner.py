@@ -366,3 +366,19 @@ def wheel_states(rail: str, wheel: str, h: float, steps: int, wheel_start: dict)
     for inst in (r, w, r2, w2):
         inst.close()
     return {"once": once, "again": again, "other": other}
+
+
+def instantiate(unzip_dir: str) -> dict:
+    """Instantiate an extracted FMU with debug logging off: did it work? (its log lines come back in _log)"""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(unzip_dir)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="rail")
+    try:
+        fmu.instantiate(loggingOn=False)
+    except Exception:  # fmpy raises a bare Exception when fmi2Instantiate returns NULL
+        return {"instantiated": False}
+    fmu.freeInstance()
+    return {"instantiated": True}

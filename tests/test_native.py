@@ -121,6 +121,33 @@ def test_native_library_needs_no_python(coarse: dict[str, str], tmp_path: Path) 
     np.testing.assert_allclose(w, expected, rtol=2e-4)
 
 
+DAMAGES = {"flipped_byte": "do not match their checksum", "truncated": "truncated arrays",
+           "missing": "cannot be opened", "foreign": "not a railgreen kernel"}
+
+
+@pytest.mark.parametrize("damage", sorted(DAMAGES))
+def test_damaged_kernel_file_is_refused_with_a_reason(coarse: dict[str, str], tmp_path: Path, damage: str) -> None:
+    """fmi2Instantiate returns NULL and logs why (debug logging off); an intact copy instantiates."""
+    folder = tmp_path / "fmu"
+    with zipfile.ZipFile(coarse["native"]) as fmu:
+        fmu.extractall(folder)
+    assert run("instantiate", unzip_dir=str(folder))["instantiated"]
+    kernel = folder / "resources" / "kernel.bin"
+    data = bytearray(kernel.read_bytes())
+    if damage == "flipped_byte":
+        data[len(data) // 2] ^= 0x01
+    elif damage == "truncated":
+        data = data[: len(data) - 1000]
+    elif damage == "foreign":
+        data[:8] = b"NOTAKERN"
+    kernel.write_bytes(bytes(data))
+    if damage == "missing":
+        kernel.unlink()
+    result = run("instantiate", unzip_dir=str(folder))
+    assert not result["instantiated"]
+    assert any(DAMAGES[damage] in line for line in result["_log"]), result["_log"]
+
+
 def _pack_rail_ssp(fmu: str, out: Path, force: float) -> None:
     """The example rail.ssd with F[1] set in its parameter set."""
     ssd = (ROOT / "examples" / "ssp" / "rail.ssd").read_text()
@@ -163,7 +190,8 @@ def test_sanitizers_are_active(tmp_path: Path, report: str) -> None:
 
 def test_shipped_sources_run_clean_under_address_and_ub_sanitizers(coarse: dict[str, str], tmp_path: Path) -> None:
     """tests/native_driver.c + the FMU's sources/: a simulation with states, reset, delayed mode and bad inputs;
-    no sanitizer report, every call returns what it should, and w equals the Python runtime's."""
+    no sanitizer report, every call returns what it should, the refusals are logged although the driver
+    instantiates with logging off, and w equals the Python runtime's."""
     folder = tmp_path / "fmu"
     with zipfile.ZipFile(coarse["native"]) as fmu:
         fmu.extractall(folder)
