@@ -38,49 +38,68 @@ typedef struct {
 int rg_kernel_load(rg_kernel *kernel, const char *path, char *error, size_t error_size);
 void rg_kernel_free(rg_kernel *kernel);
 
-/* First node (0..last-3) and 4 cubic Lagrange weights for coordinate u in node units.
- * The node is clip(floor(u) - 1, 0, last - 3) as in kernel.py; truncation gives the same after the clip
- * (it differs from floor only for negative u, which clips to 0 either way) and, unlike floor() on
- * baseline x86-64, needs no library call. u is bounded first so that the conversion is defined. */
-static inline void rg_stencil(double u, int64_t last, int64_t *first, double w[4])
+/* The 4 cubic Lagrange weights w[0..3] at s (in node units from the first node) for nodes 0..3; s may be
+ * a double or a vector of doubles. */
+#define LAGRANGE_WEIGHTS(s, w)                         \
+    do {                                               \
+        (w)[0] = -((s) - 1) * ((s) - 2) * ((s) - 3) / 6; \
+        (w)[1] = (s) * ((s) - 2) * ((s) - 3) / 2;        \
+        (w)[2] = -(s) * ((s) - 1) * ((s) - 3) / 2;       \
+        (w)[3] = (s) * ((s) - 1) * ((s) - 2) / 6;        \
+    } while (0)
+
+/* First node (0..last-3) of the 4-node stencil for coordinate u in node units: clip(floor(u) - 1, 0, last - 3)
+ * as in kernel.py. Truncation gives the same after the clip (it differs from floor only for negative u,
+ * which clips to 0 either way) and, unlike floor() on baseline x86-64, needs no library call; u is
+ * bounded first so that the conversion is defined. */
+static inline int64_t rg_stencil_first(double u, int64_t last)
 {
     double bounded = u > (double)(last + 2) ? (double)(last + 2) : (u < -2.0 ? -2.0 : u);
     int64_t f = (int64_t)bounded - 1;
-    f = f < 0 ? 0 : (f > last - 3 ? last - 3 : f);
+    return f < 0 ? 0 : (f > last - 3 ? last - 3 : f);
+}
+
+/* First node and the 4 cubic Lagrange weights for coordinate u in node units. */
+static inline void rg_stencil(double u, int64_t last, int64_t *first, double w[4])
+{
+    int64_t f = rg_stencil_first(u, last);
     double s = u - (double)f;
-    w[0] = -(s - 1) * (s - 2) * (s - 3) / 6;
-    w[1] = s * (s - 2) * (s - 3) / 2;
-    w[2] = -s * (s - 1) * (s - 3) / 2;
-    w[3] = s * (s - 1) * (s - 2) / 6;
+    LAGRANGE_WEIGHTS(s, w);
     *first = f;
 }
 
 /* Bay index, first node and weights of position x (m) in its bay (the bay of x is [(b-1/2) d, (b+1/2) d]). */
 void rg_bay_stencil(const rg_kernel *kernel, double x, int64_t *bay, int64_t *first, double weights[4]);
 
+/* Reference part g_ref(distance, lag) (m/N), zero beyond its table. */
+static inline double rg_reference_value(const rg_kernel *k, int64_t lag, double distance)
+{
+    if (!(distance <= (double)(k->ref_nodes - 1) * k->reference_step)) {
+        return 0.0;
+    }
+    int64_t r0, m = k->n_lags;
+    double wr[4];
+    rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
+    const double *column = k->reference + r0 * m + lag;
+    return wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
+}
+
 /* K_lag(x, xi), m/N: support part from stencils + reference part, zero beyond the influence range.
  * offset = receiver bay - source bay; p0/wp the source's stencil, y0/wy the receiver's. */
-static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t offset, int64_t p0, const double wp[4], int64_t y0,
-                       const double wy[4], double distance)
+static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t offset, int64_t p0, const double wp[4],
+                                     int64_t y0, const double wy[4], double distance)
 {
     if (!(distance <= k->influence_range)) {
         return 0.0;
     }
     int64_t m = k->n_lags, nn = k->nodes;
-    double total = 0.0;
+    double total = rg_reference_value(k, lag, distance);
     if (offset >= -k->bays && offset <= k->bays) {
         const double *block = k->support + (((offset + k->bays) * nn + p0) * nn + y0) * m + lag;
         for (int a = 0; a < 4; a++) {
             const double *row = block + a * nn * m;
             total += wp[a] * (wy[0] * row[0] + wy[1] * row[m] + wy[2] * row[2 * m] + wy[3] * row[3 * m]);
         }
-    }
-    if (distance <= (double)(k->ref_nodes - 1) * k->reference_step) {
-        int64_t r0;
-        double wr[4];
-        rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
-        const double *column = k->reference + r0 * m + lag;
-        total += wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
     }
     return total;
 }

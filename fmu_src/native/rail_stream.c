@@ -7,14 +7,17 @@
 
 static int64_t slot_of(const rg_stream *s, int64_t lag)
 {
-    int64_t m = s->kernel->n_lags, slot = (s->head - lag) % m;
+    int64_t m = s->kernel->n_lags, slot = (s->head + lag) % m;  /* slots ascend with the lag */
     return slot < 0 ? slot + m : slot;
 }
 
 static void update_stencil(rg_stream *s, int j, int64_t slot)
 {
-    int64_t at = (int64_t)j * s->kernel->n_lags + slot;
+    int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot;
     rg_bay_stencil(s->kernel, s->position[at], &s->bay[at], &s->first[at], &s->weights[4 * at]);
+    for (int a = 0; a < 4; a++) {
+        s->scaled[(4 * j + a) * m + slot] = s->force[at] * s->weights[4 * at + a];
+    }
 }
 
 /* Write the live samples: linear from the last communication point (lag `interval`) to the inputs. */
@@ -49,9 +52,10 @@ int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, cons
     s->bay = calloc(ring, sizeof(int64_t));
     s->first = calloc(ring, sizeof(int64_t));
     s->weights = calloc(4 * ring, sizeof(double));
+    s->scaled = calloc(4 * ring, sizeof(double));
     s->inputs = calloc(2 * (size_t)n, sizeof(double));
     s->anchor = calloc(2 * (size_t)n, sizeof(double));
-    if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->weights || !s->inputs || !s->anchor) {
+    if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->weights || !s->scaled || !s->inputs || !s->anchor) {
         rg_stream_free(s);
         return -1;
     }
@@ -70,6 +74,7 @@ void rg_stream_free(rg_stream *s)
     free(s->bay);
     free(s->first);
     free(s->weights);
+    free(s->scaled);
     free(s->inputs);
     free(s->anchor);
     memset(s, 0, sizeof *s);
@@ -84,7 +89,7 @@ void rg_stream_start(rg_stream *s, const double *forces, const double *positions
         s->anchor[s->n + j] = positions[j];
         double back = speeds ? speeds[j] * s->kernel->dt : 0.0;
         for (int64_t lag = 0; lag < m; lag++) {  /* head = 0: lag l sits in slot (-l) mod M */
-            int64_t slot = lag == 0 ? 0 : m - lag;
+            int64_t slot = lag;  /* head = 0 */
             s->force[j * m + slot] = s->anchor[j];
             s->position[j * m + slot] = s->anchor[s->n + j] - back * (double)lag;
             update_stencil(s, j, slot);
@@ -107,29 +112,135 @@ void rg_stream_advance(rg_stream *s, int64_t n_samples)
 {
     refresh_live(s);
     memcpy(s->anchor, s->inputs, 2 * (size_t)s->n * sizeof(double));
-    s->head = (s->head + n_samples) % s->kernel->n_lags;
+    s->head = ((s->head - n_samples) % s->kernel->n_lags + s->kernel->n_lags) % s->kernel->n_lags;
     s->interval = n_samples;
     s->steps += n_samples;
     refresh_live(s);
 }
 
+/* The hot path (a source and a receiver over all lags) works on two lags at a time with GCC/Clang vector
+ * types: SSE2 on x86-64, plain code elsewhere. Each lane does the same IEEE operations as the scalar
+ * code, so only the order of the final sums differs from kernel.py's. */
+typedef double v2d __attribute__((vector_size(16)));
+
+static v2d load2(const double *p)
+{
+    v2d v;
+    memcpy(&v, p, sizeof v);
+    return v;
+}
+
+typedef struct {
+    double x;            /* receiver position, m */
+    int64_t bay, first;  /* receiver stencil */
+    double weights[4];
+} receiver;
+
+/* A source's samples in consecutive ring slots (the lags l0.. in order): views into rg_stream. */
+typedef struct {
+    const double *force, *position, *scaled;  /* scaled: [4][M] from the first sample */
+    const int64_t *bay, *first;
+    int64_t l0, count;                        /* kernel lag of the first sample, number of samples */
+} segment;
+
+/* F g_ref(|x - xi|, lag) of the segment's sample i (zero beyond the influence range). */
+static double reference_one(const rg_kernel *k, const receiver *r, const segment *g, int64_t i)
+{
+    double distance = fabs(r->x - g->position[i]);
+    return distance <= k->influence_range ? g->force[i] * rg_reference_value(k, g->l0 + i, distance) : 0.0;
+}
+
+/* sum over the segment of F g_ref(|x - xi|, lag), two lags at a time where they share a stencil. */
+static double reference_sum(const rg_kernel *k, const receiver *r, const segment *g)
+{
+    int64_t m = k->n_lags, last = k->ref_nodes - 1, i = 0;
+    double step = k->reference_step, table = (double)last * step, total = 0.0;
+    double limit = table < k->influence_range ? table : k->influence_range;
+    v2d paired = {0.0, 0.0};
+    for (; i + 2 <= g->count; i += 2) {
+        double d0 = fabs(r->x - g->position[i]), d1 = fabs(r->x - g->position[i + 1]);
+        if (d0 <= limit && d1 <= limit) {
+            v2d u = (v2d){d0, d1} / (v2d){step, step};
+            int64_t f = rg_stencil_first(u[0], last);
+            if (f == rg_stencil_first(u[1], last)) {
+                v2d s = u - (v2d){(double)f, (double)f}, w[4];
+                LAGRANGE_WEIGHTS(s, w);
+                const double *column = k->reference + f * m + g->l0 + i;
+                paired += load2(g->force + i) * (w[0] * load2(column) + w[1] * load2(column + m) +
+                                                 w[2] * load2(column + 2 * m) + w[3] * load2(column + 3 * m));
+                continue;
+            }
+        }
+        total += reference_one(k, r, g, i) + reference_one(k, r, g, i + 1);
+    }
+    for (; i < g->count; i++) {
+        total += reference_one(k, r, g, i);
+    }
+    return total + paired[0] + paired[1];
+}
+
+/* Support part of `len` lags on one source stencil from `block` (the table at its first node pair and
+ * first lag): sum_l sum_a (F wp_a)(l) sum_b wy_b T[a][b][l]. */
+static double run_support(const rg_kernel *k, const double *block, const double *scaled, int64_t len,
+                          const double wy[4])
+{
+    int64_t m = k->n_lags, nn = k->nodes;
+    v2d w0 = {wy[0], wy[0]}, w1 = {wy[1], wy[1]}, w2 = {wy[2], wy[2]}, w3 = {wy[3], wy[3]}, paired = {0.0, 0.0};
+    double tail = 0.0;
+    for (int a = 0; a < 4; a++) {
+        const double *r0 = block + a * nn * m, *r1 = r0 + m, *r2 = r1 + m, *r3 = r2 + m, *f = scaled + a * m;
+        int64_t i = 0;
+        for (; i + 2 <= len; i += 2) {
+            paired += load2(f + i) * (w0 * load2(r0 + i) + w1 * load2(r1 + i) + w2 * load2(r2 + i) +
+                                      w3 * load2(r3 + i));
+        }
+        for (; i < len; i++) {
+            tail += f[i] * (wy[0] * r0[i] + wy[1] * r1[i] + wy[2] * r2[i] + wy[3] * r3[i]);
+        }
+    }
+    return paired[0] + paired[1] + tail;
+}
+
+/* sum over the segment of the support part, in runs of lags whose source stays on one stencil. */
+static double support_sum(const rg_kernel *k, const receiver *r, const segment *g)
+{
+    double total = 0.0;
+    for (int64_t i = 0; i < g->count;) {
+        if (!(fabs(r->x - g->position[i]) <= k->influence_range)) {
+            i++;
+            continue;
+        }
+        int64_t end = i + 1;
+        while (end < g->count && g->bay[end] == g->bay[i] && g->first[end] == g->first[i] &&
+               fabs(r->x - g->position[end]) <= k->influence_range) {
+            end++;
+        }
+        int64_t offset = r->bay - g->bay[i];
+        if (offset >= -k->bays && offset <= k->bays) {
+            const double *block = k->support +
+                                  (((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first) * k->n_lags +
+                                  g->l0 + i;
+            total += run_support(k, block, g->scaled + i, end - i, r->weights);
+        }
+        i = end;
+    }
+    return total;
+}
+
 /* sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source. */
 static double pair_sum(const rg_stream *s, int j, double x, int64_t lo, int64_t hi, int64_t lead)
 {
+    receiver r = {.x = x};
+    rg_bay_stencil(s->kernel, x, &r.bay, &r.first, r.weights);
     const rg_kernel *k = s->kernel;
-    int64_t m = k->n_lags, bay_r, y0;
-    double wy[4];
-    rg_bay_stencil(k, x, &bay_r, &y0, wy);
-    const double *force = s->force + j * m, *position = s->position + j * m, *weights = s->weights + 4 * j * m;
-    const int64_t *bay = s->bay + j * m, *first = s->first + j * m;
+    int64_t m = k->n_lags;
     double total = 0.0;
-    int64_t slot = slot_of(s, lo);
-    for (int64_t lag = lo; lag < hi; lag++) {
-        if (force[slot] != 0.0) {
-            total += force[slot] * rg_kernel_value(k, lag + lead, bay_r - bay[slot], first[slot], weights + 4 * slot,
-                                                   y0, wy, fabs(x - position[slot]));
-        }
-        slot = slot == 0 ? m - 1 : slot - 1;
+    for (int64_t lag = lo; lag < hi;) {  /* lags run through the ring in order; it wraps at most once */
+        int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag;
+        segment g = {s->force + j * m + slot, s->position + j * m + slot, s->scaled + 4 * j * m + slot,
+                     s->bay + j * m + slot, s->first + j * m + slot, lag + lead, count};
+        total += reference_sum(k, &r, &g) + support_sum(k, &r, &g);
+        lag += count;
     }
     return total;
 }

@@ -21,7 +21,8 @@ typedef struct {
     int64_t *bay;          /* ring [n][M]: source stencil of each sample */
     int64_t *first;        /* ring [n][M] */
     double *weights;       /* ring [n][M][4] */
-    int64_t head;          /* ring slot of lag 0 (the current time) */
+    double *scaled;        /* ring [n][4][M]: force x source weights, per weight contiguous in lag */
+    int64_t head;          /* ring slot of lag 0 (the current time); lag l sits in slot head + l */
     int64_t interval;      /* samples since the last communication point */
     int64_t steps;         /* samples since start */
     double *inputs;        /* [2][n]: current (force, position) */
