@@ -94,6 +94,22 @@ def test_native_equals_python_runtime_with_the_default_kernel(default: dict[str,
     assert np.all(difference <= EQUAL), dict(zip(OUTPUTS, difference))
 
 
+def test_native_fmu_has_the_python_fmus_interface(coarse: dict[str, str]) -> None:
+    """Same variables (names, types, causality, variability, units, start values, descriptions), same
+    model structure; only the tool-related attributes differ."""
+    from fmpy import read_model_description
+
+    described = {}
+    for runtime, fmu in coarse.items():
+        md = read_model_description(fmu)
+        variables = [(v.name, v.type, v.causality, v.variability, v.initial, v.unit, v.start, v.description)
+                     for v in md.modelVariables]
+        structure = [(u.variable.name, tuple(d.name for d in u.dependencies)) for u in md.outputs + md.initialUnknowns]
+        described[runtime] = (variables, structure, md.defaultExperiment.stepSize,
+                              md.coSimulation.canGetAndSetFMUstate, md.coSimulation.canSerializeFMUstate)
+    assert described["native"] == described["python"]
+
+
 def test_native_library_needs_no_python(coarse: dict[str, str], tmp_path: Path) -> None:
     """No libpython among the binary's libraries; the Ecos command-line tool runs it with an empty environment."""
     folder = tmp_path / "fmu"
