@@ -458,21 +458,20 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c)
-{
-    (void)c;
-    return fmi2OK;
-}
+/* Calls that change nothing here: inputs may be set in any mode, outputs are always current. */
+#define NOTHING_TO_DO(function)           \
+    fmi2Status function(fmi2Component c) \
+    {                                     \
+        (void)c;                          \
+        return fmi2OK;                    \
+    }
+
+NOTHING_TO_DO(fmi2EnterInitializationMode)
+NOTHING_TO_DO(fmi2Terminate)
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     exit_initialization(c);
-    return fmi2OK;
-}
-
-fmi2Status fmi2Terminate(fmi2Component c)
-{
-    (void)c;
     return fmi2OK;
 }
 
