@@ -236,10 +236,7 @@ def _package_native(spec: FmuSpec, tag: str, out: Path, kernel_file: Path, conta
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
             fmu.writestr("modelDescription.xml", xml)
             fmu.write(library, f"binaries/linux64/{model_identifier}.so")
-            fmu.write(kernel_bin, f"resources/{KERNEL_FILE}")
-            for name, source in spec.resources.items():
-                if not isinstance(source, Path):
-                    fmu.writestr(f"resources/{name}", source)
+            fmu.write(kernel_bin, f"resources/{KERNEL_FILE}")  # the configuration is compiled in
             for source in sorted(sources.iterdir()):
                 fmu.write(source, f"sources/{source.name}")
         partial.replace(out)

@@ -37,7 +37,7 @@ def payload_checksum(words: np.ndarray) -> int:
     return int(np.sum(words.astype(np.uint64) * (2 * index + 1), dtype=np.uint64))
 
 
-def write_kernel_bin(npz: Path, out: Path) -> dict:
+def write_kernel_bin(npz: Path, out: Path) -> None:
     """Convert a kernel .npz (kernel.py's stored form) into the native runtime's kernel.bin."""
     with np.load(npz, allow_pickle=False) as data:
         arrays = {name: data[name] for name in data.files}
@@ -62,7 +62,6 @@ def write_kernel_bin(npz: Path, out: Path) -> dict:
     partial = out.with_name(out.name + ".partial")
     partial.write_bytes(header + payload.tobytes())
     partial.replace(out)
-    return {"bytes": out.stat().st_size, "kernel_hash": meta["kernel_hash"]}
 
 
 def _c_string(text: str) -> str:

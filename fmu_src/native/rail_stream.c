@@ -14,9 +14,10 @@ static int64_t slot_of(const rg_stream *s, int64_t lag)
 static void update_stencil(rg_stream *s, int j, int64_t slot)
 {
     int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot;
-    rg_bay_stencil(s->kernel, s->position[at], &s->bay[at], &s->first[at], &s->weights[4 * at]);
+    double weights[4];
+    rg_bay_stencil(s->kernel, s->position[at], &s->bay[at], &s->first[at], weights);
     for (int a = 0; a < 4; a++) {
-        s->scaled[(4 * j + a) * m + slot] = s->force[at] * s->weights[4 * at + a];
+        s->scaled[(4 * j + a) * m + slot] = s->force[at] * weights[a];
     }
 }
 
@@ -51,11 +52,11 @@ int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, cons
     s->position = calloc(ring, sizeof(double));
     s->bay = calloc(ring, sizeof(int64_t));
     s->first = calloc(ring, sizeof(int64_t));
-    s->weights = calloc(4 * ring, sizeof(double));
     s->scaled = calloc(4 * ring, sizeof(double));
     s->inputs = calloc(2 * (size_t)n, sizeof(double));
     s->anchor = calloc(2 * (size_t)n, sizeof(double));
-    if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->weights || !s->scaled || !s->inputs || !s->anchor) {
+    if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->scaled || !s->inputs ||
+        !s->anchor) {
         rg_stream_free(s);
         return -1;
     }
@@ -73,7 +74,6 @@ void rg_stream_free(rg_stream *s)
     free(s->position);
     free(s->bay);
     free(s->first);
-    free(s->weights);
     free(s->scaled);
     free(s->inputs);
     free(s->anchor);

@@ -18,10 +18,9 @@ typedef struct {
     double *observers;     /* [n_obs], m */
     double *force;         /* ring [n][M], N */
     double *position;      /* ring [n][M], m */
-    int64_t *bay;          /* ring [n][M]: source stencil of each sample */
+    int64_t *bay;          /* ring [n][M]: source stencil of each sample: bay, first node, */
     int64_t *first;        /* ring [n][M] */
-    double *weights;       /* ring [n][M][4] */
-    double *scaled;        /* ring [n][4][M]: force x source weights, per weight contiguous in lag */
+    double *scaled;        /* ring [n][4][M]: and force x weights, per weight contiguous in lag */
     int64_t head;          /* ring slot of lag 0 (the current time); lag l sits in slot head + l */
     int64_t interval;      /* samples since the last communication point */
     int64_t steps;         /* samples since start */

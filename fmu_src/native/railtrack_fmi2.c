@@ -615,7 +615,9 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
 {
-    (void)c;
+    if (state == NULL) {
+        return refuse(c, "%s", "no FMU state to measure (null state)");
+    }
     *size = ((const SavedState *)state)->size;
     return fmi2OK;
 }
@@ -623,6 +625,9 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
 {
     const SavedState *saved = state;
+    if (saved == NULL) {
+        return refuse(c, "%s", "no FMU state to serialize (null state)");
+    }
     if (size < saved->size) {
         return refuse(c, "%s", "buffer too small for the serialized FMU state");
     }
