@@ -222,16 +222,6 @@ static int put(Cursor *c, const void *data, size_t size)
     return 0;
 }
 
-static int take(Cursor *c, void *data, size_t size)
-{
-    if ((size_t)(c->end - c->at) < size) {
-        return -1;
-    }
-    memcpy(data, c->at, size);
-    c->at += size;
-    return 0;
-}
-
 typedef struct {
     char magic[8];
     uint32_t version, contacts, observers, reserved;
@@ -295,7 +285,8 @@ static const char *check_header(const Instance *inst, const StateHeader *h)
     return NULL;
 }
 
-static fmi2Status restore_state(Instance *inst, const unsigned char *bytes, size_t size)
+/* Size and header of state bytes for this instance (initialised first, as the Python runtime does). */
+static fmi2Status accept_state(Instance *inst, const unsigned char *bytes, size_t size, StateHeader *h)
 {
     if (!inst->initialized) {
         exit_initialization(inst);
@@ -304,19 +295,23 @@ static fmi2Status restore_state(Instance *inst, const unsigned char *bytes, size
         LOG_ERROR(inst, "FMU state rejected: %zu bytes, expected %zu", size, state_size(inst));
         return fmi2Error;
     }
+    memcpy(h, bytes, sizeof *h);
+    const char *problem = check_header(inst, h);
+    return problem ? refuse(inst, "FMU state rejected: %s", problem) : fmi2OK;
+}
+
+static fmi2Status restore_state(Instance *inst, const unsigned char *bytes, size_t size)
+{
     StateHeader h;
-    Cursor c = {(unsigned char *)bytes, bytes + size};
-    take(&c, &h, sizeof h);
-    const char *problem = check_header(inst, &h);
-    if (problem) {
-        return refuse(inst, "FMU state rejected: %s", problem);
+    if (accept_state(inst, bytes, size, &h) != fmi2OK) {
+        return fmi2Error;
     }
     size_t count = (size - sizeof h) / sizeof(double), ring = (size_t)(N * inst->kernel->n_lags);
     double *values = malloc(count * sizeof(double));
     if (values == NULL) {
         return refuse(inst, "FMU state rejected: %s", "out of memory");
     }
-    take(&c, values, count * sizeof(double));
+    memcpy(values, bytes + sizeof h, count * sizeof(double));
     for (size_t i = 0; i < count; i++) {
         if (!isfinite(values[i])) {
             free(values);
@@ -638,18 +633,9 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
 {
     Instance *inst = c;
-    if (!inst->initialized) {
-        exit_initialization(inst);
-    }
-    if (size != state_size(inst)) {
-        LOG_ERROR(inst, "FMU state rejected: %zu bytes, expected %zu", size, state_size(inst));
-        return fmi2Error;
-    }
     StateHeader h;
-    memcpy(&h, bytes, sizeof h);
-    const char *problem = check_header(inst, &h);
-    if (problem) {
-        return refuse(inst, "FMU state rejected: %s", problem);
+    if (accept_state(inst, (const unsigned char *)bytes, size, &h) != fmi2OK) {
+        return fmi2Error;
     }
     SavedState *saved = malloc(sizeof(SavedState) + size);
     if (saved == NULL) {
