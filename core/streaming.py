@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import struct
 
 import numpy as np
@@ -28,11 +29,40 @@ import numpy as np
 from .kernel import GreenKernel
 
 STATE_MAGIC = b"RGSTATE\0"
-STATE_VERSION = 1
+STATE_VERSION = 2
+STEP_TOLERANCE = 1e-9  # relative tolerance on "a step is an integer multiple of dt"
+LONGEST_RAMP = 2.0**53  # samples: a longer step interpolates its inputs as over 2^53 samples (< 1e-11 apart)
 
 
 class StreamStateError(ValueError):
     """A serialized state that is corrupt or belongs to another kernel or contact count."""
+
+
+class StepRefused(ValueError):
+    """A communication step the stream cannot take (the message says why); the stream is unchanged."""
+
+
+def format_real(value: float) -> str:
+    """The shortest %g text of value that reads back exactly (the native runtime's rg_format_real)."""
+    if math.isnan(value):
+        return "nan"
+    return next(text for digits in range(1, 18) if float(text := f"{value:.{digits}g}") == value)
+
+
+def step_samples(step_size: float, dt: float) -> float:
+    """Kernel samples in a communication step of step_size s: a whole number >= 1 (as a float, exact up to
+    2^53 and possibly far beyond), or StepRefused. Any finite positive multiple of dt is accepted; a step
+    beyond the memory leaves the held inputs as the whole history."""
+    samples = step_size / dt if math.isfinite(step_size) else math.nan
+    whole = float(round(samples)) if math.isfinite(samples) else samples  # ties to even, as C's nearbyint
+    step_text, dt_text = format_real(step_size), format_real(dt)
+    if math.isinf(samples) and samples > 0:
+        raise StepRefused(f"communication step {step_text} s refused: it exceeds the longest step this runtime "
+                          f"counts in kernel time steps of {dt_text} s")
+    if not (samples >= 1 - STEP_TOLERANCE and abs(samples - whole) <= STEP_TOLERANCE * max(1.0, samples)):
+        raise StepRefused(f"communication step {step_text} s refused: it must be a positive integer multiple of "
+                          f"the kernel time step {dt_text} s")
+    return whole
 
 
 class RailStream:
@@ -51,7 +81,6 @@ class RailStream:
         self.position = np.zeros((n, m))
         self.head = 0  # ring slot of lag 0 (the current time)
         self.interval = 1  # samples since the last communication point (lags 0..interval-1 are live)
-        self.steps = 0  # samples since start
         self.inputs = np.zeros((2, n))  # current (force, position)
         self.anchor = np.zeros((2, n))  # (force, position) at the last communication point
         self._stencils = self._source_stencils(np.arange(m))
@@ -71,7 +100,7 @@ class RailStream:
         lags = np.arange(self.kernel.n_lags)
         back = np.zeros(self.n_contacts) if speeds is None else np.asarray(speeds, float) * self.kernel.dt
         self.position[:, self._slots(lags)] = self.anchor[1][:, None] - back[:, None] * lags[None, :]
-        self.head, self.interval, self.steps = 0, 1, 0
+        self.head, self.interval = 0, 1
         self._refresh_live()
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
 
@@ -80,15 +109,15 @@ class RailStream:
         self.inputs = self._checked(forces, positions)
         self._cache = None
 
-    def advance(self, n_samples: int) -> None:
-        """Commit the live interval and move time on by n_samples * dt (inputs held until set again)."""
-        if n_samples < 1:
-            raise ValueError(f"a step must advance at least one sample, got {n_samples}")
+    def advance(self, n_samples: float) -> None:
+        """Commit the live interval and move time on by n_samples * dt (a whole number >= 1, any size, as
+        :func:`step_samples` gives it; inputs held until set again)."""
+        if not (n_samples >= 1 and n_samples == math.floor(n_samples)):
+            raise ValueError(f"a step must advance at least one sample (a whole number), got {n_samples}")
         self._refresh_live()
         self.anchor = self.inputs.copy()
-        self.head = (self.head + n_samples) % self.kernel.n_lags
-        self.interval = int(n_samples)
-        self.steps += n_samples
+        self.head = (self.head + int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
+        self.interval = int(min(n_samples, LONGEST_RAMP))
         self._refresh_live()
         self._cache = None
 
@@ -190,7 +219,7 @@ class RailStream:
     def snapshot(self) -> dict:
         """A deep copy of the state (restorable with :meth:`restore`)."""
         return {"force": self.force.copy(), "position": self.position.copy(), "inputs": self.inputs.copy(),
-                "anchor": self.anchor.copy(), "head": self.head, "interval": self.interval, "steps": self.steps}
+                "anchor": self.anchor.copy(), "head": self.head, "interval": self.interval}
 
     def restore(self, state: dict) -> None:
         """Continue from a :meth:`snapshot` (bit-identical outputs afterwards)."""
@@ -198,24 +227,31 @@ class RailStream:
             raise StreamStateError(f"state has shape {state['force'].shape}, this stream {self.force.shape}")
         self.force, self.position = state["force"].copy(), state["position"].copy()
         self.inputs, self.anchor = state["inputs"].copy(), state["anchor"].copy()
-        self.head, self.interval, self.steps = int(state["head"]), int(state["interval"]), int(state["steps"])
+        self.head, self.interval = int(state["head"]), int(state["interval"])
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
         self._cache = None
 
-    def to_bytes(self, state: dict | None = None, extra: dict | None = None) -> bytes:
+    def to_bytes(self, extra: dict | None = None) -> bytes:
         """Versioned binary state: magic, version, JSON header, raw float64 arrays (no pickle)."""
-        state = self.snapshot() if state is None else state
         header = {"kernel": self.kernel.metadata.get("kernel_hash"), "n_contacts": self.n_contacts,
-                  "n_lags": self.kernel.n_lags, "head": state["head"], "interval": state["interval"],
-                  "steps": state["steps"], "extra": extra or {}}
+                  "n_lags": self.kernel.n_lags, "head": self.head, "interval": self.interval, "extra": extra or {}}
         blob = json.dumps(header).encode()
         body = io.BytesIO()
-        for name in ("force", "position", "inputs", "anchor"):
-            body.write(np.ascontiguousarray(state[name], dtype="<f8").tobytes())
+        for values in (self.force, self.position, self.inputs, self.anchor):
+            body.write(np.ascontiguousarray(values, dtype="<f8").tobytes())
         return STATE_MAGIC + struct.pack("<II", STATE_VERSION, len(blob)) + blob + body.getvalue()
 
     def from_bytes(self, data: bytes) -> tuple[dict, dict]:
-        """Parse :meth:`to_bytes` output into (state, extra); checks magic, version, kernel and sizes."""
+        """Parse :meth:`to_bytes` output into (state, extra); checks magic, version, kernel, sizes and ranges.
+        Anything else than a state of this stream raises StreamStateError."""
+        try:
+            return self._parse_state(data)
+        except (struct.error, ValueError, KeyError, TypeError) as err:
+            if isinstance(err, StreamStateError):
+                raise
+            raise StreamStateError(f"corrupt state ({type(err).__name__}: {err})") from err
+
+    def _parse_state(self, data: bytes) -> tuple[dict, dict]:
         if data[:8] != STATE_MAGIC:
             raise StreamStateError("not a railgreen state (bad magic)")
         version, size = struct.unpack("<II", data[8:16])
@@ -225,11 +261,15 @@ class RailStream:
         if header["kernel"] != self.kernel.metadata.get("kernel_hash") or header["n_contacts"] != self.n_contacts:
             raise StreamStateError("state belongs to another kernel or number of contacts")
         n, m = self.n_contacts, self.kernel.n_lags
+        head, interval = header["head"], header["interval"]
+        if not (isinstance(head, int) and isinstance(interval, int) and 0 <= head < m and 1 <= interval <= LONGEST_RAMP):
+            raise StreamStateError("state counters out of range (corrupt state)")
         arrays = np.frombuffer(data[16 + size:], dtype="<f8")
         if arrays.size != 2 * n * m + 4 * n:
             raise StreamStateError(f"state body has {arrays.size} values, expected {2 * n * m + 4 * n}")
+        if not np.all(np.isfinite(arrays)):
+            raise StreamStateError("non-finite values (corrupt state)")
         ring, tail = arrays[: 2 * n * m].reshape(2, n, m), arrays[2 * n * m:].reshape(2, 2, n)
         state = {"force": ring[0].copy(), "position": ring[1].copy(), "inputs": tail[0].copy(),
-                 "anchor": tail[1].copy(), "head": header["head"], "interval": header["interval"],
-                 "steps": header["steps"]}
+                 "anchor": tail[1].copy(), "head": head, "interval": interval}
         return state, header["extra"]

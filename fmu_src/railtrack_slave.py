@@ -21,11 +21,9 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 from railgreen.kernel import GreenKernel
-from railgreen.streaming import RailStream, StreamStateError
+from railgreen.streaming import RailStream, StepRefused, StreamStateError, format_real, step_samples
 from fmi_adapter import fmi_variable, state_bytes
 from railtrack_variables import railtrack_variables
-
-STEP_TOLERANCE = 1e-9  # relative tolerance on "step is an integer multiple of dt"
 
 
 class RailTrack(Fmi2Slave):
@@ -110,28 +108,28 @@ class RailTrack(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         self.coupling_cache = None
-        samples = step_size / self.kernel.dt if np.isfinite(step_size) else float("nan")
         if self.problem:
-            self.log(f"step at t = {current_time} refused: {self.problem}", Fmi2Status.error)
+            self.log(f"step at t = {format_real(current_time)} refused: {self.problem}", Fmi2Status.error)
             self.problem = ""
             return False
-        if not (samples >= 1 - STEP_TOLERANCE and abs(samples - round(samples)) <= STEP_TOLERANCE * max(1.0, samples)):
-            self.log(f"communication step {step_size!r} s refused: it must be a positive integer multiple of the "
-                     f"kernel time step {self.kernel.dt} s", Fmi2Status.error)
+        try:
+            samples = step_samples(step_size, self.kernel.dt)
+        except StepRefused as refusal:
+            self.log(str(refusal), Fmi2Status.error)
             return False
         if not self.initialized:
             self.exit_initialization_mode()
         if self.delayed_inputs:
-            return self._delayed_step(current_time, int(round(samples)))
-        self.stream.advance(int(round(samples)))
+            return self._delayed_step(current_time, samples)
+        self.stream.advance(samples)
         self.steps_done += 1
         return True
 
-    def _delayed_step(self, current_time: float, samples: int) -> bool:
+    def _delayed_step(self, current_time: float, samples: float) -> bool:
         """Delayed coupling: the inputs are the previous point's; commit them, move one sample on."""
         if samples != 1:
-            self.log(f"step at t = {current_time} refused: with delayed_inputs the communication step must be "
-                     f"exactly the kernel time step {self.kernel.dt} s", Fmi2Status.error)
+            self.log(f"step at t = {format_real(current_time)} refused: with delayed_inputs the communication step "
+                     f"must be exactly the kernel time step {format_real(self.kernel.dt)} s", Fmi2Status.error)
             return False
         if self.steps_done == 0 and self.started_with != (tuple(self.F), tuple(self.x), tuple(self.v)):
             self._start_stream()  # the master set the inputs after initialization: start from those
@@ -154,13 +152,15 @@ class RailTrack(Fmi2Slave):
             self.exit_initialization_mode()
         try:
             restored, extra = self.stream.from_bytes(bytes(state))
-        except StreamStateError as err:
+            values = {name: [float(v) for v in extra[name]] for name in ("F", "x", "v", "x_obs")}
+            flags = {name: bool(extra[name]) for name in ("start_static", "cross_coupling", "delayed_inputs")}
+            steps_done = int(extra["steps_done"])
+        except (StreamStateError, KeyError, TypeError, ValueError) as err:
             self.log(f"FMU state rejected: {err}", Fmi2Status.error)
-            raise
-        self.F, self.x, self.x_obs = list(extra["F"]), list(extra["x"]), list(extra["x_obs"])
-        self.v = list(extra["v"])
-        self.start_static, self.cross_coupling = extra["start_static"], extra["cross_coupling"]
-        self.delayed_inputs, self.steps_done = extra["delayed_inputs"], extra["steps_done"]
+            raise StreamStateError(str(err)) from err
+        self.F, self.x, self.x_obs, self.v = values["F"], values["x"], values["x_obs"], values["v"]
+        self.start_static, self.cross_coupling = flags["start_static"], flags["cross_coupling"]
+        self.delayed_inputs, self.steps_done = flags["delayed_inputs"], steps_done
         self.stream = RailStream(self.kernel, len(self.F), tuple(self.x_obs), self.cross_coupling)
         self.stream.restore(restored)
         self.problem = ""

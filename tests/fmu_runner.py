@@ -130,6 +130,28 @@ def bad_inputs(fmu: str, dt: float) -> dict:
     return outcomes
 
 
+def huge_steps(fmu: str, dt: float) -> dict:
+    """A step of 1e300 s with a new force (works: the held inputs become the whole history), one whose sample
+    count overflows (refused, instance unchanged), then an ordinary step."""
+    from fmpy.fmi1 import FMICallException
+
+    slave = Slave(fmu, {"F[1]": 1.0, "x[1]": 0.3})
+    out = {"static": slave.get(["w[1]"])[0]}
+    slave.set({"F[1]": 2.0})
+    slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e300)
+    out["after_huge"] = slave.get(["w[1]"])[0]
+    try:
+        slave.fmu.doStep(currentCommunicationPoint=1e300, communicationStepSize=1.7976931348623157e308)
+        out["overflow"] = "ok"
+    except FMICallException as err:
+        out["overflow"] = int(err.status)
+    out["after_refusal"] = slave.get(["w[1]"])[0]
+    slave.fmu.doStep(currentCommunicationPoint=1e300, communicationStepSize=dt)
+    out["after_step"] = slave.get(["w[1]"])[0]
+    slave.close()
+    return out
+
+
 def states(fmu: str, dt: float, steps: int) -> dict:
     """Save, step, restore, step: identical; serialize into a new instance: identical; reset: as new."""
     def run_steps(slave: Slave, k0: int) -> list[float]:

@@ -170,6 +170,17 @@ def test_bad_steps_and_inputs_are_refused_with_a_message(single: dict) -> None:
     assert after == pytest.approx(before, rel=1e-6)  # still in static equilibrium after the refusals
 
 
+def test_any_finite_multiple_of_dt_works_or_is_refused_cleanly(single: dict) -> None:
+    """1e300 s is a multiple of dt: after it the raised force has always stood there (twice the static w);
+    1.8e308 s has more samples than a double counts: fmi2Error with the reason, the instance unchanged."""
+    result = run("huge_steps", fmu=single["fmu"], dt=COARSE.dt)
+    assert result["after_huge"] == pytest.approx(2 * result["static"], rel=1e-9)
+    assert result["overflow"] == 3  # fmi2Error
+    assert any("exceeds the longest step" in line for line in result["_log"])
+    assert result["after_refusal"] == result["after_huge"]
+    assert result["after_step"] == pytest.approx(result["after_huge"], rel=1e-12)
+
+
 def test_state_save_restore_serialize_and_reset(single: dict) -> None:
     result = run("states", fmu=single["fmu"], dt=COARSE.dt, steps=60)
     assert result["again"] == result["first"]  # bit-identical after restore

@@ -2,6 +2,7 @@
 #include "rail_stream.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -97,7 +98,6 @@ void rg_stream_start(rg_stream *s, const double *forces, const double *positions
     }
     s->head = 0;
     s->interval = 1;
-    s->steps = 0;
     refresh_live(s);
 }
 
@@ -108,13 +108,44 @@ void rg_stream_set_inputs(rg_stream *s, const double *forces, const double *posi
     refresh_live(s);
 }
 
-void rg_stream_advance(rg_stream *s, int64_t n_samples)
+rg_real_text rg_format_real(double value)
 {
+    rg_real_text out = {"nan"};  /* NaN whatever its sign bit, as Python prints it */
+    for (int digits = 1; digits <= 17 && !isnan(value); digits++) {
+        snprintf(out.text, sizeof out.text, "%.*g", digits, value);
+        if (strtod(out.text, NULL) == value) {
+            break;
+        }
+    }
+    return out;
+}
+
+int rg_step_samples(double step_size, double dt, double *samples, char *why, size_t size)
+{
+    rg_real_text step = rg_format_real(step_size), time_step = rg_format_real(dt);
+    double count = isfinite(step_size) ? step_size / dt : NAN;
+    double whole = isfinite(count) ? nearbyint(count) : count;  /* ties to even, as Python's round */
+    if (isinf(count) && count > 0) {
+        snprintf(why, size, "communication step %s s refused: it exceeds the longest step this runtime counts in "
+                 "kernel time steps of %s s", step.text, time_step.text);
+        return -1;
+    }
+    if (!(count >= 1 - RG_STEP_TOLERANCE && fabs(count - whole) <= RG_STEP_TOLERANCE * fmax(1.0, count))) {
+        snprintf(why, size, "communication step %s s refused: it must be a positive integer multiple of the kernel "
+                 "time step %s s", step.text, time_step.text);
+        return -1;
+    }
+    *samples = whole;
+    return 0;
+}
+
+void rg_stream_advance(rg_stream *s, double n_samples)
+{
+    int64_t m = s->kernel->n_lags, shift = (int64_t)fmod(n_samples, (double)m);
     refresh_live(s);
     memcpy(s->anchor, s->inputs, 2 * (size_t)s->n * sizeof(double));
-    s->head = ((s->head - n_samples) % s->kernel->n_lags + s->kernel->n_lags) % s->kernel->n_lags;
-    s->interval = n_samples;
-    s->steps += n_samples;
+    s->head = ((s->head - shift) % m + m) % m;
+    s->interval = (int64_t)fmin(n_samples, RG_LONGEST_RAMP);
     refresh_live(s);
 }
 
@@ -314,7 +345,7 @@ void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds
 }
 
 void rg_stream_restore(rg_stream *s, const double *force, const double *position, const double *inputs,
-                       const double *anchor, int64_t head, int64_t interval, int64_t steps)
+                       const double *anchor, int64_t head, int64_t interval)
 {
     int64_t m = s->kernel->n_lags;
     memcpy(s->force, force, (size_t)(s->n * m) * sizeof(double));
@@ -323,7 +354,6 @@ void rg_stream_restore(rg_stream *s, const double *force, const double *position
     memcpy(s->anchor, anchor, 2 * (size_t)s->n * sizeof(double));
     s->head = head;
     s->interval = interval;
-    s->steps = steps;
     for (int j = 0; j < s->n; j++) {
         for (int64_t slot = 0; slot < m; slot++) {
             update_stencil(s, j, slot);

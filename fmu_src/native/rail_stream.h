@@ -10,6 +10,9 @@
 
 #include "rail_kernel.h"
 
+#define RG_STEP_TOLERANCE 1e-9  /* relative tolerance on "a step is an integer multiple of dt" */
+#define RG_LONGEST_RAMP 9007199254740992.0  /* 2^53 samples: a longer step ramps its inputs as over 2^53 */
+
 typedef struct {
     const rg_kernel *kernel;
     int n;                 /* contacts */
@@ -22,8 +25,7 @@ typedef struct {
     int64_t *first;        /* ring [n][M] */
     double *scaled;        /* ring [n][4][M]: and force x weights, per weight contiguous in lag */
     int64_t head;          /* ring slot of lag 0 (the current time); lag l sits in slot head + l */
-    int64_t interval;      /* samples since the last communication point */
-    int64_t steps;         /* samples since start */
+    int64_t interval;      /* samples since the last communication point (at most RG_LONGEST_RAMP) */
     double *inputs;        /* [2][n]: current (force, position) */
     double *anchor;        /* [2][n]: (force, position) at the last communication point */
 } rg_stream;
@@ -38,8 +40,16 @@ void rg_stream_free(rg_stream *s);
 void rg_stream_start(rg_stream *s, const double *forces, const double *positions, int is_static, const double *speeds);
 /* New inputs at the current time (they also shape the live samples of the last interval). */
 void rg_stream_set_inputs(rg_stream *s, const double *forces, const double *positions);
-/* Commit the live interval and move time on by n_samples >= 1 kernel steps. */
-void rg_stream_advance(rg_stream *s, int64_t n_samples);
+/* Kernel samples in a communication step of step_size s: a whole number >= 1 (a double, any size) and 0,
+ * or -1 with the reason in why[size] (the text of railgreen.streaming.step_samples). */
+int rg_step_samples(double step_size, double dt, double *samples, char *why, size_t size);
+/* The shortest %g text of value that reads back exactly (as railgreen.streaming.format_real). */
+typedef struct {
+    char text[32];
+} rg_real_text;
+rg_real_text rg_format_real(double value);
+/* Commit the live interval and move time on by n_samples kernel steps (as rg_step_samples gives them). */
+void rg_stream_advance(rg_stream *s, double n_samples);
 
 /* w (m) at the contacts' current positions, then at the observers: out[n + n_obs]. */
 void rg_stream_displacements(rg_stream *s, double *out);
@@ -53,6 +63,6 @@ void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds
 
 /* Continue from a saved history (arrays as in rg_stream; stencils are recomputed). */
 void rg_stream_restore(rg_stream *s, const double *force, const double *position, const double *inputs,
-                       const double *anchor, int64_t head, int64_t interval, int64_t steps);
+                       const double *anchor, int64_t head, int64_t interval);
 
 #endif

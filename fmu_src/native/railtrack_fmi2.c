@@ -20,9 +20,8 @@
 #include "railtrack_variables.h"
 #include "railtrack_config.h"
 
-#define STEP_TOLERANCE 1e-9 /* relative tolerance on "step is an integer multiple of dt" */
 #define STATE_MAGIC "RGNSTATE"
-#define STATE_VERSION 1u
+#define STATE_VERSION 2u
 #define N RG_CONTACTS
 #define N_OBS RG_OBSERVERS
 #define MESSAGE_SIZE 512
@@ -225,7 +224,7 @@ static int put(Cursor *c, const void *data, size_t size)
 typedef struct {
     char magic[8];
     uint32_t version, contacts, observers, reserved;
-    int64_t n_lags, head, interval, steps, steps_done;
+    int64_t n_lags, head, interval, steps_done;
     int32_t start_static, cross_coupling, delayed_inputs, pad;
     char kernel[RG_HASH_LENGTH];
 } StateHeader;
@@ -249,7 +248,7 @@ static SavedState *save_state(Instance *inst)
     saved->size = size;
     const rg_stream *s = &inst->stream;
     StateHeader h = {.version = STATE_VERSION, .contacts = N, .observers = N_OBS, .n_lags = inst->kernel->n_lags,
-                     .head = s->head, .interval = s->interval, .steps = s->steps, .steps_done = inst->steps_done,
+                     .head = s->head, .interval = s->interval, .steps_done = inst->steps_done,
                      .start_static = inst->start_static, .cross_coupling = inst->cross_coupling,
                      .delayed_inputs = inst->delayed_inputs};
     memcpy(h.magic, STATE_MAGIC, 8);
@@ -279,7 +278,8 @@ static const char *check_header(const Instance *inst, const StateHeader *h)
         memcmp(h->kernel, inst->kernel->hash, RG_HASH_LENGTH) != 0) {
         return "state belongs to another kernel or number of contacts/observers";
     }
-    if (h->head < 0 || h->head >= h->n_lags || h->interval < 1 || h->steps < 0 || h->steps_done < 0) {
+    if (h->head < 0 || h->head >= h->n_lags || h->interval < 1 || (double)h->interval > RG_LONGEST_RAMP ||
+        h->steps_done < 0) {
         return "state counters out of range (corrupt state)";
     }
     return NULL;
@@ -319,7 +319,7 @@ static fmi2Status restore_state(Instance *inst, const unsigned char *bytes, size
         }
     }
     const double *at = values;
-    rg_stream_restore(&inst->stream, at, at + ring, at + 2 * ring, at + 2 * ring + 2 * N, h.head, h.interval, h.steps);
+    rg_stream_restore(&inst->stream, at, at + ring, at + 2 * ring, at + 2 * ring + 2 * N, h.head, h.interval);
     at += 2 * ring + 4 * N;
     memcpy(inst->F, at, sizeof inst->F);
     memcpy(inst->x, at + N, sizeof inst->x);
@@ -670,11 +670,11 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return refuse(c, "%s", "output derivatives are not provided (maxOutputDerivativeOrder=0)");
 }
 
-static fmi2Status delayed_step(Instance *inst, double time, int64_t samples)
+static fmi2Status delayed_step(Instance *inst, double time, double samples)
 {
     if (samples != 1) {
-        LOG_ERROR(inst, "step at t = %.17g refused: with delayed_inputs the communication step must be exactly the "
-                  "kernel time step %.17g s", time, inst->kernel->dt);
+        LOG_ERROR(inst, "step at t = %s refused: with delayed_inputs the communication step must be exactly the "
+                  "kernel time step %s s", rg_format_real(time).text, rg_format_real(inst->kernel->dt).text);
         return fmi2Error;
     }
     double now[3 * N];
@@ -696,26 +696,24 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     (void)noSetFMUStatePriorToCurrentPoint;
     Instance *inst = c;
     inst->coupling_valid = 0;
-    double samples = isfinite(communicationStepSize) ? communicationStepSize / inst->kernel->dt : NAN;
     if (inst->problem[0] != '\0') {
-        LOG_ERROR(inst, "step at t = %.17g refused: %s", currentCommunicationPoint, inst->problem);
+        LOG_ERROR(inst, "step at t = %s refused: %s", rg_format_real(currentCommunicationPoint).text, inst->problem);
         inst->problem[0] = '\0';
         return fmi2Error;
     }
-    double whole = nearbyint(samples);
-    if (!(samples >= 1 - STEP_TOLERANCE && fabs(samples - whole) <= STEP_TOLERANCE * fmax(1.0, samples))) {
-        LOG_ERROR(inst, "communication step %.17g s refused: it must be a positive integer multiple of the kernel "
-                  "time step %.17g s", communicationStepSize, inst->kernel->dt);
-        return fmi2Error;
+    double samples;
+    char why[MESSAGE_SIZE];
+    if (rg_step_samples(communicationStepSize, inst->kernel->dt, &samples, why, sizeof why) != 0) {
+        return refuse(inst, "%s", why);
     }
     if (!inst->initialized) {
         exit_initialization(inst);
     }
     inst->outputs_valid = 0;
     if (inst->delayed_inputs) {
-        return delayed_step(inst, currentCommunicationPoint, (int64_t)whole);
+        return delayed_step(inst, currentCommunicationPoint, samples);
     }
-    rg_stream_advance(&inst->stream, (int64_t)whole);
+    rg_stream_advance(&inst->stream, samples);
     inst->steps_done++;
     return fmi2OK;
 }
