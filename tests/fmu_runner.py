@@ -307,29 +307,31 @@ def libcosim_system(ssp: str, h: float, steps: int, outputs: list[list[str]],
     refs = {c: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for c, i in index.items()}
     for component, name, value in initial or []:
         execution.real_initial_value(index[component], refs[component][name], float(value))
-    record = []
+    record, times = [], []
     for k in range(steps):
+        times.append(execution.status().current_time / 1e9)  # integer ns, as libcosim converts them
         if not execution.step():
             raise RuntimeError(f"libcosim step {k} failed")
         record.append([observer.last_real_values(index[c], [refs[c][n]])[0] for c, n in outputs])
-    return {"outputs": np.array(record).T.tolist()}
+    return {"outputs": np.array(record).T.tolist(), "times": times}
 
 
 def ecos_system(ssp: str, h: float, steps: int, outputs: list[list[str]]) -> dict:
     """A coupled SSP system in Ecos; outputs [[component, variable], ...] after every step."""
     from ecospy import EcosSimulation
 
-    record = []
+    record, times = [], []
     sim = EcosSimulation(step_size=h, ssp_path=ssp)
     sim.init(parameter_set="initialValues")
     for _ in range(steps):
+        times.append(sim.get_time())  # Ecos sums its steps: t differs from k h in the last bits
         sim.step()
         record.append([sim.get_real(f"{c}::{n}") for c, n in outputs])
     sim.terminate()
     # not freed: Ecos corrupts the heap when it unloads two pythonfmu FMUs at teardown (seen with
     # ecospy 0.7.2); the subprocess ends right after printing the result
     EXIT_AFTER_RESULT.append(True)
-    return {"outputs": np.array(record).T.tolist()}
+    return {"outputs": np.array(record).T.tolist(), "times": times}
 
 
 def fmpy_system(rail: str, wheels: list[str], h: float, steps: int, implicit: bool = True,

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
 from fmu_runner import run
 
 from railgreen import TrackParameters
+from railgreen import contact
 from railgreen.contact import WheelParameters, implicit_step, simulate_monolithic, static_state
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import cached_kernel
@@ -20,6 +22,13 @@ from build_fmu import build_coupled_system  # noqa: E402
 
 SETTINGS = KernelSettings()  # the paper's 25 us: what fixed-step masters use here
 STEPS = 400  # 10 ms of co-simulation per master: enough to see any drift, cheap in Python
+# Error model of "co-simulation = monolithic solution": both solve the same equations on the same time points
+# (the master's own), so they differ only by the rail runtime's rounding. Its open-loop outputs differ from the
+# numpy stream's by at most CROSS_RUNTIME_BOUND of their peak (asserted in test_native.py; measured ~1e-14);
+# the closed loop turns a rail error into a force error with a gain measured below (perturbing the rail's
+# predicted w by that bound with random signs every step: ~15 here); SAFETY covers sign patterns worse than random.
+CROSS_RUNTIME_BOUND = 1e-12
+SAFETY = 10.0
 
 
 def test_contact_step_static_and_loss_of_contact() -> None:
@@ -48,6 +57,31 @@ def _wheel_start(amplitude: float, frequency: float) -> dict:
     return {"roughness_amplitude": amplitude, "roughness_wavelength": 40.0 / frequency}
 
 
+def _force_gain(kernel, wheel: WheelParameters, duration: float, relative: float = CROSS_RUNTIME_BOUND) -> float:
+    """max |F_perturbed - F| / max |F| / relative, where the rail's predicted w is off by +-relative |w| (random
+    signs) at every step: how much a rail rounding error of that size moves the monolithic contact force."""
+    signs = np.random.default_rng(1)
+
+    class PerturbedRail(contact.RailStream):
+        def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
+            w = super().predicted(known_lag, velocity)
+            return w + relative * np.abs(w) * signs.choice([-1.0, 1.0], size=w.shape)
+
+    exact = simulate_monolithic(kernel, [wheel], duration)["F"][:, 0]
+    with mock.patch.object(contact, "RailStream", PerturbedRail):
+        perturbed = simulate_monolithic(kernel, [wheel], duration)["F"][:, 0]
+    return float(np.max(np.abs(perturbed - exact)) / np.max(np.abs(exact)) / relative)
+
+
+def _assert_monolithic(kernel, wheel: WheelParameters, force: np.ndarray, times: list[float] | None, gain: float,
+                       label: str) -> None:
+    """force (one per step, after it) equals the monolithic solution on the same time points, within the error model."""
+    monolithic = simulate_monolithic(kernel, [wheel], len(force) * SETTINGS.dt, times=times)["F"][:, 0]
+    limit = SAFETY * gain * CROSS_RUNTIME_BOUND
+    error = np.max(np.abs(force - monolithic)) / np.max(np.abs(monolithic))
+    assert error < limit, f"{label}: {error:.2e} of the peak force, error model allows {limit:.2e}"
+
+
 @pytest.mark.parametrize("runtime", ["python", "native"])
 @pytest.mark.parametrize("frequency", [100.0, 772.0])
 def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict, frequency: float,
@@ -57,26 +91,23 @@ def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict
     assert one_wheel["problems"] == []
     h, amplitude = SETTINGS.dt, 1e-5
     wheel = WheelParameters(**_wheel_start(amplitude, frequency))
-    monolithic = simulate_monolithic(kernel, [wheel], STEPS * h)["F"][:, 0]
-    amplitude_f = (monolithic.max() - monolithic.min()) / 2
+    gain = _force_gain(kernel, wheel, STEPS * h)
+    assert 1.0 < gain < 100.0, gain  # the error model's premise: no amplification beyond a modest, measured gain
     ssp = str(Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}_{runtime}.ssp"))
     build_coupled_system("one_wheel", Path(ssp), wheel, settings=SETTINGS, progress=False, runtime=runtime)
     fmus = {"rail": str(Path(ssp).with_name(Path(ssp).stem + "_RailTrack.fmu")),
             "wheel": str(Path(ssp).with_name(Path(ssp).stem + "_Wheel.fmu"))}
     outputs = [["wheel1", "F"]]
-    forces = {
-        "fmpy": run("fmpy_system", rail=fmus["rail"], wheels=[fmus["wheel"]], h=h, steps=STEPS,
-                    wheel_start=[_wheel_start(amplitude, frequency)])["F"][0],
-        "libcosim": run("libcosim_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs)["outputs"][0],
-        "ecos": run("ecos_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs)["outputs"][0],
+    runs = {
+        "fmpy": {"outputs": [run("fmpy_system", rail=fmus["rail"], wheels=[fmus["wheel"]], h=h, steps=STEPS,
+                                 wheel_start=[_wheel_start(amplitude, frequency)])["F"][0]], "times": None},
+        "libcosim": run("libcosim_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs),
+        "ecos": run("ecos_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs),
     }
-    for master, force in forces.items():
-        force = np.asarray(force)
+    for master, result in runs.items():
+        force = np.asarray(result["outputs"][0])
         assert np.all(np.isfinite(force)), master
-        # identical to the monolithic solution of the same discretisation (1e-9 of the force; Ecos
-        # differs in the last bits of its time points)
-        assert np.max(np.abs(force - monolithic)) < 1e-9 * np.max(np.abs(monolithic)), master
-        assert np.max(np.abs(force - monolithic)) < 1e-6 * amplitude_f, master
+        _assert_monolithic(kernel, wheel, force, result["times"], gain, f"{master}, {runtime} rail")
 
 
 def test_loss_of_contact_is_handled(kernel, one_wheel: dict) -> None:
@@ -183,14 +214,14 @@ def test_long_runs_in_fixed_step_masters_stay_monolithic(kernel, one_wheel: dict
     0.25 s with the Python rail (the runtimes agree to 1e-12, test_native.py; the Python one costs ~1 ms a
     step): the monolithic force over the first 0.25 s (the identity is step by step; longer would only
     cost CI time), finite and without growth throughout."""
-    h, steps = SETTINGS.dt, int(round(duration / SETTINGS.dt))
+    h, steps, compared = SETTINGS.dt, int(round(duration / SETTINGS.dt)), int(round(0.25 / SETTINGS.dt))
     wheel = WheelParameters(**_wheel_start(1e-5, frequency))
-    monolithic = simulate_monolithic(kernel, [wheel], min(duration, 0.25))["F"][:, 0]
     ssp = Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}_{runtime}.ssp")
     build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False, runtime=runtime)
-    force = np.asarray(run(f"{master}_system", timeout=1200, ssp=str(ssp), h=h, steps=steps,
-                           outputs=[["wheel1", "F"]])["outputs"][0])
+    result = run(f"{master}_system", timeout=1200, ssp=str(ssp), h=h, steps=steps, outputs=[["wheel1", "F"]])
+    force = np.asarray(result["outputs"][0])
     assert np.all(np.isfinite(force))
-    assert np.max(np.abs(force[: monolithic.size] - monolithic)) < 1e-9 * np.max(np.abs(monolithic))
+    _assert_monolithic(kernel, wheel, force[:compared], result["times"], _force_gain(kernel, wheel, 0.25),
+                       f"{master}, {runtime} rail, first 0.25 s")
     quarter = steps // 4
     assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])  # no growth: stable
