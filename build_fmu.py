@@ -2,10 +2,10 @@
 
     python build_fmu.py [--track FILE.toml] [--contacts N] [--observers X,...] [--out PATH.fmu]
                         [--dt S] [--memory S] [--range M] [--grid-step M] [--cache-dir DIR]
-                        [--runtime python|native]
+                        [--runtime native|python]
 
 Defaults: the paper's track, one contact, no observer, dist/RailTrack.fmu, dt = 1/40000 s,
-memory 0.1 s, influence range 6 m. The run prints what it built and the kernel's measured accuracy.
+memory 0.1 s, influence range 6 m, the native runtime (the Python one where no C compiler exists). The run prints what it built and the kernel's measured accuracy.
 """
 
 from __future__ import annotations
@@ -246,18 +246,34 @@ def _package_native(spec: FmuSpec, tag: str, out: Path, kernel_file: Path, conta
 RUNTIMES = ("python", "native")
 
 
+def default_runtime() -> str:
+    """"native" (compiled C: robust, fast, no Python in the host) where a C compiler exists, else "python"."""
+    return "native" if shutil.which("cc") else "python"
+
+
+def _resolved_runtime(runtime: str | None) -> str:
+    if runtime is None:
+        runtime = default_runtime()
+        if runtime == "python":
+            print("no C compiler (cc) found: building the Python (pythonfmu) runtime instead of the native one; "
+                  "install a C compiler (e.g. Debian's gcc) for the native runtime", file=sys.stderr)
+    if runtime not in RUNTIMES:
+        raise ValueError(f"--runtime must be one of {RUNTIMES}, got {runtime!r}")
+    return runtime
+
+
 def build_railtrack_fmu(track_file: Path = default_track_path(), contacts: int = 1,
                         observers: tuple[float, ...] = (), out: Path = ROOT / "dist" / "RailTrack.fmu",
                         settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
                         initial_positions: tuple[float, ...] | None = None, progress: bool = True,
-                        runtime: str = "python") -> dict:
+                        runtime: str | None = None) -> dict:
     """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings).
 
-    runtime: "python" (pythonfmu, numpy) or "native" (compiled C, needs no Python in the host)."""
+    runtime: "native" (compiled C, needs no Python in the host; the default where a C compiler exists) or
+    "python" (pythonfmu, numpy; the fallback)."""
     if contacts < 1:
         raise ValueError(f"--contacts must be >= 1, got {contacts}")
-    if runtime not in RUNTIMES:
-        raise ValueError(f"--runtime must be one of {RUNTIMES}, got {runtime!r}")
+    runtime = _resolved_runtime(runtime)
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
     kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
@@ -326,7 +342,7 @@ def build_ssp(system: str, out: Path, fmus: dict[str, Path], fields: dict[str, s
 def build_coupled_system(system: str, out: Path, wheel: WheelParameters = WheelParameters(), wheelbase: float = 2.5,
                          implicit: bool = True, cross_coupling: bool = True, track_file: Path = default_track_path(),
                          settings: KernelSettings = KernelSettings(), cache_dir: Path = ROOT / ".cache" / "kernels",
-                         progress: bool = True, runtime: str = "python") -> dict:
+                         progress: bool = True, runtime: str | None = None) -> dict:
     """RailTrack + Wheel FMUs and the one_wheel or bogie SSP (components rail, wheel1[, wheel2])."""
     if wheelbase <= 0:
         raise ValueError(f"--wheelbase must be > 0 m, got {wheelbase}")
@@ -367,8 +383,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--model", choices=["railtrack", "wheel"], default="railtrack", help="which FMU to build")
     parser.add_argument("--wheelbase", type=float, default=2.5, help="bogie wheelbase, m (--system bogie)")
     parser.add_argument("--naive", action="store_true", help="coupled systems: naive explicit exchange of w")
-    parser.add_argument("--runtime", choices=RUNTIMES, default="python",
-                        help="RailTrack runtime: python (pythonfmu) or native (compiled C, no Python in the host)")
+    parser.add_argument("--runtime", choices=RUNTIMES, default=None,
+                        help="RailTrack runtime: native (compiled C, no Python in the host; the default where a C "
+                             "compiler exists) or python (pythonfmu)")
     for name, unit, default, text in WHEEL_PARAMETERS:
         parser.add_argument(f"--{name.replace('_', '-')}", type=float, default=default, help=f"wheel {text}, {unit}")
     args = parser.parse_args(argv)
@@ -391,7 +408,7 @@ def main(argv: list[str] | None = None) -> int:
                                   args.positions, runtime=args.runtime)
     if args.system:
         print(f"packed {build_ssp(args.system, args.out, {'RailTrack.fmu': Path(summary['fmu'])})}")
-    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, {args.runtime} runtime, model identifier "
+    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, {summary['runtime']} runtime, model identifier "
           f"{summary['model_identifier']})")
     print(f"  kernel {summary['kernel_file']}: {summary['kernel_bytes'] / 1e6:.2f} MB, measured interpolation error "
           f"{summary['kernel_accuracy']:.2e} of the kernel peak")
