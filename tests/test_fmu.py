@@ -211,3 +211,17 @@ def test_long_communication_step_advances_the_contact(single: dict) -> None:
                  outputs=["w[1]"])
     w_fine, w_coarse = np.array(fine["outputs"][0])[::10], np.array(coarse["outputs"][0])
     assert np.max(np.abs(w_coarse - w_fine)) < 0.01 * np.max(np.abs(w_fine))
+
+
+def test_default_runtime_is_native_with_a_python_fallback(monkeypatch: pytest.MonkeyPatch,
+                                                          capsys: pytest.CaptureFixture) -> None:
+    import build_fmu
+
+    monkeypatch.setattr(build_fmu.shutil, "which", lambda name: "/usr/bin/cc")
+    assert build_fmu._resolved_runtime(None) == "native"
+    monkeypatch.setattr(build_fmu.shutil, "which", lambda name: None)
+    assert build_fmu._resolved_runtime(None) == "python"
+    assert "no C compiler" in capsys.readouterr().err
+    assert build_fmu._resolved_runtime("native") == "native"  # asked for: the compile step will say why it fails
+    with pytest.raises(ValueError, match="--runtime"):
+        build_fmu._resolved_runtime("java")
