@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import math
 import subprocess
-import sys
 import tempfile
 import time
 import zipfile
@@ -26,10 +25,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "fmu_src"))
-from build_fmu import build_railtrack_fmu  # noqa: E402
-from native_build import CFLAGS, fmi_headers  # noqa: E402
+from railgreen.build import build_railtrack_fmu
+from railgreen.fmus.fmi.native import CFLAGS, fmi_headers
 
 DT = 2.5e-5
 SPEED, SPACING, FREQUENCY = 40.0, 2.5, 772.0

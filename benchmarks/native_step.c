@@ -11,7 +11,6 @@
 #include <time.h>
 
 #include "fmi2Functions.h"
-#include "railtrack_variables.h"
 #include "railtrack_config.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,

@@ -18,22 +18,30 @@ Tabulation (the track is periodic in d, so a source bay suffices):
   bay-local coordinates (p, y) for bay offsets n = -B..B, interpolated with 4-point cubic Lagrange
   stencils that stay inside a bay.
 * storage: the mirror x -> -x halves the sources (p <= d/2); the support part's time axis is
-  compressed by a truncated SVD (the measured error is in the metadata). Files are ``.npz`` (no
-  pickle) with the JSON metadata and a SHA-256 of the arrays inside.
+  compressed by a truncated SVD (the measured error is in the metadata). One file format, read by
+  both runtimes (the native one in rail_kernel.c): ``kernel.bin``, little-endian, a fixed header
+  (:data:`FILE_HEADER`: magic, version, metadata length, the array shapes, d, dt, reference step,
+  influence range, kernel hash, checksum), the float32 arrays, then the JSON metadata padded to
+  whole 32-bit words. The checksum is the sum of all words after the header times (2 i + 1), mod 2^64.
 """
 
 from __future__ import annotations
 
 import hashlib
-import io
 import json
-import zipfile
+import struct
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 FORMAT_VERSION = 2  # bump whenever tabulation or layout changes: it is part of the cache key
+FILE_MAGIC = b"RGKERNEL"
+FILE_VERSION = 2  # RG_KERNEL_VERSION in rail_kernel.h
+#: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1), d, dt, reference step, range,
+#: kernel hash, checksum
+FILE_HEADER = struct.Struct("<8sII7q4d64sQ")
+STORED = ("time_basis", "space_basis", "reference_time", "reference_space")  # in file order
 
 
 class KernelFileError(ValueError):
@@ -166,13 +174,22 @@ class GreenKernel:
 
     # ---- storage -------------------------------------------------------------------------------------
     def save(self, path: str | Path, compressed: dict[str, np.ndarray]) -> None:
-        """Write ``compressed`` arrays (see :func:`expand_arrays`) with metadata and checksum, atomically."""
+        """Write ``compressed`` arrays (see :func:`expand_arrays`) and the metadata as kernel.bin, atomically."""
         path = Path(path)
-        meta = dict(self.metadata, format_version=FORMAT_VERSION, checksum=_checksum(compressed))
-        buffer = io.BytesIO()
-        np.savez(buffer, metadata=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8), **compressed)
+        time_basis, space_basis = compressed["time_basis"], compressed["space_basis"]
+        reference_space = compressed["reference_space"]
+        kernel_hash = str(self.metadata["kernel_hash"]).encode()
+        if len(kernel_hash) != 64:
+            raise ValueError(f"kernel hash {kernel_hash!r} is not 64 hex digits")
+        payload = np.concatenate([np.ascontiguousarray(compressed[name], "<f4").ravel() for name in STORED])
+        meta = json.dumps(dict(self.metadata, format_version=FORMAT_VERSION)).encode()
+        meta += b" " * (-len(meta) % 4)
+        body = payload.tobytes() + meta
+        shape = (time_basis.shape[0], *space_basis.shape, *reference_space.shape)
+        header = FILE_HEADER.pack(FILE_MAGIC, FILE_VERSION, len(meta), *shape, self.spacing, self.dt,
+                                  self.reference_step, self.influence_range, kernel_hash, file_checksum(body))
         partial = path.with_name(path.name + ".partial")
-        partial.write_bytes(buffer.getvalue())
+        partial.write_bytes(header + body)
         partial.replace(path)
 
     @classmethod
@@ -180,32 +197,43 @@ class GreenKernel:
         """Load a kernel file; a corrupt, foreign-format or mismatched file raises KernelFileError."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {name: data[name] for name in data.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+            data = path.read_bytes()
+        except OSError as err:
             raise KernelFileError(f"{path}: not a readable kernel file ({err})") from None
+        if len(data) < FILE_HEADER.size or data[:8] != FILE_MAGIC:
+            raise KernelFileError(f"{path}: not a readable kernel file (bad magic or too short)")
+        magic, version, meta_bytes, m, rank, nb, half, nn, ref_rank, ref_nodes, *_, checksum = \
+            FILE_HEADER.unpack(data[:FILE_HEADER.size])
+        if version != FILE_VERSION:
+            raise KernelFileError(f"{path}: kernel file version {version}, this runtime reads {FILE_VERSION}")
+        sizes = (m * rank, rank * nb * half * nn, m * ref_rank, ref_rank * ref_nodes)
+        body = data[FILE_HEADER.size:]
+        if min(sizes) < 1 or len(body) != 4 * sum(sizes) + meta_bytes:
+            raise KernelFileError(f"{path}: truncated or oversized kernel file")
+        if file_checksum(body) != checksum:
+            raise KernelFileError(f"{path}: kernel arrays do not match their checksum (corrupt file)")
         try:
-            meta = json.loads(arrays.pop("metadata").tobytes().decode())
-        except (KeyError, ValueError, UnicodeDecodeError):
-            raise KernelFileError(f"{path}: kernel metadata missing or unreadable") from None
+            meta = json.loads(body[4 * sum(sizes):].decode())
+        except (ValueError, UnicodeDecodeError):
+            raise KernelFileError(f"{path}: kernel metadata unreadable") from None
         if meta.get("format_version") != FORMAT_VERSION:
             raise KernelFileError(f"{path}: kernel format {meta.get('format_version')}, this runtime reads {FORMAT_VERSION}")
-        if meta.get("checksum") != _checksum(arrays):
-            raise KernelFileError(f"{path}: kernel arrays do not match their checksum (corrupt file)")
         if expected_hash is not None and meta.get("kernel_hash") != expected_hash:
             raise KernelFileError(f"{path}: kernel was built for {meta.get('kernel_hash', '?')[:12]}, "
                                   f"expected {expected_hash[:12]} (other track or settings)")
+        words = np.frombuffer(body, dtype="<f4", count=sum(sizes))
+        shapes = ((m, rank), (rank, nb, half, nn), (m, ref_rank), (ref_rank, ref_nodes))
+        bounds = np.cumsum((0,) + sizes)
+        arrays = {name: words[a:b].reshape(shape) for name, a, b, shape in zip(STORED, bounds, bounds[1:], shapes)}
         support, reference = expand_arrays(arrays)
         return cls(spacing=meta["spacing"], dt=meta["dt"], support=support, reference=reference,
                    reference_step=meta["reference_step"], metadata=meta)
 
 
-def _checksum(arrays: dict[str, np.ndarray]) -> str:
-    digest = hashlib.sha256()
-    for name in sorted(arrays):
-        digest.update(name.encode())
-        digest.update(np.ascontiguousarray(arrays[name]).tobytes())
-    return digest.hexdigest()
+def file_checksum(body: bytes) -> int:
+    """Sum of the 32-bit little-endian words of body times (2 i + 1), mod 2^64 (rail_kernel.c computes the same)."""
+    words = np.frombuffer(body, dtype="<u4").astype(np.uint64)
+    return int(np.sum(words * (2 * np.arange(words.size, dtype=np.uint64) + 1), dtype=np.uint64))
 
 
 def expand_arrays(arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

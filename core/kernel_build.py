@@ -136,9 +136,9 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
 
 def cached_kernel(track: TrackParameters, settings: KernelSettings, cache_dir: Path,
                   progress: bool = False) -> tuple[GreenKernel, Path]:
-    """The kernel from ``cache_dir/<kernel hash>.npz``, built and stored there if missing or unreadable."""
+    """The kernel from ``cache_dir/<kernel hash>.bin``, built and stored there if missing or unreadable."""
     key = settings.content_hash(track.content_hash())
-    path = Path(cache_dir) / f"{key}.npz"
+    path = Path(cache_dir) / f"{key}.bin"
     if path.exists():
         try:
             return GreenKernel.load(path, expected_hash=key), path

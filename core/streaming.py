@@ -14,28 +14,19 @@ Time discretisation (chosen for FMI co-simulation, where inputs arrive at commun
   rail starts in static equilibrium (no drop transient); ``static=False``: the rail is at rest.
 
 State (forces, positions, counters) is a handful of arrays; :meth:`snapshot` / :meth:`restore`
-copy it and :meth:`to_bytes` / :meth:`from_bytes` serialise it in a versioned binary format.
+copy it (the RailTrack model, railtrack.py, serialises it).
 """
 
 from __future__ import annotations
 
-import io
-import json
 import math
-import struct
 
 import numpy as np
 
 from .kernel import GreenKernel
 
-STATE_MAGIC = b"RGSTATE\0"
-STATE_VERSION = 2
 STEP_TOLERANCE = 1e-9  # relative tolerance on "a step is an integer multiple of dt"
 LONGEST_RAMP = 2.0**53  # samples: a longer step interpolates its inputs as over 2^53 samples (< 1e-11 apart)
-
-
-class StreamStateError(ValueError):
-    """A serialized state that is corrupt or belongs to another kernel or contact count."""
 
 
 class StepRefused(ValueError):
@@ -79,7 +70,7 @@ class RailStream:
         m, n = kernel.n_lags, self.n_contacts
         self.force = np.zeros((n, m))
         self.position = np.zeros((n, m))
-        self.head = 0  # ring slot of lag 0 (the current time)
+        self.head = 0  # ring slot of lag 0 (the current time); slots ascend with the lag
         self.interval = 1  # samples since the last communication point (lags 0..interval-1 are live)
         self.inputs = np.zeros((2, n))  # current (force, position)
         self.anchor = np.zeros((2, n))  # (force, position) at the last communication point
@@ -116,7 +107,7 @@ class RailStream:
             raise ValueError(f"a step must advance at least one sample (a whole number), got {n_samples}")
         self._refresh_live()
         self.anchor = self.inputs.copy()
-        self.head = (self.head + int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
+        self.head = (self.head - int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
         self.interval = int(min(n_samples, LONGEST_RAMP))
         self._refresh_live()
         self._cache = None
@@ -173,7 +164,8 @@ class RailStream:
         return values
 
     def _slots(self, lags: np.ndarray) -> np.ndarray:
-        return (self.head - lags) % self.kernel.n_lags
+        """Ring slots of stream lags: lag l sits in slot head + l (the native runtime's layout)."""
+        return (self.head + lags) % self.kernel.n_lags
 
     def _refresh_live(self) -> None:
         """Write the live samples: linear from the last communication point (lag `interval`) to the inputs."""
@@ -224,52 +216,9 @@ class RailStream:
     def restore(self, state: dict) -> None:
         """Continue from a :meth:`snapshot` (bit-identical outputs afterwards)."""
         if state["force"].shape != self.force.shape:
-            raise StreamStateError(f"state has shape {state['force'].shape}, this stream {self.force.shape}")
+            raise ValueError(f"state has shape {state['force'].shape}, this stream {self.force.shape}")
         self.force, self.position = state["force"].copy(), state["position"].copy()
         self.inputs, self.anchor = state["inputs"].copy(), state["anchor"].copy()
         self.head, self.interval = int(state["head"]), int(state["interval"])
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
         self._cache = None
-
-    def to_bytes(self, extra: dict | None = None) -> bytes:
-        """Versioned binary state: magic, version, JSON header, raw float64 arrays (no pickle)."""
-        header = {"kernel": self.kernel.metadata.get("kernel_hash"), "n_contacts": self.n_contacts,
-                  "n_lags": self.kernel.n_lags, "head": self.head, "interval": self.interval, "extra": extra or {}}
-        blob = json.dumps(header).encode()
-        body = io.BytesIO()
-        for values in (self.force, self.position, self.inputs, self.anchor):
-            body.write(np.ascontiguousarray(values, dtype="<f8").tobytes())
-        return STATE_MAGIC + struct.pack("<II", STATE_VERSION, len(blob)) + blob + body.getvalue()
-
-    def from_bytes(self, data: bytes) -> tuple[dict, dict]:
-        """Parse :meth:`to_bytes` output into (state, extra); checks magic, version, kernel, sizes and ranges.
-        Anything else than a state of this stream raises StreamStateError."""
-        try:
-            return self._parse_state(data)
-        except (struct.error, ValueError, KeyError, TypeError) as err:
-            if isinstance(err, StreamStateError):
-                raise
-            raise StreamStateError(f"corrupt state ({type(err).__name__}: {err})") from err
-
-    def _parse_state(self, data: bytes) -> tuple[dict, dict]:
-        if data[:8] != STATE_MAGIC:
-            raise StreamStateError("not a railgreen state (bad magic)")
-        version, size = struct.unpack("<II", data[8:16])
-        if version != STATE_VERSION:
-            raise StreamStateError(f"state version {version}, this runtime reads {STATE_VERSION}")
-        header = json.loads(data[16:16 + size].decode())
-        if header["kernel"] != self.kernel.metadata.get("kernel_hash") or header["n_contacts"] != self.n_contacts:
-            raise StreamStateError("state belongs to another kernel or number of contacts")
-        n, m = self.n_contacts, self.kernel.n_lags
-        head, interval = header["head"], header["interval"]
-        if not (isinstance(head, int) and isinstance(interval, int) and 0 <= head < m and 1 <= interval <= LONGEST_RAMP):
-            raise StreamStateError("state counters out of range (corrupt state)")
-        arrays = np.frombuffer(data[16 + size:], dtype="<f8")
-        if arrays.size != 2 * n * m + 4 * n:
-            raise StreamStateError(f"state body has {arrays.size} values, expected {2 * n * m + 4 * n}")
-        if not np.all(np.isfinite(arrays)):
-            raise StreamStateError("non-finite values (corrupt state)")
-        ring, tail = arrays[: 2 * n * m].reshape(2, n, m), arrays[2 * n * m:].reshape(2, 2, n)
-        state = {"force": ring[0].copy(), "position": ring[1].copy(), "inputs": tail[0].copy(),
-                 "anchor": tail[1].copy(), "head": head, "interval": interval}
-        return state, header["extra"]

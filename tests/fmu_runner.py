@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import resource
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -15,14 +16,13 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-EXIT_AFTER_RESULT: list[bool] = []  # set by drivers whose master cannot shut down cleanly
+EXAMPLES = HERE.parent / "examples"
 
 
 def run(function: str, timeout: float = 600, **kwargs) -> dict:
     """Run fmu_runner.<function>(**kwargs) in a subprocess; return its JSON result (errors re-raised)."""
-    code = (f"import json, os, sys; sys.path.insert(0, {str(HERE)!r}); import fmu_runner; "
-            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.stdin.read()))), flush=True); "
-            f"os._exit(0) if fmu_runner.EXIT_AFTER_RESULT else None")
+    code = (f"import json, sys; import fmu_runner; "  # run in tests/: fmu_runner imports from there
+            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.stdin.read()))), flush=True)")
     proc = subprocess.run([sys.executable, "-c", code], input=json.dumps(kwargs), capture_output=True, text=True,
                           timeout=timeout, cwd=HERE)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT")]
@@ -328,39 +328,43 @@ def ecos_system(ssp: str, h: float, steps: int, outputs: list[list[str]]) -> dic
         sim.step()
         record.append([sim.get_real(f"{c}::{n}") for c, n in outputs])
     sim.terminate()
-    # not freed: Ecos corrupts the heap when it unloads two pythonfmu FMUs at teardown (seen with
-    # ecospy 0.7.2); the subprocess ends right after printing the result
-    EXIT_AFTER_RESULT.append(True)
+    sim.free()  # freed as a user's script would (the pythonfmu teardown crash is contained: README)
     return {"outputs": np.array(record).T.tolist(), "times": times}
 
 
 def fmpy_system(rail: str, wheels: list[str], h: float, steps: int, implicit: bool = True,
                 wheel_start: list[dict] | None = None) -> dict:
     """The coupled system with fmpy and the example's own fixed-step master loop."""
-    sys.path.insert(0, str(HERE.parent / "examples"))
-    from coupled_fmpy import run_coupled
-
+    run_coupled = runpy.run_path(str(EXAMPLES / "coupled_fmpy.py"))["run_coupled"]
     return run_coupled(rail, wheels, h, steps, implicit, wheel_start)
 
 
 def wheel_bad_mass(fmu: str) -> dict:
-    """A Wheel FMU with a negative mass: its first step is refused (status) with a logged reason."""
+    """A Wheel FMU with a negative mass: the end of initialization is refused (status) with a logged reason."""
+    from fmpy import extract, read_model_description
     from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
 
-    slave = Slave(fmu, {"mass": -1.0})
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="wheel")
+    slave.instantiate(loggingOn=True)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([vr["mass"]], [-1.0])
     try:
-        slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=2.5e-5)
+        slave.exitInitializationMode()
         status = 0
     except FMICallException as err:
         status = int(err.status)
-    slave.close()
+    slave.freeInstance()
     return {"status": status}
 
 
 def wheel_states(rail: str, wheel: str, h: float, steps: int, wheel_start: dict) -> dict:
     """Coupled one-wheel run: save both FMUs' states, run on, restore, run again; serialize into new instances."""
-    sys.path.insert(0, str(HERE.parent / "examples"))
-    from coupled_fmpy import Instance
+    Instance = runpy.run_path(str(EXAMPLES / "coupled_fmpy.py"))["Instance"]
 
     def couple(r, w, k0: int, n: int) -> list[float]:
         out = []

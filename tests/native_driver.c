@@ -14,7 +14,6 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "railtrack_variables.h"
 #include "railtrack_config.h"
 
 static int failures = 0;
@@ -145,7 +144,9 @@ static void check_bad_inputs(fmi2Component c, double dt)
     expect(fmi2DoStep(c, 0.0, 1.5 * dt, fmi2True) == fmi2Error, "fractional step refused");
     expect(fmi2DoStep(c, 0.0, -dt, fmi2True) == fmi2Error, "negative step refused");
     expect(fmi2DoStep(c, 0.0, NAN, fmi2True) == fmi2Error, "NaN step refused");
-    set_real(c, "F[1]", NAN);  /* kept; the next step is refused */
+    fmi2ValueReference force = vr_of("F[1]");
+    double nan = NAN;
+    expect(fmi2SetReal(c, &force, 1, &nan) == fmi2Warning, "NaN force kept with a warning");  /* next step refused */
     expect(fmi2DoStep(c, 0.0, dt, fmi2True) == fmi2Error, "step after a NaN force refused");
     expect(fmi2DoStep(c, 0.0, dt, fmi2True) == fmi2OK, "carries on afterwards");
     fmi2ValueReference w = vr_of("w[1]"), past_end = RG_N_VARIABLES;

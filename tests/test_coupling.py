@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from unittest import mock
 
@@ -11,14 +10,14 @@ import pytest
 from fmu_runner import run
 
 from railgreen import TrackParameters
-from railgreen import contact
-from railgreen.contact import WheelParameters, implicit_step, simulate_monolithic, static_state
+from railgreen import coupled
+from railgreen.build import build_coupled_system
+from railgreen.coupled import simulate_monolithic
+from railgreen.wheel import WheelParameters, implicit_step, static_state
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import cached_kernel
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from build_fmu import build_coupled_system  # noqa: E402
 
 SETTINGS = KernelSettings()  # the paper's 25 us: what fixed-step masters use here
 STEPS = 400  # 10 ms of co-simulation per master: enough to see any drift, cheap in Python
@@ -50,7 +49,7 @@ def kernel(track: TrackParameters):
 @pytest.fixture(scope="module")
 def one_wheel(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("system") / "one_wheel.ssp"
-    return build_coupled_system("one_wheel", out, settings=SETTINGS, progress=False)
+    return build_coupled_system(system="one_wheel", out=out, settings=SETTINGS, progress=False)
 
 
 def _wheel_start(amplitude: float, frequency: float) -> dict:
@@ -62,13 +61,13 @@ def _force_gain(kernel, wheel: WheelParameters, duration: float, relative: float
     signs) at every step: how much a rail rounding error of that size moves the monolithic contact force."""
     signs = np.random.default_rng(1)
 
-    class PerturbedRail(contact.RailStream):
+    class PerturbedRail(coupled.RailStream):
         def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
             w = super().predicted(known_lag, velocity)
             return w + relative * np.abs(w) * signs.choice([-1.0, 1.0], size=w.shape)
 
     exact = simulate_monolithic(kernel, [wheel], duration)["F"][:, 0]
-    with mock.patch.object(contact, "RailStream", PerturbedRail):
+    with mock.patch.object(coupled, "RailStream", PerturbedRail):
         perturbed = simulate_monolithic(kernel, [wheel], duration)["F"][:, 0]
     return float(np.max(np.abs(perturbed - exact)) / np.max(np.abs(exact)) / relative)
 
@@ -94,7 +93,8 @@ def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict
     gain = _force_gain(kernel, wheel, STEPS * h)
     assert 1.0 < gain < 100.0, gain  # the error model's premise: no amplification beyond a modest, measured gain
     ssp = str(Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}_{runtime}.ssp"))
-    build_coupled_system("one_wheel", Path(ssp), wheel, settings=SETTINGS, progress=False, runtime=runtime)
+    build_coupled_system(system="one_wheel", out=Path(ssp), wheel=wheel, settings=SETTINGS, progress=False,
+                         runtime=runtime)
     fmus = {"rail": str(Path(ssp).with_name(Path(ssp).stem + "_RailTrack.fmu")),
             "wheel": str(Path(ssp).with_name(Path(ssp).stem + "_Wheel.fmu"))}
     outputs = [["wheel1", "F"]]
@@ -117,7 +117,7 @@ def test_loss_of_contact_is_handled(kernel, one_wheel: dict) -> None:
     monolithic = simulate_monolithic(kernel, [wheel], STEPS * h)["F"][:, 0]
     assert np.all(np.isfinite(monolithic)) and monolithic.min() == 0.0 and monolithic.max() > 0
     ssp = Path(one_wheel["ssp"]).with_name("rough.ssp")
-    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False)
+    build_coupled_system(system="one_wheel", out=ssp, wheel=wheel, settings=SETTINGS, progress=False)
     force = np.asarray(run("libcosim_system", ssp=str(ssp), h=h, steps=STEPS, outputs=[["wheel1", "F"]])["outputs"][0])
     assert np.all(np.isfinite(force)) and np.all(force >= 0) and np.any(force == 0)
 
@@ -170,8 +170,8 @@ def test_bogie_system_runs_and_couples_the_wheels(tmp_path: Path) -> None:
     forces = {}
     for coupled in (True, False):
         ssp = tmp_path / f"bogie_{coupled}.ssp"
-        build_coupled_system("bogie", ssp, wheel, wheelbase=2.5, cross_coupling=coupled, settings=SETTINGS,
-                             progress=False)
+        build_coupled_system(system="bogie", out=ssp, wheel=wheel, wheelbase=2.5, cross_coupling=coupled,
+                             settings=SETTINGS, progress=False)
         out = run("libcosim_system", ssp=str(ssp), h=SETTINGS.dt, steps=300,
                   outputs=[["wheel1", "F"], ["wheel2", "F"]])["outputs"]
         forces[coupled] = np.asarray(out)
@@ -181,7 +181,7 @@ def test_bogie_system_runs_and_couples_the_wheels(tmp_path: Path) -> None:
 
 def test_contact_root_is_exact_even_when_started_on_it() -> None:
     """Regression: the safeguarded Newton once returned a bisection midpoint when its guess was the root."""
-    from railgreen.contact import _hertz_root
+    from railgreen.wheel import _hertz_root
 
     wheel = WheelParameters()
     rng = np.random.default_rng(0)
@@ -217,7 +217,8 @@ def test_long_runs_in_fixed_step_masters_stay_monolithic(kernel, one_wheel: dict
     h, steps, compared = SETTINGS.dt, int(round(duration / SETTINGS.dt)), int(round(0.25 / SETTINGS.dt))
     wheel = WheelParameters(**_wheel_start(1e-5, frequency))
     ssp = Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}_{runtime}.ssp")
-    build_coupled_system("one_wheel", ssp, wheel, settings=SETTINGS, progress=False, runtime=runtime)
+    build_coupled_system(system="one_wheel", out=ssp, wheel=wheel, settings=SETTINGS, progress=False,
+                         runtime=runtime)
     result = run(f"{master}_system", timeout=1200, ssp=str(ssp), h=h, steps=steps, outputs=[["wheel1", "F"]])
     force = np.asarray(result["outputs"][0])
     assert np.all(np.isfinite(force))

@@ -6,7 +6,6 @@ binary runs it in a subprocess of its own through tests/fmu_runner.py.
 
 from __future__ import annotations
 
-import sys
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
@@ -20,9 +19,8 @@ from railgreen.kernel import KernelSettings
 from railgreen.moving_load import moving_load_response, moving_receiver_response
 from railgreen.receptance import static_receptance
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from build_fmu import RUNTIMES, build_railtrack_fmu, build_ssp  # noqa: E402
+from railgreen import build
+from railgreen.build import RUNTIMES, build_railtrack_fmu, write_ssp
 
 COARSE = KernelSettings(dt=1e-4)  # 1000 lags: fast, same physics
 SPEED = 40.0
@@ -148,7 +146,7 @@ def test_masters_agree(single: dict, tmp_path: Path) -> None:
     force, path = _sliding(n, dt, 0.0, SPEED, 300.0)
     inputs = {"F[1]": (1 + force).tolist(), "x[1]": path.tolist()}
     outputs = ["w[1]", "w_obs[1]"]
-    ssp = build_ssp("rail", tmp_path / "rail.ssp", {"RailTrack.fmu": Path(single["fmu"])})
+    ssp = write_ssp(system="rail", out=tmp_path / "rail.ssp", fmus={"RailTrack.fmu": Path(single["fmu"])})
     reference = np.array(run("drive", fmu=single["fmu"], inputs=inputs, h=dt, outputs=outputs,
                              order="get_then_set")["outputs"])
     simulated = np.array(run("simulate", fmu=single["fmu"], inputs=inputs, h=dt, outputs=outputs)["outputs"])
@@ -215,13 +213,11 @@ def test_long_communication_step_advances_the_contact(single: dict) -> None:
 
 def test_default_runtime_is_native_with_a_python_fallback(monkeypatch: pytest.MonkeyPatch,
                                                           capsys: pytest.CaptureFixture) -> None:
-    import build_fmu
-
-    monkeypatch.setattr(build_fmu.shutil, "which", lambda name: "/usr/bin/cc")
-    assert build_fmu._resolved_runtime(None) == "native"
-    monkeypatch.setattr(build_fmu.shutil, "which", lambda name: None)
-    assert build_fmu._resolved_runtime(None) == "python"
+    monkeypatch.setattr(build.shutil, "which", lambda name: "/usr/bin/cc")
+    assert build.resolved_runtime(None) == "native"
+    monkeypatch.setattr(build.shutil, "which", lambda name: None)
+    assert build.resolved_runtime(None) == "python"
     assert "no C compiler" in capsys.readouterr().err
-    assert build_fmu._resolved_runtime("native") == "native"  # asked for: the compile step will say why it fails
+    assert build.resolved_runtime("native") == "native"  # asked for: the compile step will say why it fails
     with pytest.raises(ValueError, match="--runtime"):
-        build_fmu._resolved_runtime("java")
+        build.resolved_runtime("java")

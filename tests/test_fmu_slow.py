@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +12,7 @@ from railgreen import paper_track
 from railgreen.kernel import KernelSettings
 from railgreen.moving_load import moving_load_response, moving_receiver_response
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from build_fmu import build_railtrack_fmu  # noqa: E402
+from railgreen.build import build_railtrack_fmu
 
 pytestmark = pytest.mark.slow
 PRE = 0.2  # s of standing force before the offline run: the FMU's static start

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from railgreen import TrackParameters
+from railgreen import TrackParameters, build
 from railgreen.green import Band, receptance_with_static
 from railgreen.kernel import GreenKernel, KernelFileError, KernelSettings
 from railgreen.kernel_build import _discrete, build_kernel, cached_kernel
@@ -73,7 +73,7 @@ def test_sum_over_lags_is_the_static_flexibility(built, track: TrackParameters) 
 
 def test_save_load_and_clear_errors(built, tmp_path: Path) -> None:
     kernel, arrays = built
-    path = tmp_path / "k.npz"
+    path = tmp_path / "k.bin"
     kernel.save(path, arrays)
     loaded = GreenKernel.load(path, expected_hash=kernel.metadata["kernel_hash"])
     np.testing.assert_array_equal(loaded.support, kernel.support)
@@ -81,12 +81,15 @@ def test_save_load_and_clear_errors(built, tmp_path: Path) -> None:
         GreenKernel.load(path, expected_hash="0" * 64)
     corrupt = bytearray(path.read_bytes())
     corrupt[len(corrupt) // 2] ^= 0xFF
-    (tmp_path / "bad.npz").write_bytes(bytes(corrupt))
-    with pytest.raises(KernelFileError):
-        GreenKernel.load(tmp_path / "bad.npz")
-    (tmp_path / "text.npz").write_text("not a kernel")
+    (tmp_path / "bad.bin").write_bytes(bytes(corrupt))
+    with pytest.raises(KernelFileError, match="checksum"):
+        GreenKernel.load(tmp_path / "bad.bin")
+    (tmp_path / "short.bin").write_bytes(path.read_bytes()[:-4])
+    with pytest.raises(KernelFileError, match="truncated"):
+        GreenKernel.load(tmp_path / "short.bin")
+    (tmp_path / "text.bin").write_text("not a kernel")
     with pytest.raises(KernelFileError, match="not a readable kernel"):
-        GreenKernel.load(tmp_path / "text.npz")
+        GreenKernel.load(tmp_path / "text.bin")
 
 
 def test_cache_reuses_and_repairs(track: TrackParameters, tmp_path: Path) -> None:
@@ -107,13 +110,18 @@ def test_settings_are_validated() -> None:
         KernelSettings(dt=0.1, memory=0.1)
 
 
-@pytest.mark.parametrize("module", ["core/kernel.py", "core/streaming.py", "core/contact.py",
-                                    "fmu_src/railtrack_variables.py", "fmu_src/wheel_variables.py"])
+VENDORED = [f"core/{name}" for name in (*build.RAILTRACK_RUNTIME, *build.WHEEL_RUNTIME)] + [
+    "fmu_src/fmi/adapter.py", "fmu_src/fmi/variables.py", *(f"fmu_src/models/{model}/{name}" for model in ("RailTrack", "Wheel")
+                                                           for name in ("variables.py", "slave.py"))]
+
+
+@pytest.mark.parametrize("module", VENDORED)
 def test_fmu_runtime_imports_numpy_only(module: str) -> None:
+    """What the Python runtime vendors into an FMU imports numpy, pythonfmu, the standard library and its own
+    package (relative imports), never scipy or matplotlib: the host that loads the FMU may have numpy only."""
     tree = ast.parse((ROOT / module).read_text())
     imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     imported |= {node.module.split(".")[0] for node in ast.walk(tree)
                  if isinstance(node, ast.ImportFrom) and node.module and node.level == 0}
-    allowed = {"numpy", "__future__", "dataclasses", "hashlib", "io", "json", "pathlib", "struct", "zipfile",
-               "railtrack_variables", "railgreen"}  # the wheel's spec reuses the Variable record and WheelParameters
+    allowed = {"numpy", "pythonfmu", "__future__", "dataclasses", "hashlib", "json", "math", "pathlib", "struct", "typing"}
     assert imported <= allowed, imported - allowed

@@ -11,7 +11,6 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -24,10 +23,8 @@ from railgreen.kernel import KernelSettings
 from railgreen.receptance import static_receptance
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "fmu_src"))
-from build_fmu import build_railtrack_fmu  # noqa: E402
-from native_build import CFLAGS, SANITIZE_FLAGS, fmi_headers  # noqa: E402
+from railgreen.build import build_railtrack_fmu
+from railgreen.fmus.fmi.native import CFLAGS, SANITIZE_FLAGS, fmi_headers
 
 COARSE = KernelSettings(dt=1e-4)
 EQUAL = 1e-12  # relative to each output's largest value: the runtimes differ only in summation order
@@ -166,7 +163,7 @@ def test_damaged_kernel_file_is_refused_with_a_reason(coarse: dict[str, str], tm
 
 def _pack_rail_ssp(fmu: str, out: Path, force: float) -> None:
     """The example rail.ssd with F[1] set in its parameter set."""
-    ssd = (ROOT / "examples" / "ssp" / "rail.ssd").read_text()
+    ssd = (ROOT / "fmu_src" / "systems" / "rail.ssd").read_text()
     anchor = '<ssv:Parameter name="cross_coupling"><ssv:Boolean value="true"/></ssv:Parameter>'
     assert anchor in ssd
     ssd = ssd.replace(anchor, anchor + f'\n<ssv:Parameter name="F[1]"><ssv:Real value="{force!r}"/></ssv:Parameter>')

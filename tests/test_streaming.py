@@ -9,7 +9,7 @@ from railgreen import TrackParameters
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import build_kernel
 from railgreen.receptance import static_receptance
-from railgreen.streaming import RailStream, StreamStateError
+from railgreen.streaming import RailStream
 
 
 @pytest.fixture(scope="module")
@@ -39,13 +39,13 @@ def test_long_step_equals_linearly_interpolated_short_steps(kernel) -> None:
     np.testing.assert_allclose(long.displacements(), short.displacements(), rtol=1e-12)
 
 
-def test_snapshot_and_bytes_round_trip_bit_identically(kernel) -> None:
+def test_snapshot_round_trips_bit_identically(kernel) -> None:
     s = RailStream(kernel, 2)
     s.start([1.0, 1.0], [0.0, -2.5])
     for k in range(7):
         s.advance(2)
         s.set_inputs([1.0, np.sin(k)], [0.01 * k, -2.5 + 0.01 * k])
-    saved, blob = s.snapshot(), s.to_bytes()
+    saved = s.snapshot()
 
     def run(stream: RailStream) -> list[float]:
         out = []
@@ -59,13 +59,10 @@ def test_snapshot_and_bytes_round_trip_bit_identically(kernel) -> None:
     s.restore(saved)
     assert run(s) == first
     other = RailStream(kernel, 2)
-    state, _ = other.from_bytes(blob)
-    other.restore(state)
+    other.restore(saved)
     assert run(other) == first
-    with pytest.raises(StreamStateError, match="magic"):
-        other.from_bytes(b"x" + blob[1:])
-    with pytest.raises(StreamStateError):
-        RailStream(kernel, 3).from_bytes(blob)
+    with pytest.raises(ValueError, match="shape"):
+        RailStream(kernel, 3).restore(saved)
 
 
 def test_cross_coupling_switch(kernel) -> None:

@@ -344,14 +344,9 @@ void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds
     }
 }
 
-void rg_stream_restore(rg_stream *s, const double *force, const double *position, const double *inputs,
-                       const double *anchor, int64_t head, int64_t interval)
+void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval)
 {
     int64_t m = s->kernel->n_lags;
-    memcpy(s->force, force, (size_t)(s->n * m) * sizeof(double));
-    memcpy(s->position, position, (size_t)(s->n * m) * sizeof(double));
-    memcpy(s->inputs, inputs, 2 * (size_t)s->n * sizeof(double));
-    memcpy(s->anchor, anchor, 2 * (size_t)s->n * sizeof(double));
     s->head = head;
     s->interval = interval;
     for (int j = 0; j < s->n; j++) {

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-from railgreen.contact import WheelParameters
-from railtrack_variables import Variable
+from ....wheel import WheelParameters
+from ...fmi.variables import Variable
 
 _UNITS_AND_MEANINGS = {
     "mass": ("kg", "unsprung mass of the wheel"),
@@ -16,7 +16,7 @@ _UNITS_AND_MEANINGS = {
     "roughness_amplitude": ("m", "amplitude a of the roughness r = a sin(2 pi (x - x0) / lambda)"),
     "roughness_wavelength": ("m", "wavelength lambda of the roughness"),
 }
-#: (name, unit, default, description) of the wheel's parameters; defaults from railgreen.contact.WheelParameters
+#: (name, unit, default, description) of the wheel's parameters; defaults from railgreen.wheel.WheelParameters
 WHEEL_PARAMETERS = tuple((f.name, *_UNITS_AND_MEANINGS[f.name][:1], f.default, _UNITS_AND_MEANINGS[f.name][1])
                          for f in fields(WheelParameters))
 

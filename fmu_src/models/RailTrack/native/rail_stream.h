@@ -61,8 +61,8 @@ void rg_stream_predicted(rg_stream *s, int64_t known_lag, const double *speeds, 
 /* Kernel weights (m/N) of each contact's own force at lags 0 and 1, one sample ahead. */
 void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds, double *c0, double *c1);
 
-/* Continue from a saved history (arrays as in rg_stream; stencils are recomputed). */
-void rg_stream_restore(rg_stream *s, const double *force, const double *position, const double *inputs,
-                       const double *anchor, int64_t head, int64_t interval);
+/* Continue from a saved history written into force, position, inputs and anchor: set the counters and
+ * recompute the stencils. */
+void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval);
 
 #endif

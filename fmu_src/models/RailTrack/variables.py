@@ -1,26 +1,14 @@
-"""The RailTrack FMU's variables: defined once, read by the slave (value references) and by the model
-description generator (build_fmu.py). Value references are the positions in this list."""
+"""The RailTrack FMU's variables: defined once, read by both runtimes' adapters and by the model
+description generator. Value references are the positions in this list."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from ....railtrack import FLAGS, LIMITS
+from ...fmi.variables import Variable
 
-
-@dataclass(frozen=True)
-class Variable:
-    """One FMI 2.0 scalar variable (Real or Boolean)."""
-
-    name: str
-    kind: str  # "Real" or "Boolean"
-    causality: str  # parameter, input, output
-    description: str
-    unit: str | None = None
-    start: float | bool | None = None
-    variability: str = "continuous"
-    initial: str | None = None
-    attribute: str = ""  # slave attribute that holds the value
-    index: int = 0  # element of that attribute (list) or -1 for a scalar
-    depends: tuple[str, ...] = ()  # for outputs: the input attributes it depends on directly
+KERNEL_FILE = "kernel.bin"  # resources/: the kernel, read by both runtimes
+CONFIG_FILE = "railtrack.json"  # resources/ of the Python runtime: its configuration (the native one compiles it in)
+ATTRIBUTES = (*FLAGS, "x_obs", "F", "x", "v", "w", "coupling")  # the model fields the variables refer to
 
 
 def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:
@@ -38,17 +26,19 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
                  variability="fixed", initial="exact", attribute="delayed_inputs", index=-1),
     ]
     out += [Variable(f"x_obs[{k + 1}]", "Real", "parameter", f"position of fixed observer {k + 1} along the rail",
-                     unit="m", start=float(x), variability="fixed", initial="exact", attribute="x_obs", index=k)
+                     unit="m", start=float(x), variability="fixed", initial="exact", attribute="x_obs", index=k,
+                     limit=LIMITS["x_obs"])
             for k, x in enumerate(observers)]
     out += [Variable(f"F[{i + 1}]", "Real", "input", f"contact force of wheel {i + 1} on the rail, positive "
-                     "pressing the rail down", unit="N", start=0.0, attribute="F", index=i) for i in range(n_contacts)]
+                     "pressing the rail down", unit="N", start=0.0, attribute="F", index=i, limit=LIMITS["F"])
+            for i in range(n_contacts)]
     out += [Variable(f"x[{i + 1}]", "Real", "input", f"position of contact {i + 1} along the rail (origin midway "
                      "between two sleepers, sleepers at (k + 1/2) d)", unit="m", start=float(initial_positions[i]),
-                     attribute="x", index=i) for i in range(n_contacts)]
+                     attribute="x", index=i, limit=LIMITS["x"]) for i in range(n_contacts)]
     out += [Variable(f"v[{i + 1}]", "Real", "input", f"speed of contact {i + 1} along the rail; used with "
                      "delayed_inputs to place the next contact solve and for the start (the forces have moved at "
                      "this speed up to the initial positions)", unit="m/s",
-                     start=0.0, attribute="v", index=i) for i in range(n_contacts)]
+                     start=0.0, attribute="v", index=i, limit=LIMITS["v"]) for i in range(n_contacts)]
     out += [Variable(f"w[{i + 1}]", "Real", "output", f"rail vertical displacement at contact {i + 1}, positive down",
                      unit="m", initial="calculated", attribute="w", index=i, depends=("F", "x")) for i in range(n_contacts)]
     out += [Variable(f"w_pred[{i + 1}]", "Real", "output", f"coupling: displacement at contact {i + 1} at the next "

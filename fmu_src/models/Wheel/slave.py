@@ -1,4 +1,4 @@
-"""pythonfmu slave of the reference Wheel FMU: railgreen.contact's wheel, stepped by the master.
+"""pythonfmu slave of the reference Wheel FMU: railgreen.wheel's wheel, stepped by the master.
 
 Implicit coupling (default, with a RailTrack FMU in delayed_inputs mode): each step solves the
 Hertz contact together with the rail's affine response w = w_pred + C1 F_last + C0 F_new and
@@ -6,7 +6,8 @@ outputs that force and its position; the rail takes them one step late, so a fix
 reproduces the monolithic solution. Naive coupling (implicit_contact = false): explicit update,
 force from the last exchanged rail displacement w. The wheel starts in static equilibrium on the
 rail displacement it receives at its first step (implicit: w_pred + (C0 + C1) P0, the rail under
-the steady moving load; naive: w). Refused steps: see railtrack_slave.py.
+the steady moving load; naive: w). A refused call is logged as an error, never raised: the FMU's
+shim (fmi/status_shim.c) makes it fmi2Error.
 """
 
 from __future__ import annotations
@@ -16,9 +17,9 @@ import struct
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
-from railgreen.contact import WheelParameters, WheelState, explicit_step, implicit_step, static_state
-from wheel_variables import WHEEL_PARAMETERS, wheel_variables
-from fmi_adapter import fmi_variable, state_bytes
+from ....wheel import WheelParameters, WheelState, explicit_step, implicit_step, static_state
+from ...fmi.adapter import fmi_variable, state_bytes
+from .variables import WHEEL_PARAMETERS, wheel_variables
 
 STATE_MAGIC = b"RGWHEEL\0"
 STATE_VERSION = 1
@@ -102,11 +103,13 @@ class Wheel(Fmi2Slave):
 
     def _set_fmu_state(self, state: bytes) -> None:
         state = bytes(state)
-        magic, version, started, z, v, a, force, x, z_out = _STATE.unpack(state[: _STATE.size])
-        if magic != STATE_MAGIC or version != STATE_VERSION:
+        values = f"<{len(WHEEL_PARAMETERS) + 6}d"
+        if len(state) != _STATE.size + struct.calcsize(values) or _STATE.unpack(state[: _STATE.size])[:2] != (
+                STATE_MAGIC, STATE_VERSION):
             self.log("FMU state rejected: not a Wheel state of this version", Fmi2Status.error)
-            raise ValueError("bad Wheel state")
-        rest = struct.unpack(f"<{len(WHEEL_PARAMETERS) + 6}d", state[_STATE.size:])
+            return
+        magic, version, started, z, v, a, force, x, z_out = _STATE.unpack(state[: _STATE.size])
+        rest = struct.unpack(values, state[_STATE.size:])
         for (name, *_), value in zip(WHEEL_PARAMETERS, rest):
             setattr(self, name, value)
         self.w_pred, self.C0, self.C1, self.w, self.r_extra, implicit = rest[len(WHEEL_PARAMETERS):]

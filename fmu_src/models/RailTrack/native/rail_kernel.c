@@ -23,7 +23,7 @@ static int read_exact(FILE *file, void *data, size_t bytes)
     return fread(data, 1, bytes, file) == bytes ? 0 : -1;
 }
 
-/* Position-weighted sum of the payload's 32-bit words (mod 2^64): build_fmu.py writes the same. */
+/* Position-weighted sum of the 32-bit words after the header (mod 2^64): kernel.py writes the same. */
 static uint64_t payload_checksum(const uint32_t *words, size_t count)
 {
     uint64_t sum = 0;
@@ -90,17 +90,23 @@ static void expand_reference(rg_kernel *k, const file_shape *s, const float *tim
     }
 }
 
-static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint64_t *checksum)
+static const char *header_errors[] = {"", "not a railgreen kernel (bad magic)",
+                                      "kernel format version differs from this runtime's", "truncated header",
+                                      "header values out of range"};
+
+/* 0, or minus the index of the problem in header_errors. */
+static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint32_t *meta_bytes, uint64_t *checksum)
 {
     char magic[8];
-    uint32_t version_and_pad[2];
+    uint32_t version_and_meta[2];
     double reals[4];
     if (read_exact(file, magic, 8) || memcmp(magic, RG_KERNEL_MAGIC, 8) != 0) {
         return -1;
     }
-    if (read_exact(file, version_and_pad, sizeof version_and_pad) || version_and_pad[0] != RG_KERNEL_VERSION) {
+    if (read_exact(file, version_and_meta, sizeof version_and_meta) || version_and_meta[0] != RG_KERNEL_VERSION) {
         return -2;
     }
+    *meta_bytes = version_and_meta[1];
     if (read_exact(file, s, sizeof *s) || read_exact(file, reals, sizeof reals) ||
         read_exact(file, k->hash, RG_HASH_LENGTH) || read_exact(file, checksum, sizeof *checksum)) {
         return -3;
@@ -119,15 +125,12 @@ static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint64_t *checks
                s->half >= 1 && s->half <= s->nodes && 2 * s->half >= s->nodes && s->ref_rank >= 1 &&
                s->ref_nodes >= 4 && k->spacing > 0 && k->dt > 0 && k->reference_step > 0 && k->influence_range > 0 &&
                s->n_lags < 100000000 && s->rank < 100000 && s->offsets < 100000 && s->nodes < 10000 &&
-               s->ref_nodes < 10000000 && s->ref_rank < 100000;
+               s->ref_nodes < 10000000 && s->ref_rank < 100000 && *meta_bytes % 4 == 0 && *meta_bytes < (1u << 24);
     return sane ? 0 : -4;
 }
 
 int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_size)
 {
-    static const char *header_errors[] = {"", "not a railgreen kernel (bad magic)",
-                                          "kernel format version differs from this runtime's",
-                                          "truncated header", "header values out of range"};
     memset(k, 0, sizeof *k);
     FILE *file = fopen(path, "rb");
     if (file == NULL) {
@@ -135,23 +138,24 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
     }
     file_shape s;
     uint64_t checksum;
-    int header = read_header(file, k, &s, &checksum);
+    uint32_t meta_bytes;
+    int header = read_header(file, k, &s, &meta_bytes, &checksum);
     if (header != 0) {
         fclose(file);
         return fail(error, error_size, header_errors[-header], path);
     }
     size_t n_time = (size_t)(s.n_lags * s.rank), n_space = (size_t)(s.rank * s.offsets * s.half * s.nodes);
     size_t n_rtime = (size_t)(s.n_lags * s.ref_rank), n_rspace = (size_t)(s.ref_rank * s.ref_nodes);
-    size_t words = n_time + n_space + n_rtime + n_rspace;
-    float *payload = malloc(words * sizeof(float));
-    int short_read = payload == NULL || read_exact(file, payload, words * sizeof(float));
+    size_t words = n_time + n_space + n_rtime + n_rspace, body = words + meta_bytes / 4;
+    float *payload = malloc(body * sizeof(float)); /* the arrays, then the metadata words (unused here) */
+    int short_read = payload == NULL || read_exact(file, payload, body * sizeof(float));
     int trailing = !short_read && fgetc(file) != EOF;
     fclose(file);
     if (short_read || trailing) {
         free(payload);
-        return fail(error, error_size, short_read ? "truncated arrays" : "unexpected bytes after the arrays", path);
+        return fail(error, error_size, short_read ? "truncated arrays" : "unexpected bytes after the metadata", path);
     }
-    if (payload_checksum((const uint32_t *)payload, words) != checksum) {
+    if (payload_checksum((const uint32_t *)payload, body) != checksum) {
         free(payload);
         return fail(error, error_size, "arrays do not match their checksum (corrupt file)", path);
     }
@@ -169,6 +173,25 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
     expand_reference(k, &s, payload + n_time + n_space, payload + n_time + n_space + n_rtime, rows);
     free(rows);
     free(payload);
+    return 0;
+}
+
+int rg_kernel_peek_hash(const char *path, char *hash, char *error, size_t error_size)
+{
+    FILE *file = fopen(path, "rb");
+    if (file == NULL) {
+        return fail(error, error_size, "cannot be opened", path);
+    }
+    rg_kernel k;
+    file_shape s;
+    uint64_t checksum;
+    uint32_t meta_bytes;
+    int header = read_header(file, &k, &s, &meta_bytes, &checksum);
+    fclose(file);
+    if (header != 0) {
+        return fail(error, error_size, header_errors[-header], path);
+    }
+    memcpy(hash, k.hash, RG_HASH_LENGTH + 1);
     return 0;
 }
 

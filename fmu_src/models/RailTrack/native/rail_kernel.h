@@ -1,9 +1,9 @@
 /*
  * railgreen native runtime: the tabulated discrete kernel K_l(x, xi) of one track (m/N per sample).
  *
- * The C twin of core/kernel.py (GreenKernel): the same tables, stencils and range cut, so the native
- * and the Python runtimes give the same numbers. The file resources/kernel.bin (written by
- * build_fmu.py) holds the SVD-compressed float32 arrays of kernel.npz; they are expanded here once,
+ * The C twin of core/kernel.py (GreenKernel): the same file (kernel.bin, its layout in kernel.py), tables,
+ * stencils and range cut, so the native and the Python runtimes give the same numbers. The file holds the
+ * SVD-compressed float32 arrays and the JSON metadata (not needed here); the arrays are expanded once,
  * into a lag-innermost layout: a source stays on one stencil for many samples, so from lag to lag the
  * 16 + 4 table values it needs move through memory in sequence (2.5 cache lines a lag; a layout
  * with the receiver nodes innermost reads 6.5 and was measured 1.8x slower for 4 contacts).
@@ -16,7 +16,7 @@
 #include <stdint.h>
 
 #define RG_KERNEL_MAGIC "RGKERNEL"
-#define RG_KERNEL_VERSION 1u
+#define RG_KERNEL_VERSION 2u
 #define RG_HASH_LENGTH 64
 
 typedef struct {
@@ -36,6 +36,8 @@ typedef struct {
 
 /* Read and expand a kernel file; 0 on success, else -1 with a reason in `error`. */
 int rg_kernel_load(rg_kernel *kernel, const char *path, char *error, size_t error_size);
+/* The kernel hash in a kernel file's header (hash[RG_HASH_LENGTH + 1]); 0 on success, else -1 with a reason. */
+int rg_kernel_peek_hash(const char *path, char *hash, char *error, size_t error_size);
 void rg_kernel_free(rg_kernel *kernel);
 
 /* The 4 cubic Lagrange weights w[0..3] at s (in node units from the first node) for nodes 0..3; s may be
@@ -54,7 +56,7 @@ void rg_kernel_free(rg_kernel *kernel);
  * bounded first so that the conversion is defined. */
 static inline int64_t rg_stencil_first(double u, int64_t last)
 {
-    double bounded = u > (double)(last + 2) ? (double)(last + 2) : (u < -2.0 ? -2.0 : u);
+    double bounded = u > (double)(last + 2) ? (double)(last + 2) : (u >= -2.0 ? u : -2.0); /* NaN: -2 */
     int64_t f = (int64_t)bounded - 1;
     return f < 0 ? 0 : (f > last - 3 ? last - 3 : f);
 }

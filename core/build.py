@@ -1,0 +1,369 @@
+"""railgreen.build: track file -> kernel (cached) -> FMU(s) and SSP systems, validated.
+
+Small functions with keyword arguments, as ``build_fmu.py`` (the command line) calls them:
+
+* :func:`build_railtrack_fmu`, :func:`build_wheel_fmu`, :func:`build_coupled_system`: whole products;
+* :func:`pack_native` (compiled C, no Python in the host) and :func:`pack_python` (pythonfmu): one FMU
+  of a model from an :class:`FmuSpec`; :func:`write_ssp`: an SSP file from a system template.
+
+Both runtimes of a model get one configuration (:func:`railtrack_config`), written as the Python
+runtime's JSON and as the C header of the native runtime and of the Python runtime's shim, and one
+kernel file (``kernel.bin``). The Python runtime vendors the railgreen modules it needs as a package
+of their own (unique per build), keeping their relative imports.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import string
+import sys
+import tempfile
+import time
+import uuid
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.etree import ElementTree
+
+from . import __version__, fmus
+from .fmus.fmi.model_description import model_description
+from .fmus.fmi.native import FMI_DIR, PLUMBING, c_string, compile_library, config_header, model_sources
+from .fmus.fmi.variables import Variable
+from .fmus.models.RailTrack import variables as railtrack
+from .fmus.models.Wheel import variables as wheel_vars
+from .kernel import KernelSettings
+from .kernel_build import cached_kernel
+from .track import TrackParameters, default_track_path
+from .wheel import WheelParameters
+
+PACKAGE = Path(__file__).resolve().parent  # railgreen/
+FMUS = Path(fmus.__file__).resolve().parent  # railgreen/fmus/ (fmu_src/ in a checkout)
+MODELS = FMUS / "models"
+SYSTEMS = {"rail": ("RailTrack.fmu",), "one_wheel": ("RailTrack.fmu", "Wheel.fmu"),
+           "bogie": ("RailTrack.fmu", "Wheel.fmu")}
+RUNTIMES = ("python", "native")
+DEFAULT_CACHE = Path(".cache") / "kernels"  # below the folder the build runs in
+RAILTRACK_RUNTIME = ("kernel.py", "streaming.py", "railtrack.py")  # railgreen modules the Python runtime vendors
+WHEEL_RUNTIME = ("wheel.py",)  # the wheel needs no rail runtime
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """One FMU of a model: name, variables, the railgreen modules its Python runtime needs, resources."""
+
+    name: str  # model name ("RailTrack", "Wheel"): its folder in fmus/models/ and its slave class
+    variables: list[Variable]
+    description: str
+    step: float  # default experiment step, s
+    runtime_modules: tuple[str, ...]  # core modules the Python runtime vendors
+    resources: dict[str, Path] = field(default_factory=dict)  # resources/ of both runtimes: name -> source file
+    config: dict = field(default_factory=dict)  # the configuration: C header (RG_<KEY>) and the Python JSON
+    config_file: str = ""  # resources/ file of the configuration for the Python runtime
+    arrays: dict[str, tuple[float, ...]] = field(default_factory=dict)  # configuration arrays for C
+    attributes: tuple[str, ...] = ()  # the model fields the variables refer to (default: as they come)
+    state_check: tuple[str, str] = ("", "")  # (C file, expression) checking serialized states in the shim
+
+    @property
+    def folder(self) -> Path:
+        return MODELS / self.name
+
+
+def default_runtime() -> str:
+    """"native" (compiled C: robust, fast, no Python in the host) where a C compiler exists, else "python"."""
+    return "native" if shutil.which("cc") else "python"
+
+
+def resolved_runtime(runtime: str | None) -> str:
+    """The runtime asked for, or the default one (saying so on stderr when it falls back to Python)."""
+    if runtime is None:
+        runtime = default_runtime()
+        if runtime == "python":
+            print("no C compiler (cc) found: building the Python (pythonfmu) runtime instead of the native one; "
+                  "install a C compiler (e.g. Debian's gcc) for the native runtime", file=sys.stderr)
+    if runtime not in RUNTIMES:
+        raise ValueError(f"--runtime must be one of {RUNTIMES}, got {runtime!r}")
+    return runtime
+
+
+def guid_of(model_identifier: str) -> str:
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"railgreen:{model_identifier}")) + "}"
+
+
+# ---- the RailTrack product ------------------------------------------------------------------------------
+def railtrack_config(*, contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...],
+                     kernel_hash: str, n_lags: int) -> dict:
+    """The one configuration of a RailTrack FMU (both runtimes read it: JSON or the generated C header)."""
+    return {"contacts": contacts, "observers": list(observers), "initial_positions": list(initial_positions),
+            "kernel_hash": kernel_hash, "n_lags": n_lags}
+
+
+def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description: str) -> FmuSpec:
+    """What a RailTrack FMU is made of, for either runtime."""
+    variables = railtrack.railtrack_variables(config["contacts"], tuple(config["observers"]),
+                                              tuple(config["initial_positions"]))
+    return FmuSpec(
+        name="RailTrack", variables=variables, description=description, step=step,
+        runtime_modules=RAILTRACK_RUNTIME, attributes=railtrack.ATTRIBUTES,
+        resources={railtrack.KERNEL_FILE: kernel_file}, config=config, config_file=railtrack.CONFIG_FILE,
+        arrays={"observer_positions": tuple(config["observers"])},
+        state_check=("rail_state", "rg_state_check(bytes, size, RG_CONTACTS, RG_OBSERVERS, RG_N_LAGS, RG_KERNEL_HASH, "
+                                   "why, why_size)"))
+
+
+def _c_defines(spec: FmuSpec) -> dict[str, object]:
+    """The C configuration of a spec: its config (sizes instead of lists) and the resource file names."""
+    defines = {key: (len(value) if isinstance(value, list) else value) for key, value in spec.config.items()
+               if key != "initial_positions"}
+    defines.update({f"{Path(name).stem}_file": name for name in spec.resources})
+    return defines
+
+
+def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: int = 1,
+                        observers: tuple[float, ...] = (), out: Path = Path("dist") / "RailTrack.fmu",
+                        settings: KernelSettings = KernelSettings(), cache_dir: Path = DEFAULT_CACHE,
+                        initial_positions: tuple[float, ...] | None = None, progress: bool = True,
+                        runtime: str | None = None) -> dict:
+    """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings).
+
+    runtime: "native" (compiled C, needs no Python in the host; the default where a C compiler exists) or
+    "python" (pythonfmu, numpy; the fallback)."""
+    if contacts < 1:
+        raise ValueError(f"--contacts must be >= 1, got {contacts}")
+    runtime = resolved_runtime(runtime)
+    started = time.perf_counter()
+    track = TrackParameters.from_toml(track_file)
+    kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
+    positions = tuple(initial_positions) if initial_positions else tuple(-2.5 * i for i in range(contacts))
+    if len(positions) != contacts:
+        raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
+    config = railtrack_config(contacts=contacts, observers=tuple(observers), initial_positions=positions,
+                              kernel_hash=kernel.metadata["kernel_hash"], n_lags=kernel.n_lags)
+    accuracy = kernel.metadata["accuracy"]["max_error_over_peak"]
+    spec = railtrack_spec(
+        config=config, kernel_file=kernel_file, step=settings.dt,
+        description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
+                     f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
+                     f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak"))
+    tag = build_tag(spec, runtime)
+    pack = pack_native if runtime == "native" else pack_python
+    model_identifier, problems = pack(spec=spec, tag=tag, out=Path(out))
+    return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
+            "runtime": runtime, "kernel_file": str(kernel_file), "kernel_accuracy": accuracy,
+            "kernel_bytes": kernel.metadata["stored_bytes"], "kernel_build_seconds": kernel.metadata.get("build_seconds"),
+            "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
+            "problems": problems}
+
+
+def build_wheel_fmu(*, out: Path = Path("dist") / "Wheel.fmu", step: float = KernelSettings().dt) -> dict:
+    """Build and validate the reference Wheel FMU (Hertz contact, implicit or naive coupling); Python runtime."""
+    spec = FmuSpec(name="Wheel", variables=wheel_vars.wheel_variables(step), step=step,
+                   description="Rigid unsprung wheel mass on the rail through a nonlinear Hertz contact (railgreen)",
+                   runtime_modules=WHEEL_RUNTIME)
+    model_identifier, problems = pack_python(spec=spec, tag=build_tag(spec, "python"), out=Path(out))
+    return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
+            "problems": problems}
+
+
+def build_coupled_system(*, system: str, out: Path, wheel: WheelParameters = WheelParameters(),
+                         wheelbase: float = 2.5, implicit: bool = True, cross_coupling: bool = True,
+                         track_file: Path = default_track_path(), settings: KernelSettings = KernelSettings(),
+                         cache_dir: Path = DEFAULT_CACHE, progress: bool = True, runtime: str | None = None) -> dict:
+    """RailTrack + Wheel FMUs and the one_wheel or bogie SSP (components rail, wheel1[, wheel2])."""
+    if wheelbase <= 0:
+        raise ValueError(f"--wheelbase must be > 0 m, got {wheelbase}")
+    n = 1 if system == "one_wheel" else 2
+    out = Path(out)
+    rail = build_railtrack_fmu(track_file=track_file, contacts=n, out=out.with_name(out.stem + "_RailTrack.fmu"),
+                               settings=settings, cache_dir=cache_dir, progress=progress, runtime=runtime,
+                               initial_positions=(wheel.x0, wheel.x0 - wheelbase)[:n])
+    wheel_fmu = build_wheel_fmu(out=out.with_name(out.stem + "_Wheel.fmu"), step=settings.dt)
+    fields = {name.upper(): repr(float(getattr(wheel, name))) for name, *_ in wheel_vars.WHEEL_PARAMETERS}
+    fields.update(X0_REAR=repr(float(wheel.x0 - wheelbase)), IMPLICIT=str(implicit).lower(),
+                  CROSS_COUPLING=str(cross_coupling).lower())
+    for i in (1, 2):  # the naive wheel reads the rail's w; the implicit one does not need it
+        fields[f"W_CONNECTION_{i}"] = "" if implicit else (
+            f'      <ssd:Connection startElement="rail" startConnector="w[{i}]" endElement="wheel{i}" endConnector="w"/>')
+    ssp = write_ssp(system=system, out=out, fmus={"RailTrack.fmu": Path(rail["fmu"]), "Wheel.fmu": Path(wheel_fmu["fmu"])},
+                    fields=fields)
+    return {"ssp": str(ssp), "rail": rail, "wheel": wheel_fmu, "problems": rail["problems"] + wheel_fmu["problems"]}
+
+
+# ---- packing ----------------------------------------------------------------------------------------------
+def build_tag(spec: FmuSpec, runtime: str) -> str:
+    """A short hash of everything that makes this FMU what it is: its identifier's suffix."""
+    digest = hashlib.sha256(json.dumps([spec.name, [v.name for v in spec.variables], spec.config, spec.description,
+                                        __version__, runtime]).encode())
+    for source in sorted((*model_sources(spec.folder), FMI_DIR / "status_shim.c", spec.folder / "slave.py")):
+        digest.update(source.read_bytes())
+    return digest.hexdigest()[:10]
+
+
+def _write_config_header(spec: FmuSpec, folder: Path, guid: str, extra: dict[str, object] | None = None,
+                         macros: dict[str, str] | None = None, includes: tuple[str, ...] = ()) -> Path:
+    path = folder / f"{spec.name.lower()}_config.h"
+    attributes = spec.attributes or tuple(dict.fromkeys(v.attribute for v in spec.variables))
+    path.write_text(config_header(name=spec.name, variables=spec.variables, attributes=attributes,
+                                  defines={"guid": guid, **_c_defines(spec), **(extra or {})}, arrays=spec.arrays,
+                                  macros=macros, includes=includes))
+    return path
+
+
+def pack_native(*, spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
+    """The FMU with the native C runtime: sources/ (with the generated configuration), the compiled
+    binaries/linux64 library, the resources; no Python is needed to run it. Returns (identifier, problems)."""
+    model_identifier, guid = f"{spec.name}_{tag}", guid_of(f"{spec.name}_{tag}")
+    with tempfile.TemporaryDirectory(prefix="railgreen_native_") as tmp:
+        sources = Path(tmp) / "sources"
+        sources.mkdir()
+        for source in model_sources(spec.folder):
+            shutil.copy2(source, sources / source.name)
+        _write_config_header(spec, sources, guid)
+        library = Path(tmp) / f"{model_identifier}.so"
+        compile_library(sources, library)
+        xml = model_description(variables=spec.variables, model_name=spec.name, model_identifier=model_identifier,
+                                guid=guid, step=spec.step, description=spec.description, tool="native C runtime",
+                                source_files=tuple(sorted(p.name for p in sources.glob("*.c"))))
+        files = {f"binaries/linux64/{model_identifier}.so": library}
+        files.update({f"sources/{p.name}": p for p in sorted(sources.iterdir())})
+        files.update({f"resources/{name}": source for name, source in spec.resources.items()})  # config: compiled in
+        _zip(out, xml, files)
+    return model_identifier, _validate(out)
+
+
+def pack_python(*, spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
+    """The FMU with the Python runtime (pythonfmu): the slave module, the vendored railgreen package and the
+    resources, pythonfmu's library behind railgreen's shim. Returns (identifier, problems)."""
+    import pythonfmu
+
+    model_identifier, guid = f"{spec.name}_{tag}", guid_of(f"{spec.name}_{tag}")
+    package, module = f"rgrt_{tag}", f"{spec.name.lower()}_{tag}"
+    with tempfile.TemporaryDirectory(prefix="railgreen_fmu_") as tmp:
+        staging = Path(tmp) / "stage"
+        staging.mkdir()
+        _vendor(staging / package, spec)
+        script = staging / f"{module}.py"
+        script.write_text(entry_module(spec.name, package))
+        resources = [shutil.copy2(source, staging / name) for name, source in spec.resources.items()]
+        if spec.config_file:
+            resources.append(staging / spec.config_file)
+            resources[-1].write_text(json.dumps(spec.config, indent=2))
+        built = Path(tmp) / f"{model_identifier}.fmu"
+        pythonfmu.FmuBuilder.build_FMU(script, dest=built, project_files=[staging / package, *map(Path, resources)])
+        check_value_references(built, spec.variables)
+        shim = _compile_shim(spec, Path(tmp), guid, inner=f"{model_identifier}_python.so", module=module)
+        xml = model_description(variables=spec.variables, model_name=spec.name, model_identifier=model_identifier,
+                                guid=guid, step=spec.step, description=spec.description,
+                                tool=f"pythonfmu {pythonfmu.__version__}")
+        with tempfile.TemporaryDirectory(prefix="railgreen_unpack_") as unpack:
+            with zipfile.ZipFile(built) as src:
+                src.extractall(unpack)
+            root = Path(unpack)
+            inner = root / "binaries" / "linux64" / f"{module}.so"
+            if not inner.exists():
+                inner = next((root / "binaries" / "linux64").glob("*.so"))
+            files = {str(p.relative_to(root)): p for p in sorted(root.rglob("*")) if p.is_file()
+                     and p.name != "modelDescription.xml" and "binaries" not in p.relative_to(root).parts}
+            files[f"binaries/linux64/{model_identifier}_python.so"] = inner  # win64 is left out: built and tested on linux64 only
+            files[f"binaries/linux64/{model_identifier}.so"] = shim
+            _zip(out, xml, files)
+    return model_identifier, _validate(out)
+
+
+def entry_module(model: str, package: str) -> str:
+    """The module pythonfmu loads: the slave class of the vendored runtime, and a fix for pythonfmu 0.7.0.
+
+    pythonfmu's fmi2Instantiate (findClass) runs this source again in the module's namespace and then
+    releases a reference to that namespace it never took (a Py_DECREF of the borrowed PyModule_GetDict):
+    unmended, the namespace of a module this small is freed inside the first instantiation (seen as
+    <module '?'> and crashes). The first statement gives that reference each time findClass runs it."""
+    return (f'"""Entry module of the {model} FMU for pythonfmu: the slave class of the vendored railgreen runtime.\n\n'
+            f"pythonfmu 0.7.0 runs this source at each fmi2Instantiate and then drops a reference to this namespace\n"
+            f'that it never took; the first statement gives it one (see railgreen.build.entry_module)."""\n\n'
+            f"import ctypes\n\nctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))\n\n"
+            f"from {package}.fmus.models.{model}.slave import {model}  # noqa: E402\n\n__all__ = [\"{model}\"]\n")
+
+
+def check_value_references(fmu: Path, variables: list[Variable]) -> None:
+    """Assert the contract with pythonfmu: it numbers the registered variables in registration order, which
+    must be the positions in our list (our model description and the shim's table use them)."""
+    with zipfile.ZipFile(fmu) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    theirs = {v.get("name"): int(v.get("valueReference")) for v in root.iter("ScalarVariable")}
+    ours = {v.name: vr for vr, v in enumerate(variables)}
+    if theirs != ours:
+        differing = sorted(name for name in ours.keys() | theirs.keys() if ours.get(name) != theirs.get(name))
+        raise RuntimeError(f"pythonfmu numbers the variables differently from railgreen's list: {differing[:5]}")
+
+
+def _vendor(package: Path, spec: FmuSpec) -> None:
+    """The railgreen modules the slave needs, under package/ with railgreen's own tree (relative imports hold)."""
+    files: dict[str, Path | None] = {name: PACKAGE / name for name in spec.runtime_modules}
+    for sub in ("", "fmus/", "fmus/fmi/", "fmus/models/", f"fmus/models/{spec.name}/"):
+        files[f"{sub}__init__.py"] = None  # plain markers: railgreen's own __init__ imports the physics (scipy)
+    files.update({"fmus/fmi/adapter.py": FMUS / "fmi" / "adapter.py", "fmus/fmi/variables.py": FMUS / "fmi" / "variables.py",
+                  f"fmus/models/{spec.name}/variables.py": spec.folder / "variables.py",
+                  f"fmus/models/{spec.name}/slave.py": spec.folder / "slave.py"})
+    for name, source in files.items():
+        target = package / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(source.read_text() if source else f'"""railgreen runtime vendored into one {spec.name} FMU."""\n')
+
+
+def _compile_shim(spec: FmuSpec, tmp: Path, guid: str, *, inner: str, module: str) -> Path:
+    """The Python runtime's binary: fmi/status_shim.c, the generic plumbing and the model's state check."""
+    sources = tmp / "shim"
+    sources.mkdir()
+    check_file, check = spec.state_check
+    for source in (FMI_DIR / "status_shim.c", *PLUMBING,
+                   *((spec.folder / "native" / f"{check_file}.c", spec.folder / "native" / f"{check_file}.h")
+                     if check_file else ())):
+        shutil.copy2(source, sources / source.name)
+    header = _write_config_header(spec, sources, guid, {"slave_module": module},
+                                  macros={"RG_STATE_CHECK(bytes, size, why, why_size)": check} if check else None,
+                                  includes=(f"{check_file}.h",) if check_file else ())
+    shim = tmp / "shim.so"
+    compile_library(sources, shim, extra=(f"-DINNER_LIBRARY={c_string(inner)}", f'-DMODEL_CONFIG="{header.name}"'))
+    return shim
+
+
+def _zip(out: Path, model_description_xml: bytes, files: dict[str, Path]) -> None:
+    """Write the FMU archive atomically (a failed build leaves no half-written file)."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(out.name + ".partial")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
+        fmu.writestr("modelDescription.xml", model_description_xml)
+        for name, source in files.items():
+            fmu.write(source, name)
+    partial.replace(out)
+
+
+def _validate(fmu: Path) -> list[str]:
+    from fmpy.validation import validate_fmu
+
+    return validate_fmu(str(fmu))
+
+
+def write_ssp(*, system: str, out: Path, fmus: dict[str, Path], fields: dict[str, str] | None = None) -> Path:
+    """Pack the system template fmus/systems/<system>.ssd (its ${...} fields filled in) with the FMUs it names."""
+    needed = SYSTEMS[system]
+    missing = set(needed) - set(fmus)
+    if missing:
+        raise ValueError(f"system {system!r} needs FMUs {sorted(missing)}")
+    text = string.Template((FMUS / "systems" / f"{system}.ssd").read_text()).substitute(fields or {})
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(out.name + ".partial")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as ssp:
+        ssp.writestr("SystemStructure.ssd", text)
+        for name in needed:
+            ssp.write(fmus[name], f"resources/{name}")
+    partial.replace(out)
+    return out
+
+
+__all__ = ["FmuSpec", "RUNTIMES", "SYSTEMS", "build_coupled_system", "build_railtrack_fmu", "build_wheel_fmu",
+           "check_value_references", "default_runtime", "pack_native", "pack_python", "railtrack_config",
+           "write_ssp"]

@@ -1,0 +1,220 @@
+"""The RailTrack model: what the rail FMU does, written once for Python and free of FMI (numpy only).
+
+Variables are addressed by the attribute and index of the model's variable list: flags
+``start_static``, ``cross_coupling``, ``delayed_inputs`` and observer positions ``x_obs`` (fixed
+parameters); inputs ``F`` (N), ``x`` (m), ``v`` (m/s) per contact; outputs :meth:`outputs` (w at the
+contacts, then the observers, m) and :meth:`coupling` ((w_pred, C0, C1) per contact). The C twin,
+``rail_model.c``, follows the same rules with the same messages:
+
+* in initialization mode the outputs show the start under the current values; the stream starts
+  (static equilibrium or at rest) when initialization ends or at the first step;
+* fixed parameters can be set only before initialization ends;
+* an input that is not finite or beyond its limit (:data:`LIMITS`) is refused with a message, the
+  last valid value kept, and the next step is refused;
+* a step is a positive integer multiple of dt (:func:`~railgreen.streaming.step_samples`); with
+  ``delayed_inputs`` exactly dt, the inputs at a communication point being the previous point's
+  (a master that sets them after initialization restarts the stream from them);
+* a state is the bytes of :meth:`to_bytes`, one layout for both runtimes (:data:`STATE_HEADER`).
+
+A refused call raises :class:`Refused` (a value not taken :class:`ValueKept`); the model is then unchanged.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from .kernel import GreenKernel
+from .streaming import LONGEST_RAMP, RailStream, StepRefused, format_real, step_samples
+
+#: |value| limit of each real variable, in its unit (N, m, m/s, m): beyond it positions lose their meaning
+LIMITS = {"F": 1e12, "x": 1e9, "v": 1e6, "x_obs": 1e9}
+FLAGS = ("start_static", "cross_coupling", "delayed_inputs")
+STATE_MAGIC = b"RGSTATE\0"
+STATE_VERSION = 3
+#: magic, version, contacts, observers, reserved, n_lags, head, interval, steps_done, the three flags, pad, kernel hash
+STATE_HEADER = struct.Struct("<8s4I4q4i64s")
+
+
+class Refused(ValueError):
+    """A call the model refuses; the message says why, the model is unchanged."""
+
+
+class ValueKept(Refused):
+    """A value the model does not take: it keeps the last valid one and refuses the next step."""
+
+
+class RailTrackModel:
+    """The RailTrack FMU's behaviour for N contacts and fixed observers, on one kernel."""
+
+    def __init__(self, kernel: GreenKernel, contacts: int, observers: tuple[float, ...] = (),
+                 initial_positions: tuple[float, ...] | None = None) -> None:
+        self.kernel, self.contacts = kernel, int(contacts)
+        self.start_observers = tuple(float(x) for x in observers)
+        self.start_positions = tuple(float(x) for x in (initial_positions or (0.0,) * self.contacts))
+        if len(self.start_positions) != self.contacts:
+            raise ValueError(f"{len(self.start_positions)} initial positions for {self.contacts} contacts")
+        self.stream = RailStream(kernel, self.contacts, self.start_observers)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start values of all variables, not initialized: as a new instance."""
+        n = self.contacts
+        self.flags = {"start_static": True, "cross_coupling": True, "delayed_inputs": False}
+        self.values = {"F": [0.0] * n, "x": list(self.start_positions), "v": [0.0] * n,
+                       "x_obs": list(self.start_observers)}
+        self.initialized, self.steps_done, self.problem = False, 0, ""
+        self.started_with = np.zeros(3 * n)
+        self._outputs = self._coupling = None
+
+    # ---- variables ----------------------------------------------------------------------------------
+    def set_real(self, attribute: str, index: int, value: float) -> None:
+        """Set F, x, v (inputs) or x_obs (fixed parameter) element index; Refused if not accepted."""
+        name = f"{attribute}[{index + 1}]"
+        if attribute == "x_obs" and self.initialized:
+            raise Refused(f"{name} is a fixed parameter: it can be set only before initialization ends")
+        limit = LIMITS[attribute]
+        if not abs(value) <= limit:
+            why = "is not finite" if not np.isfinite(value) else f"is beyond +-{format_real(limit)}"
+            self.problem = f"{name} = {format_real(value)} {why}; the last valid value is kept"
+            raise ValueKept(self.problem)
+        self.values[attribute][index] = float(value)
+        self._outputs = self._coupling = None
+        if self.initialized and attribute in ("F", "x"):
+            self.stream.set_inputs(self.values["F"], self.values["x"])
+
+    def set_flag(self, attribute: str, value: bool) -> None:
+        """Set one of :data:`FLAGS` (fixed parameters); Refused after initialization."""
+        if self.initialized:
+            raise Refused(f"{attribute} is a fixed parameter: it can be set only before initialization ends")
+        self.flags[attribute] = bool(value)
+        self._outputs = self._coupling = None
+
+    def outputs(self) -> np.ndarray:
+        """w at the contacts, then at the observers (m): at the current time, or in the delayed mode after
+        its first step at the time of the (delayed) inputs."""
+        self._ensure_started()
+        if self._outputs is None:
+            delayed = self.flags["delayed_inputs"] and self.steps_done
+            self._outputs = self.stream.previous_displacements() if delayed else self.stream.displacements()
+        return self._outputs
+
+    def coupling(self) -> np.ndarray:
+        """(w_pred (m), C0 (m/N), C1 (m/N)) per contact, interleaved, for the next contact solve."""
+        self._ensure_started()
+        if self._coupling is None:
+            known = 1 if (self.flags["delayed_inputs"] and self.steps_done) else 0
+            speeds = np.array(self.values["v"]) if self.flags["delayed_inputs"] else None
+            predicted, (c0, c1) = self.stream.predicted(known, speeds), self.stream.compliances(known, speeds)
+            self._coupling = np.column_stack([predicted, c0, c1]).ravel()
+        return self._coupling
+
+    # ---- life cycle ---------------------------------------------------------------------------------
+    def exit_initialization(self) -> None:
+        self._start_stream()
+        self.initialized = True
+
+    def step(self, current_time: float, step_size: float) -> None:
+        """Advance by step_size s from current_time s; Refused (with the reason) if the step cannot be taken."""
+        if self.problem:
+            problem, self.problem = self.problem, ""
+            raise Refused(f"step at t = {format_real(current_time)} refused: {problem}")
+        try:
+            samples = step_samples(step_size, self.kernel.dt)
+        except StepRefused as refusal:
+            raise Refused(str(refusal)) from None
+        if not self.initialized:
+            self.exit_initialization()
+        if self.flags["delayed_inputs"]:
+            if samples != 1:
+                raise Refused(f"step at t = {format_real(current_time)} refused: with delayed_inputs the "
+                              f"communication step must be exactly the kernel time step {format_real(self.kernel.dt)} s")
+            if self.steps_done == 0 and np.any(self._current() != self.started_with):
+                self._start_stream()  # the master set the inputs after initialization: start from those
+            self.stream.set_inputs(self.values["F"], self.values["x"])
+        self.stream.advance(samples)
+        self.steps_done += 1
+        self._outputs = self._coupling = None
+
+    def _current(self) -> np.ndarray:
+        return np.array(self.values["F"] + self.values["x"] + self.values["v"])
+
+    def _ensure_started(self) -> None:
+        if not self.initialized:  # initialization mode: the start under the current values
+            self._start_stream()
+
+    def _start_stream(self) -> None:
+        self.stream.observers = np.array(self.values["x_obs"])
+        self.stream.cross_coupling = self.flags["cross_coupling"]
+        speeds = np.array(self.values["v"]) if self.flags["delayed_inputs"] else None
+        self.stream.start(self.values["F"], self.values["x"], static=self.flags["start_static"], speeds=speeds)
+        self.started_with = self._current()
+        self._outputs = self._coupling = None
+
+    # ---- state: one layout for both runtimes -------------------------------------------------------
+    def _layout(self) -> tuple[int, int]:
+        """(header bytes, float64 values) of a state of this model."""
+        n, m = self.contacts, self.kernel.n_lags
+        return STATE_HEADER.size, 2 * n * m + 4 * n + 3 * n + len(self.start_observers) + 3 * n
+
+    def to_bytes(self) -> bytes:
+        """The whole state: header (:data:`STATE_HEADER`) then float64 rings, inputs, anchor, F, x, v, x_obs,
+        and the values the stream started from."""
+        if not self.initialized:
+            self.exit_initialization()
+        s = self.stream
+        header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, self.contacts, len(self.start_observers), 0,
+                                   self.kernel.n_lags, s.head, s.interval, self.steps_done,
+                                   *(int(self.flags[f]) for f in FLAGS), 0, self._kernel_hash())
+        values = np.concatenate([s.force.ravel(), s.position.ravel(), s.inputs.ravel(), s.anchor.ravel(),
+                                 self._current(), self.values["x_obs"], self.started_with])
+        return header + values.astype("<f8").tobytes()
+
+    def restore(self, data: bytes) -> None:
+        """Continue from :meth:`to_bytes` output; Refused (model unchanged) for anything else."""
+        if not self.initialized:
+            self.exit_initialization()
+        header_size, count = self._layout()
+        if len(data) != header_size + 8 * count:
+            raise Refused(f"FMU state rejected: {len(data)} bytes, expected {header_size + 8 * count}")
+        fields = STATE_HEADER.unpack(data[:header_size])
+        problem = self._header_problem(fields)
+        values = np.frombuffer(data, dtype="<f8", offset=header_size)
+        if problem is None and not np.all(np.isfinite(values)):
+            problem = "non-finite values (corrupt state)"
+        if problem is not None:
+            raise Refused(f"FMU state rejected: {problem}")
+        self._unpack(fields, values)
+
+    def _header_problem(self, fields: tuple) -> str | None:
+        magic, version, contacts, observers, _, n_lags, head, interval, steps_done, *_, kernel = fields
+        if magic != STATE_MAGIC:
+            return "not a railgreen state (bad magic)"
+        if version != STATE_VERSION:
+            return "state version differs from this runtime's"
+        if (contacts, observers, n_lags, kernel) != (self.contacts, len(self.start_observers), self.kernel.n_lags,
+                                                     self._kernel_hash()):
+            return "state belongs to another kernel or number of contacts/observers"
+        if not (0 <= head < n_lags and 1 <= interval <= LONGEST_RAMP and steps_done >= 0):
+            return "state counters out of range (corrupt state)"
+        return None
+
+    def _unpack(self, fields: tuple, values: np.ndarray) -> None:
+        n, m, k = self.contacts, self.kernel.n_lags, len(self.start_observers)
+        *_, head, interval, steps_done, start_static, cross_coupling, delayed_inputs, _, _ = fields
+        ring, rest = values[: 2 * n * m].reshape(2, n, m), values[2 * n * m:]
+        inputs, anchor, current = rest[: 2 * n], rest[2 * n: 4 * n], rest[4 * n: 7 * n]
+        self.values = {"F": current[:n].tolist(), "x": current[n: 2 * n].tolist(), "v": current[2 * n:].tolist(),
+                       "x_obs": rest[7 * n: 7 * n + k].tolist()}
+        self.started_with = rest[7 * n + k:].copy()
+        self.flags = dict(zip(FLAGS, (bool(start_static), bool(cross_coupling), bool(delayed_inputs))))
+        self.steps_done, self.problem = int(steps_done), ""
+        self.stream.observers = np.array(self.values["x_obs"])
+        self.stream.cross_coupling = self.flags["cross_coupling"]
+        self.stream.restore({"force": ring[0], "position": ring[1], "inputs": inputs.reshape(2, n),
+                             "anchor": anchor.reshape(2, n), "head": int(head), "interval": int(interval)})
+        self._outputs = self._coupling = None
+
+    def _kernel_hash(self) -> bytes:
+        return str(self.kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]

@@ -1,0 +1,1 @@
+"""FMI pieces shared by all models: variable records, model description, pythonfmu adapter, C plumbing."""

@@ -1,0 +1,286 @@
+/* railgreen native runtime: the RailTrack model (see rail_model.h and core/railtrack.py). */
+#include "rail_model.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "rail_state.h"
+
+#define N RG_CONTACTS
+#define N_OBS RG_OBSERVERS
+
+int rg_model_init(rg_model *m, const rg_kernel *kernel)
+{
+    memset(m, 0, sizeof *m);
+    m->kernel = kernel;
+    if (rg_stream_init(&m->stream, kernel, N, N_OBS, RG_OBSERVER_POSITIONS, 1) != 0) {
+        return -1;
+    }
+    rg_model_reset(m);
+    return 0;
+}
+
+void rg_model_free(rg_model *m)
+{
+    rg_stream_free(&m->stream);
+}
+
+static double *real_field(rg_model *m, int attribute, int index)
+{
+    switch (attribute) {
+    case RG_ATTR_X_OBS: return &m->x_obs[index];
+    case RG_ATTR_F: return &m->F[index];
+    case RG_ATTR_X: return &m->x[index];
+    case RG_ATTR_V: return &m->v[index];
+    default: return NULL;
+    }
+}
+
+void rg_model_reset(rg_model *m)
+{
+    for (int vr = 0; vr < RG_N_VARIABLES; vr++) {
+        const rg_variable *var = &RG_VARIABLES[vr];
+        if (var->kind == RG_BOOLEAN) {
+            m->flags[var->attribute] = var->start != 0.0;
+        } else if (var->causality != RG_OUTPUT) {
+            *real_field(m, var->attribute, var->index) = var->start;
+        }
+    }
+    m->initialized = m->outputs_valid = m->coupling_valid = 0;
+    m->steps_done = 0;
+    m->problem[0] = '\0';
+    memset(m->started_with, 0, sizeof m->started_with);
+}
+
+static void current(const rg_model *m, double out[3 * N])
+{
+    memcpy(out, m->F, sizeof m->F);
+    memcpy(out + N, m->x, sizeof m->x);
+    memcpy(out + 2 * N, m->v, sizeof m->v);
+}
+
+static void start_stream(rg_model *m)
+{
+    memcpy(m->stream.observers, m->x_obs, (size_t)N_OBS * sizeof(double));
+    m->stream.cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
+    rg_stream_start(&m->stream, m->F, m->x, m->flags[RG_ATTR_START_STATIC],
+                    m->flags[RG_ATTR_DELAYED_INPUTS] ? m->v : NULL);
+    current(m, m->started_with);
+    m->outputs_valid = m->coupling_valid = 0;
+}
+
+void rg_model_exit_initialization(rg_model *m)
+{
+    start_stream(m);
+    m->initialized = 1;
+}
+
+/* In initialization mode the outputs show the start under the current values. */
+static void ensure_started(rg_model *m)
+{
+    if (!m->initialized) {
+        start_stream(m);
+    }
+}
+
+static rg_verdict refused(char *why, const char *name)
+{
+    snprintf(why, RG_WHY_SIZE, "%s is a fixed parameter: it can be set only before initialization ends", name);
+    return RG_REFUSED;
+}
+
+rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, char *why)
+{
+    if (var->attribute == RG_ATTR_X_OBS && m->initialized) {
+        return refused(why, var->name);
+    }
+    if (!(fabs(value) <= var->limit)) {
+        char limit[64];
+        snprintf(limit, sizeof limit, "is beyond +-%s", rg_format_real(var->limit).text);
+        snprintf(m->problem, sizeof m->problem, "%s = %s %s; the last valid value is kept", var->name,
+                 rg_format_real(value).text, isfinite(value) ? limit : "is not finite");
+        snprintf(why, RG_WHY_SIZE, "%s", m->problem);
+        return RG_KEPT;
+    }
+    *real_field(m, var->attribute, var->index) = value;
+    m->outputs_valid = m->coupling_valid = 0;
+    if (m->initialized && (var->attribute == RG_ATTR_F || var->attribute == RG_ATTR_X)) {
+        rg_stream_set_inputs(&m->stream, m->F, m->x);
+    }
+    return RG_DONE;
+}
+
+rg_verdict rg_model_set_flag(rg_model *m, const rg_variable *var, int value, char *why)
+{
+    if (m->initialized) {
+        return refused(why, var->name);
+    }
+    m->flags[var->attribute] = value != 0;
+    m->outputs_valid = m->coupling_valid = 0;
+    return RG_DONE;
+}
+
+int rg_model_get_flag(const rg_model *m, const rg_variable *var)
+{
+    return m->flags[var->attribute];
+}
+
+static const double *outputs(rg_model *m)
+{
+    ensure_started(m);
+    if (!m->outputs_valid) {
+        if (m->flags[RG_ATTR_DELAYED_INPUTS] && m->steps_done) {
+            rg_stream_previous_displacements(&m->stream, m->outputs); /* at the time of the delayed inputs */
+        } else {
+            rg_stream_displacements(&m->stream, m->outputs);
+        }
+        m->outputs_valid = 1;
+    }
+    return m->outputs;
+}
+
+static const double *coupling(rg_model *m)
+{
+    ensure_started(m);
+    if (!m->coupling_valid) {
+        int delayed = m->flags[RG_ATTR_DELAYED_INPUTS];
+        int64_t known = delayed && m->steps_done ? 1 : 0;
+        double predicted[N], c0[N], c1[N];
+        rg_stream_predicted(&m->stream, known, delayed ? m->v : NULL, predicted);
+        rg_stream_compliances(&m->stream, known, delayed ? m->v : NULL, c0, c1);
+        for (int i = 0; i < N; i++) {
+            m->coupling[3 * i] = predicted[i];
+            m->coupling[3 * i + 1] = c0[i];
+            m->coupling[3 * i + 2] = c1[i];
+        }
+        m->coupling_valid = 1;
+    }
+    return m->coupling;
+}
+
+double rg_model_get_real(rg_model *m, const rg_variable *var)
+{
+    switch (var->attribute) {
+    case RG_ATTR_W: return outputs(m)[var->index];
+    case RG_ATTR_COUPLING: return coupling(m)[var->index];
+    default: return *real_field(m, var->attribute, var->index);
+    }
+}
+
+rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, char *why)
+{
+    if (m->problem[0] != '\0') {
+        snprintf(why, RG_WHY_SIZE, "step at t = %s refused: %s", rg_format_real(current_time).text, m->problem);
+        m->problem[0] = '\0';
+        return RG_REFUSED;
+    }
+    double samples;
+    if (rg_step_samples(step_size, m->kernel->dt, &samples, why, RG_WHY_SIZE) != 0) {
+        return RG_REFUSED;
+    }
+    if (!m->initialized) {
+        rg_model_exit_initialization(m);
+    }
+    if (m->flags[RG_ATTR_DELAYED_INPUTS]) {
+        if (samples != 1) {
+            snprintf(why, RG_WHY_SIZE, "step at t = %s refused: with delayed_inputs the communication step must be "
+                     "exactly the kernel time step %s s", rg_format_real(current_time).text,
+                     rg_format_real(m->kernel->dt).text);
+            return RG_REFUSED;
+        }
+        double now[3 * N];
+        current(m, now);
+        if (m->steps_done == 0 && memcmp(now, m->started_with, sizeof now) != 0) {
+            start_stream(m); /* the master set the inputs after initialization: start from those */
+        }
+        rg_stream_set_inputs(&m->stream, m->F, m->x);
+    }
+    rg_stream_advance(&m->stream, samples);
+    m->steps_done++;
+    m->outputs_valid = m->coupling_valid = 0;
+    return RG_DONE;
+}
+
+/* ---- state bytes (rail_state.h) ----------------------------------------------------------------- */
+size_t rg_model_state_size(const rg_model *m)
+{
+    return rg_state_size(N, N_OBS, m->kernel->n_lags);
+}
+
+static unsigned char *put(unsigned char *at, const void *data, size_t size)
+{
+    memcpy(at, data, size);
+    return at + size;
+}
+
+void rg_model_save(rg_model *m, unsigned char *bytes)
+{
+    if (!m->initialized) {
+        rg_model_exit_initialization(m);
+    }
+    const rg_stream *s = &m->stream;
+    size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
+    rg_state_header h = {.version = RG_STATE_VERSION, .contacts = N, .observers = N_OBS,
+                         .n_lags = m->kernel->n_lags, .head = s->head, .interval = s->interval,
+                         .steps_done = m->steps_done, .start_static = m->flags[RG_ATTR_START_STATIC],
+                         .cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING],
+                         .delayed_inputs = m->flags[RG_ATTR_DELAYED_INPUTS]};
+    memcpy(h.magic, RG_STATE_MAGIC, 8);
+    memcpy(h.kernel, m->kernel->hash, RG_STATE_HASH_LENGTH);
+    unsigned char *at = put(bytes, &h, sizeof h);
+    at = put(at, s->force, ring);
+    at = put(at, s->position, ring);
+    at = put(at, s->inputs, 2 * N * sizeof(double));
+    at = put(at, s->anchor, 2 * N * sizeof(double));
+    at = put(at, m->F, sizeof m->F);
+    at = put(at, m->x, sizeof m->x);
+    at = put(at, m->v, sizeof m->v);
+    at = put(at, m->x_obs, N_OBS * sizeof(double));
+    put(at, m->started_with, sizeof m->started_with);
+}
+
+rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why)
+{
+    int bad = rg_state_check(bytes, size, N, N_OBS, m->kernel->n_lags, m->kernel->hash, why, RG_WHY_SIZE);
+    return bad ? RG_REFUSED : RG_DONE;
+}
+
+static const unsigned char *take(const unsigned char *at, void *data, size_t size)
+{
+    memcpy(data, at, size);
+    return at + size;
+}
+
+rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size, char *why)
+{
+    if (!m->initialized) {
+        rg_model_exit_initialization(m);
+    }
+    if (rg_model_check_state(m, bytes, size, why) != RG_DONE) {
+        return RG_REFUSED;
+    }
+    rg_state_header h;
+    rg_stream *s = &m->stream;
+    size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
+    const unsigned char *at = take(bytes, &h, sizeof h);
+    at = take(at, s->force, ring);
+    at = take(at, s->position, ring);
+    at = take(at, s->inputs, 2 * N * sizeof(double));
+    at = take(at, s->anchor, 2 * N * sizeof(double));
+    at = take(at, m->F, sizeof m->F);
+    at = take(at, m->x, sizeof m->x);
+    at = take(at, m->v, sizeof m->v);
+    at = take(at, m->x_obs, N_OBS * sizeof(double));
+    take(at, m->started_with, sizeof m->started_with);
+    m->flags[RG_ATTR_START_STATIC] = h.start_static != 0;
+    m->flags[RG_ATTR_CROSS_COUPLING] = h.cross_coupling != 0;
+    m->flags[RG_ATTR_DELAYED_INPUTS] = h.delayed_inputs != 0;
+    memcpy(s->observers, m->x_obs, (size_t)N_OBS * sizeof(double));
+    s->cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
+    rg_stream_resume(s, h.head, h.interval);
+    m->steps_done = h.steps_done;
+    m->problem[0] = '\0';
+    m->outputs_valid = m->coupling_valid = 0;
+    return RG_DONE;
+}

@@ -1,0 +1,1 @@
+"""Wheel: a rigid unsprung mass on the rail through a Hertz contact (the reference wheel)."""
