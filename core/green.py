@@ -65,12 +65,6 @@ def receptance_with_static(track: TrackParameters, x: np.ndarray, xi: np.ndarray
     return out
 
 
-def band_receptance(track: TrackParameters, x: np.ndarray, xi: np.ndarray, band: Band,
-                    n_sleepers: int | None = None) -> np.ndarray:
-    """Receptance on the band's grid (nf, nx, nxi), m/N; the f = 0 row is the static flexibility."""
-    return receptance_with_static(track, x, xi, band.frequencies, n_sleepers)
-
-
 def green_from_receptance(receptance: np.ndarray, band: Band, t: np.ndarray) -> np.ndarray:
     """g(t) (nt, ...) in m/(N s) from receptance (nf, ...) on the band grid; zero for t < 0."""
     t = np.asarray(t, dtype=float)
@@ -84,7 +78,7 @@ def green_function(track: TrackParameters, x: np.ndarray | float, xi: np.ndarray
                    band: Band = Band(), n_sleepers: int | None = None) -> np.ndarray:
     """Temporal Green's function g(x, xi, t): (nt, nx, nxi), m/(N s); x, xi in m, t in s."""
     x, xi = np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(xi, float))
-    return green_from_receptance(band_receptance(track, x, xi, band, n_sleepers), band, t)
+    return green_from_receptance(receptance_with_static(track, x, xi, band.frequencies, n_sleepers), band, t)
 
 
 def shear_wave_jump(track: TrackParameters) -> float:

@@ -5,8 +5,8 @@
 with g the band-limited temporal Green's function (see :mod:`railgreen.green`). Samples are
 t_n = n dt, n = 0..nt-1, and the rail is at rest before t = 0 (the paper's initial condition).
 
-Quadrature in tau (documented, because g(x, x, 0+) != 0 makes it matter at the 2 % level):
-``"trapezoid"`` (default, second order in dt) weights the samples dt * (1/2, 1, ..., 1, 1/2).
+Quadrature in tau (documented, because g(x, x, 0+) != 0 makes it matter at the 2 % level): the
+trapezoidal rule, second order in dt: the samples are weighted dt * (1/2, 1, ..., 1, 1/2).
 The frequency sum is done first and the tau sum as a running (cumulative) sum, so the cost is
 O(nf * nt) per receiver, with no truncation of the Green's function's memory.
 """

@@ -170,7 +170,7 @@ class TrackParameters:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> TrackParameters:
-        """Load a track file (see ``examples/tracks/paper.toml``)."""
+        """Load a track file (see ``core/tracks/paper.toml``, the built-in default)."""
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text(encoding="utf-8"))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from railgreen import TrackParameters
-from railgreen.green import Band, band_receptance, green_from_receptance, green_function, shear_wave_jump
+from railgreen.green import Band, green_from_receptance, green_function, receptance_with_static, shear_wave_jump
 
 DT = 2.5e-5
 
@@ -15,7 +15,7 @@ DT = 2.5e-5
 def setup(track: TrackParameters):
     pts = np.array([0.0, track.d / 2, -6 * track.d])
     band = Band()
-    receptance = band_receptance(track, pts, pts, band)
+    receptance = receptance_with_static(track, pts, pts, band.frequencies)
     t = np.arange(0, 0.4, DT)
     return band, receptance, t, green_from_receptance(receptance, band, t)
 

@@ -7,7 +7,7 @@ from pythonfmu.variables import Boolean
 
 
 def fmi_variable(var, getter, setter):
-    """The pythonfmu ScalarVariable for a railtrack_variables.Variable with the given getter/setter."""
+    """The pythonfmu ScalarVariable for a fmi.variables.Variable with the given getter/setter."""
     kind = Boolean if var.kind == "Boolean" else Real
     return kind(var.name, causality=getattr(Fmi2Causality, var.causality),
                 variability=getattr(Fmi2Variability, var.variability), description=var.description,

@@ -1,9 +1,9 @@
 """pythonfmu slave of the RailTrack FMU: plumbing from FMI calls to railgreen's RailTrackModel.
 
 Every rule lives in the model (railtrack.py); this class only registers the variables of the model's
-list and forwards calls. A call the model refuses is logged as an error and never raises (a Python
-exception is fmi2Fatal in pythonfmu and leaves its instance unusable): the FMU's C shim
-(fmi/status_shim.c) turns a call that logged an error into fmi2Error (a warning into fmi2Warning). The package this module sits
+list and forwards calls. A call the model refuses is logged and never raises (a Python exception is
+fmi2Fatal in pythonfmu and leaves its instance unusable): the FMU's C shim (fmi/status_shim.c) turns
+a call that logged an error into fmi2Error, a warning into fmi2Warning. The package this module sits
 in is vendored into each FMU under a unique name, so two RailTrack FMUs in one process never share
 modules (pythonfmu issue #228).
 """
