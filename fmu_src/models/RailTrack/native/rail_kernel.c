@@ -129,20 +129,33 @@ static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint32_t *meta_b
     return sane ? 0 : -4;
 }
 
+/* The file, open after its header (read into k, s, ...), or NULL with the reason in error. */
+static FILE *open_kernel(const char *path, rg_kernel *k, file_shape *s, uint32_t *meta_bytes, uint64_t *checksum,
+                         char *error, size_t error_size)
+{
+    FILE *file = fopen(path, "rb");
+    if (file == NULL) {
+        fail(error, error_size, "cannot be opened", path);
+        return NULL;
+    }
+    int header = read_header(file, k, s, meta_bytes, checksum);
+    if (header != 0) {
+        fclose(file);
+        fail(error, error_size, header_errors[-header], path);
+        return NULL;
+    }
+    return file;
+}
+
 int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_size)
 {
     memset(k, 0, sizeof *k);
-    FILE *file = fopen(path, "rb");
-    if (file == NULL) {
-        return fail(error, error_size, "cannot be opened", path);
-    }
     file_shape s;
     uint64_t checksum;
     uint32_t meta_bytes;
-    int header = read_header(file, k, &s, &meta_bytes, &checksum);
-    if (header != 0) {
-        fclose(file);
-        return fail(error, error_size, header_errors[-header], path);
+    FILE *file = open_kernel(path, k, &s, &meta_bytes, &checksum, error, error_size);
+    if (file == NULL) {
+        return -1;
     }
     size_t n_time = (size_t)(s.n_lags * s.rank), n_space = (size_t)(s.rank * s.offsets * s.half * s.nodes);
     size_t n_rtime = (size_t)(s.n_lags * s.ref_rank), n_rspace = (size_t)(s.ref_rank * s.ref_nodes);
@@ -178,19 +191,15 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
 
 int rg_kernel_peek_hash(const char *path, char *hash, char *error, size_t error_size)
 {
-    FILE *file = fopen(path, "rb");
-    if (file == NULL) {
-        return fail(error, error_size, "cannot be opened", path);
-    }
     rg_kernel k;
     file_shape s;
     uint64_t checksum;
     uint32_t meta_bytes;
-    int header = read_header(file, &k, &s, &meta_bytes, &checksum);
-    fclose(file);
-    if (header != 0) {
-        return fail(error, error_size, header_errors[-header], path);
+    FILE *file = open_kernel(path, &k, &s, &meta_bytes, &checksum, error, error_size);
+    if (file == NULL) {
+        return -1;
     }
+    fclose(file);
     memcpy(hash, k.hash, RG_HASH_LENGTH + 1);
     return 0;
 }

@@ -208,10 +208,18 @@ size_t rg_model_state_size(const rg_model *m)
     return rg_state_size(N, N_OBS, m->kernel->n_lags);
 }
 
-static unsigned char *put(unsigned char *at, const void *data, size_t size)
+#define STATE_FIELDS 9
+
+/* The float64 fields of the state after its header, in order (rail_state.h): addresses and sizes. */
+static void state_fields(rg_model *m, double *fields[STATE_FIELDS], size_t sizes[STATE_FIELDS])
 {
-    memcpy(at, data, size);
-    return at + size;
+    rg_stream *s = &m->stream;
+    size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
+    double *at[] = {s->force, s->position, s->inputs, s->anchor, m->F, m->x, m->v, m->x_obs, m->started_with};
+    size_t bytes[] = {ring, ring, 2 * N * sizeof(double), 2 * N * sizeof(double), sizeof m->F, sizeof m->x,
+                      sizeof m->v, N_OBS * sizeof(double), sizeof m->started_with};
+    memcpy(fields, at, sizeof at);
+    memcpy(sizes, bytes, sizeof bytes);
 }
 
 void rg_model_save(rg_model *m, unsigned char *bytes)
@@ -220,7 +228,6 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
         rg_model_exit_initialization(m);
     }
     const rg_stream *s = &m->stream;
-    size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
     rg_state_header h = {.version = RG_STATE_VERSION, .contacts = N, .observers = N_OBS,
                          .n_lags = m->kernel->n_lags, .head = s->head, .interval = s->interval,
                          .steps_done = m->steps_done, .start_static = m->flags[RG_ATTR_START_STATIC],
@@ -228,28 +235,19 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
                          .delayed_inputs = m->flags[RG_ATTR_DELAYED_INPUTS]};
     memcpy(h.magic, RG_STATE_MAGIC, 8);
     memcpy(h.kernel, m->kernel->hash, RG_STATE_HASH_LENGTH);
-    unsigned char *at = put(bytes, &h, sizeof h);
-    at = put(at, s->force, ring);
-    at = put(at, s->position, ring);
-    at = put(at, s->inputs, 2 * N * sizeof(double));
-    at = put(at, s->anchor, 2 * N * sizeof(double));
-    at = put(at, m->F, sizeof m->F);
-    at = put(at, m->x, sizeof m->x);
-    at = put(at, m->v, sizeof m->v);
-    at = put(at, m->x_obs, N_OBS * sizeof(double));
-    put(at, m->started_with, sizeof m->started_with);
+    memcpy(bytes, &h, sizeof h);
+    double *fields[STATE_FIELDS];
+    size_t sizes[STATE_FIELDS], at = sizeof h;
+    state_fields(m, fields, sizes);
+    for (int f = 0; f < STATE_FIELDS; at += sizes[f++]) {
+        memcpy(bytes + at, fields[f], sizes[f]);
+    }
 }
 
 rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why)
 {
     int bad = rg_state_check(bytes, size, N, N_OBS, m->kernel->n_lags, m->kernel->hash, why, RG_WHY_SIZE);
     return bad ? RG_REFUSED : RG_DONE;
-}
-
-static const unsigned char *take(const unsigned char *at, void *data, size_t size)
-{
-    memcpy(data, at, size);
-    return at + size;
 }
 
 rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size, char *why)
@@ -261,18 +259,14 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
         return RG_REFUSED;
     }
     rg_state_header h;
+    memcpy(&h, bytes, sizeof h);
+    double *fields[STATE_FIELDS];
+    size_t sizes[STATE_FIELDS], at = sizeof h;
+    state_fields(m, fields, sizes);
+    for (int f = 0; f < STATE_FIELDS; at += sizes[f++]) {
+        memcpy(fields[f], bytes + at, sizes[f]);
+    }
     rg_stream *s = &m->stream;
-    size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
-    const unsigned char *at = take(bytes, &h, sizeof h);
-    at = take(at, s->force, ring);
-    at = take(at, s->position, ring);
-    at = take(at, s->inputs, 2 * N * sizeof(double));
-    at = take(at, s->anchor, 2 * N * sizeof(double));
-    at = take(at, m->F, sizeof m->F);
-    at = take(at, m->x, sizeof m->x);
-    at = take(at, m->v, sizeof m->v);
-    at = take(at, m->x_obs, N_OBS * sizeof(double));
-    take(at, m->started_with, sizeof m->started_with);
     m->flags[RG_ATTR_START_STATIC] = h.start_static != 0;
     m->flags[RG_ATTR_CROSS_COUPLING] = h.cross_coupling != 0;
     m->flags[RG_ATTR_DELAYED_INPUTS] = h.delayed_inputs != 0;
