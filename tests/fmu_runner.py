@@ -231,9 +231,11 @@ def long_run(fmu: str, h: float, seconds: float) -> dict:
 
 
 def libcosim(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: str | None = None,
-             ssp: str | None = None) -> dict:
+             ssp: str | None = None, start: dict[str, float] | None = None, instance: str = "rail") -> dict:
     """OSP libcosim (libcosimpy), fixed step h, from the FMU through its API or from an SSP file
-    (component "rail"): inputs by an override manipulator, outputs by a last-value observer."""
+    (component `instance`): start values and the first inputs as initial values, inputs by an override
+    manipulator, outputs by a last-value observer after every step (libcosim initializes in its first
+    step, so it shows no outputs of t = 0)."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
@@ -242,17 +244,17 @@ def libcosim(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: 
     step = int(round(h * 1e9))
     if ssp is not None:
         execution = CosimExecution.from_ssp_file(ssp_path=ssp, step_size=step)
-        index = execution.slave_index_from_instance_name("rail")
+        index = execution.slave_index_from_instance_name(instance)
     else:
         execution = CosimExecution.from_step_size(step_size=step)
-        index = execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="rail"))
+        index = execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name=instance))
     vr = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
     manipulator, observer = CosimManipulator.create_override(), CosimObserver.create_last_value()
     execution.add_manipulator(manipulator)
     execution.add_observer(observer)
     names = list(inputs)
     samples = np.array([inputs[n] for n in names])
-    for name, value in zip(names, samples[:, 0]):
+    for name, value in [*(start or {}).items(), *zip(names, samples[:, 0])]:
         execution.real_initial_value(index, vr[name], float(value))
     record = []
     for k in range(samples.shape[1] - 1):
@@ -264,13 +266,16 @@ def libcosim(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: 
 
 
 def ecos(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: str | None = None,
-         ssp: str | None = None) -> dict:
-    """Ecos (ecospy), fixed step h, from the FMU or an SSP file: inputs set before each step, outputs after."""
+         ssp: str | None = None, start: dict[str, float] | None = None, instance: str = "rail",
+         with_start: bool = False) -> dict:
+    """Ecos (ecospy), fixed step h, from the FMU or an SSP file (component `instance`): start values and the
+    first inputs set before initialization, inputs before each step, outputs after it (with_start: and the
+    outputs after initialization as the first row)."""
     from ecospy import EcosSimulation, EcosSimulationStructure
 
     if ssp is None:
         structure = EcosSimulationStructure()
-        structure.add_model("rail", fmu)
+        structure.add_model(instance, fmu)
         source = {"structure": structure}
     else:
         source = {"ssp_path": ssp}
@@ -278,14 +283,16 @@ def ecos(inputs: dict[str, list[float]], h: float, outputs: list[str], fmu: str 
     samples = np.array([inputs[n] for n in names])
     record = []
     with EcosSimulation(step_size=h, **source) as sim:
-        for name, value in zip(names, samples[:, 0]):
-            sim.set_real(f"rail::{name}", float(value))
+        for name, value in [*(start or {}).items(), *zip(names, samples[:, 0])]:
+            sim.set_real(f"{instance}::{name}", float(value))
         sim.init()
+        if with_start:
+            record.append([sim.get_real(f"{instance}::{n}") for n in outputs])
         for k in range(samples.shape[1] - 1):
             for name, value in zip(names, samples[:, k]):
-                sim.set_real(f"rail::{name}", float(value))
+                sim.set_real(f"{instance}::{name}", float(value))
             sim.step()
-            record.append([sim.get_real(f"rail::{n}") for n in outputs])
+            record.append([sim.get_real(f"{instance}::{n}") for n in outputs])
         sim.terminate()
     return {"outputs": np.array(record).T.tolist()}
 
@@ -410,3 +417,34 @@ def instantiate(unzip_dir: str) -> dict:
         return {"instantiated": False}
     fmu.freeInstance()
     return {"instantiated": True}
+
+
+# ---- the models' reference CSVs (fmu_src/models/<Model>/<Model>_in.csv, _ref.csv) --------------------
+def reference_loop(fmu: str, input_csv: str, h: float, outputs: list[str], start: dict[str, float] | None = None,
+                   instance: str = "model") -> dict:
+    """An FMU2Slave loop in the order of the reference CSVs (and of fmpy's simulate_fmu, libcosim, Ecos):
+    start values and inputs of row 0 in initialization mode, outputs read after it (row 0); then for every
+    row k: set its inputs, doStep(k h, h), read the outputs (row k + 1, before that row's inputs are set)."""
+    from fmpy.util import read_csv
+
+    signals = read_csv(input_csv)
+    names = [n for n in signals.dtype.names if n != "time"]
+    slave = Slave(fmu, {**(start or {}), **{n: float(signals[n][0]) for n in names}}, instance=instance)
+    record = [slave.get(outputs)]
+    for k in range(len(signals) - 1):
+        slave.set({n: float(signals[n][k]) for n in names})
+        slave.fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        record.append(slave.get(outputs))
+    slave.close()
+    return {"outputs": np.array(record).T.tolist(), "time": (h * np.arange(len(record))).tolist()}
+
+
+def simulate_csv(fmu: str, input_csv: str, h: float, outputs: list[str], start: dict[str, float] | None = None) -> dict:
+    """fmpy.simulate_fmu with the input CSV (fmpy.util.read_csv) as its input signal, fixed step h."""
+    from fmpy import simulate_fmu
+    from fmpy.util import read_csv
+
+    signals = read_csv(input_csv)
+    result = simulate_fmu(fmu, start_time=0.0, stop_time=float(signals["time"][-1]), step_size=h, output_interval=h,
+                          input=signals, output=outputs, start_values=start or {})
+    return {"outputs": [result[name].tolist() for name in outputs], "time": result["time"].tolist()}
