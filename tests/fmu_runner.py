@@ -7,6 +7,7 @@ returns its JSON result, so an FMU that crashes or leaks cannot take the test se
 from __future__ import annotations
 
 import json
+import math
 import resource
 import runpy
 import subprocess
@@ -448,3 +449,62 @@ def simulate_csv(fmu: str, input_csv: str, h: float, outputs: list[str], start: 
     result = simulate_fmu(fmu, start_time=0.0, stop_time=float(signals["time"][-1]), step_size=h, output_interval=h,
                           input=signals, output=outputs, start_values=start or {})
     return {"outputs": [result[name].tolist() for name in outputs], "time": result["time"].tolist()}
+
+
+# ---- the runtimes against each other ---------------------------------------------------------------------
+def moving_steps(slave: Slave, dt: float, k0: int, steps: int) -> list[float]:
+    """Steps k0.. of a moving 772 Hz force on contact 1 (0.5 N on contact 2, 2.5 m behind); w and w_pred after each."""
+    out = []
+    for k in range(k0, k0 + steps):
+        t = k * dt
+        slave.set({"F[1]": 1 + math.sin(2 * math.pi * 772 * t), "x[1]": -1.8 + 40 * t, "F[2]": 0.5,
+                   "x[2]": -4.3 + 40 * t})
+        slave.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+        out.extend(slave.get(["w[1]", "w[2]", "w_pred[1]"]))
+    return out
+
+
+def serialized_state(fmu: str, dt: float, steps: int) -> dict:
+    """The serialized state after `steps` moving steps, and the outputs of the steps after it."""
+    slave = Slave(fmu)
+    moving_steps(slave, dt, 0, steps)
+    state = slave.fmu.getFMUstate()
+    data = bytes(slave.fmu.serializeFMUstate(state))
+    after = moving_steps(slave, dt, steps, steps)
+    slave.close()
+    return {"state": data.hex(), "after": after}
+
+
+def continue_from(fmu: str, state: str, dt: float, k0: int, steps: int) -> dict:
+    """A new instance continued from a serialized state (hex) of possibly another runtime."""
+    slave = Slave(fmu)
+    slave.fmu.setFMUstate(slave.fmu.deSerializeFMUstate(bytes.fromhex(state)))
+    after = moving_steps(slave, dt, k0, steps)
+    slave.close()
+    return {"after": after}
+
+
+def refusals(fmu: str, dt: float) -> dict:
+    """(status, logged message) of calls every runtime refuses or answers with a warning."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+    slave = Slave(fmu, {"F[1]": 1.0})
+    calls = {"fractional step": lambda: slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1.5 * dt),
+             "overflowing step": lambda: slave.fmu.doStep(currentCommunicationPoint=0.0,
+                                                          communicationStepSize=1.7976931348623157e308),
+             "x beyond its limit": lambda: slave.fmu.fmi2SetReal(slave.fmu.component, (fmi2ValueReference * 1)(
+                 slave.vr["x[1]"]), 1, (fmi2Real * 1)(1e300)),
+             "step after it": lambda: slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=dt),
+             "fixed parameter": lambda: slave.set({"cross_coupling": False}),
+             "output set": lambda: slave.set({"w[1]": 1.0}),
+             "unknown reference": lambda: slave.fmu.getReal([10 ** 6]),
+             "damaged state": lambda: slave.fmu.deSerializeFMUstate(b"RGSTATE\0" + bytes(200))}
+    statuses = {}
+    for name, call in calls.items():
+        try:
+            statuses[name] = int(call() or 0)  # the raw fmi2SetReal gives its status; fmpy raises above Warning
+        except FMICallException as err:
+            statuses[name] = int(err.status)
+    slave.close()
+    return {"statuses": statuses}

@@ -91,6 +91,26 @@ def test_native_equals_python_runtime_with_the_default_kernel(default: dict[str,
     assert np.all(difference <= EQUAL), dict(zip(OUTPUTS, difference))
 
 
+def test_a_state_serialized_by_one_runtime_continues_in_the_other(coarse: dict[str, str]) -> None:
+    """One state layout: the bytes of either runtime restore in the other, which then goes on as the first."""
+    saved = {runtime: run("serialized_state", fmu=fmu, dt=COARSE.dt, steps=40) for runtime, fmu in coarse.items()}
+    assert saved["python"]["state"] != "" and len(saved["python"]["state"]) == len(saved["native"]["state"])
+    for source, target in (("python", "native"), ("native", "python")):
+        after = run("continue_from", fmu=coarse[target], state=saved[source]["state"], dt=COARSE.dt, k0=40, steps=40)
+        expected = np.array(saved[source]["after"])
+        assert np.max(np.abs(np.array(after["after"]) - expected)) <= EQUAL * np.max(np.abs(expected)), (source, target)
+
+
+def test_refusals_have_the_same_status_and_message_in_both_runtimes(coarse: dict[str, str]) -> None:
+    results = {runtime: run("refusals", fmu=fmu, dt=COARSE.dt) for runtime, fmu in coarse.items()}
+    assert results["python"]["statuses"] == results["native"]["statuses"]
+    assert results["native"]["statuses"]["x beyond its limit"] == 1  # fmi2Warning: kept, the next step refused
+    assert set(results["native"]["statuses"].values()) - {1} == {3}  # every other call: fmi2Error
+    messages = {runtime: [line for line in result["_log"] if "refused" in line or "rejected" in line or "is " in line]
+                for runtime, result in results.items()}
+    assert messages["python"] == messages["native"] and len(messages["native"]) >= len(results["native"]["statuses"])
+
+
 def test_native_fmu_has_the_python_fmus_interface(coarse: dict[str, str]) -> None:
     """Same variables (names, types, causality, variability, units, start values, descriptions), same
     model structure; only the tool-related attributes differ."""
