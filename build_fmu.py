@@ -2,10 +2,12 @@
 
     python build_fmu.py [--track FILE.toml] [--contacts N] [--observers X,...] [--out PATH.fmu]
                         [--dt S] [--memory S] [--range M] [--grid-step M] [--cache-dir DIR]
-                        [--runtime native|python] [--system rail|one_wheel|bogie] [--model railtrack|wheel]
+                        [--runtime native|python] [--platforms linux64[,win64]] [--fmi 2|3]
+                        [--system rail|one_wheel|bogie] [--model railtrack|wheel]
 
 Defaults: the paper's track, one contact, no observer, dist/RailTrack.fmu, dt = 1/40000 s,
-memory 0.1 s, influence range 6 m, the native runtime (the Python one where no C compiler exists).
+memory 0.1 s, influence range 6 m, the native runtime (the Python one where no C compiler exists) for
+linux64 (--platforms linux64,win64 adds binaries/win64/<id>.dll, cross-compiled with mingw-w64).
 The run prints what it built and the kernel's measured accuracy. A thin command line over
 railgreen.build, whose functions take the same settings as keyword arguments.
 """
@@ -48,10 +50,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runtime", choices=RUNTIMES, default=None,
                         help="RailTrack runtime: native (compiled C, no Python in the host; the default where a C "
                              "compiler exists) or python (pythonfmu)")
+    parser.add_argument("--platforms", type=lambda text: tuple(p.strip() for p in text.split(",") if p.strip()),
+                        default=None, help="native RailTrack runtime: binaries for these platforms, comma-separated "
+                                           "(linux64, win64; default linux64)")
+    parser.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                        help="FMI version of the RailTrack FMU (3: native runtime, arrays; default 2)")
     for name, unit, default, text in WHEEL_PARAMETERS:
         parser.add_argument(f"--{name.replace('_', '-')}", type=float, default=default, help=f"wheel {text}, {unit}")
     args = parser.parse_args(argv)
     settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
+    if args.platforms is not None and (args.model == "wheel" or args.system in ("one_wheel", "bogie")):
+        parser.error("--platforms applies to the RailTrack FMU alone (--model railtrack, --system rail or none)")
     if args.model == "wheel":
         out = args.out if args.out.name != "RailTrack.fmu" else args.out.with_name("Wheel.fmu")
         summary = build_wheel_fmu(out=out, step=args.dt)
@@ -69,11 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     fmu_out = args.out.with_suffix(".fmu") if args.system else args.out
     summary = build_railtrack_fmu(track_file=args.track, contacts=args.contacts, observers=args.observers, out=fmu_out,
                                   settings=settings, cache_dir=args.cache_dir, initial_positions=args.positions,
-                                  runtime=args.runtime)
+                                  runtime=args.runtime, platforms=args.platforms or ("linux64",), fmi=args.fmi)
     if args.system:
         print(f"packed {write_ssp(system=args.system, out=args.out, fmus={'RailTrack.fmu': Path(summary['fmu'])})}")
-    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, {summary['runtime']} runtime, model identifier "
-          f"{summary['model_identifier']})")
+    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, {summary['runtime']} runtime for "
+          f"{', '.join(summary['platforms'])}, model identifier {summary['model_identifier']})")
     print(f"  kernel {summary['kernel_file']}: {summary['kernel_bytes'] / 1e6:.2f} MB, measured interpolation error "
           f"{summary['kernel_accuracy']:.2e} of the kernel peak")
     print(f"  contributions beyond +-{settings.influence_range} m are dropped; there the kernel is still "

@@ -28,8 +28,9 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from . import __version__, fmus
-from .fmus.fmi.model_description import model_description
-from .fmus.fmi.native import FMI_DIR, PLUMBING, c_string, compile_library, config_header, model_sources
+from .fmus.fmi.model_description import fmi3_groups, model_description, model_description3
+from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c_string, compile_library,
+                              config_header, model_sources, platform_of)
 from .fmus.fmi.variables import Variable
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
@@ -64,6 +65,7 @@ class FmuSpec:
     arrays: dict[str, tuple[float, ...]] = field(default_factory=dict)  # configuration arrays for C
     attributes: tuple[str, ...] = ()  # the model fields the variables refer to (default: as they come)
     state_check: tuple[str, str] = ("", "")  # (C file, expression) checking serialized states in the shim
+    arrays3: dict[str, tuple[str, ...]] = field(default_factory=dict)  # FMI 3.0: size parameter -> its arrays
 
     @property
     def folder(self) -> Path:
@@ -107,6 +109,7 @@ def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description:
         name="RailTrack", variables=variables, description=description, step=step,
         runtime_modules=RAILTRACK_RUNTIME, attributes=railtrack.ATTRIBUTES,
         resources={railtrack.KERNEL_FILE: kernel_file}, config=config, config_file=railtrack.CONFIG_FILE,
+        arrays3=railtrack.ARRAYS,
         arrays={"observer_positions": tuple(config["observers"])},
         state_check=("rail_state", "rg_state_check(bytes, size, RG_CONTACTS, RG_OBSERVERS, RG_N_LAGS, RG_KERNEL_HASH, "
                                    "why, why_size)"))
@@ -124,18 +127,28 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
                         observers: tuple[float, ...] = (), out: Path = Path("dist") / "RailTrack.fmu",
                         settings: KernelSettings = KernelSettings(), cache_dir: Path = DEFAULT_CACHE,
                         initial_positions: tuple[float, ...] | None = None, progress: bool = True,
-                        runtime: str | None = None) -> dict:
+                        runtime: str | None = None, platforms: tuple[str, ...] = ("linux64",), fmi: int = 2) -> dict:
     """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings).
 
     runtime: "native" (compiled C, needs no Python in the host; the default where a C compiler exists) or
-    "python" (pythonfmu, numpy; the fallback)."""
+    "python" (pythonfmu, numpy; the fallback). platforms: the binaries of the native runtime ("linux64",
+    "win64": cross-compiled with mingw-w64); the Python runtime is linux64 only. fmi: 2 or 3 (FMI 3.0: the
+    native runtime, arrays sized by structural parameters)."""
     if contacts < 1:
         raise ValueError(f"--contacts must be >= 1, got {contacts}")
     runtime = resolved_runtime(runtime)
+    platforms = tuple(dict.fromkeys(platforms))
+    if runtime == "python" and platforms != ("linux64",):
+        raise ValueError(f"the Python runtime is built for linux64 only, not {', '.join(platforms)}: "
+                         "use --runtime native")
+    if fmi not in (2, 3) or (fmi == 3 and runtime == "python"):
+        raise ValueError(f"--fmi must be 2 or 3 (3 with the native runtime only), got {fmi} with {runtime}")
+    for platform in platforms:
+        platform_of(platform)  # fail before the kernel is built if a compiler is missing
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
     kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
-    positions = tuple(initial_positions) if initial_positions else tuple(-2.5 * i for i in range(contacts))
+    positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))  # 0.0, -2.5, ... (no -0.0)
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
     config = railtrack_config(contacts=contacts, observers=tuple(observers), initial_positions=positions,
@@ -146,11 +159,14 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
         description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
                      f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
                      f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak"))
-    tag = build_tag(spec, runtime)
-    pack = pack_native if runtime == "native" else pack_python
-    model_identifier, problems = pack(spec=spec, tag=tag, out=Path(out))
+    tag = build_tag(spec, f"{runtime}-fmi{fmi}")
+    if runtime == "native":
+        model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=platforms, fmi=fmi)
+    else:
+        model_identifier, problems = pack_python(spec=spec, tag=tag, out=Path(out))
     return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
-            "runtime": runtime, "kernel_file": str(kernel_file), "kernel_accuracy": accuracy,
+            "runtime": runtime, "fmi": fmi, "platforms": list(platforms), "kernel_file": str(kernel_file),
+            "kernel_accuracy": accuracy,
             "kernel_bytes": kernel.metadata["stored_bytes"], "kernel_build_seconds": kernel.metadata.get("build_seconds"),
             "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
             "problems": problems}
@@ -201,31 +217,50 @@ def build_tag(spec: FmuSpec, runtime: str) -> str:
 
 
 def _write_config_header(spec: FmuSpec, folder: Path, guid: str, extra: dict[str, object] | None = None,
-                         macros: dict[str, str] | None = None, includes: tuple[str, ...] = ()) -> Path:
+                         macros: dict[str, str] | None = None, includes: tuple[str, ...] = (),
+                         groups: list | None = None) -> Path:
     path = folder / f"{spec.name.lower()}_config.h"
     attributes = spec.attributes or tuple(dict.fromkeys(v.attribute for v in spec.variables))
     path.write_text(config_header(name=spec.name, variables=spec.variables, attributes=attributes,
                                   defines={"guid": guid, **_c_defines(spec), **(extra or {})}, arrays=spec.arrays,
-                                  macros=macros, includes=includes))
+                                  macros=macros, includes=includes, groups=groups))
     return path
 
 
-def pack_native(*, spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
-    """The FMU with the native C runtime: sources/ (with the generated configuration), the compiled
-    binaries/linux64 library, the resources; no Python is needed to run it. Returns (identifier, problems)."""
+def pack_native(*, spec: FmuSpec, tag: str, out: Path, platforms: tuple[str, ...] = ("linux64",),
+                fmi: int = 2) -> tuple[str, list[str]]:
+    """The FMU with the native C runtime: sources/ (with the generated configuration and a
+    buildDescription.xml: they compile on their own), the compiled library of each platform
+    (binaries/linux64/<id>.so, binaries/win64/<id>.dll; FMI 3.0: x86_64-linux, x86_64-windows), the
+    resources; no Python is needed to run it. fmi: 2 or 3 (the FMI layer over the same model).
+    Returns (identifier, problems)."""
     model_identifier, guid = f"{spec.name}_{tag}", guid_of(f"{spec.name}_{tag}")
+    groups = fmi3_groups(spec.variables, spec.arrays3) if fmi == 3 else None
+    targets = [platform_of(name) for name in dict.fromkeys(platforms)]
+    if not targets:
+        raise ValueError(f"no platform to build for: choose from {', '.join(PLATFORMS)}")
     with tempfile.TemporaryDirectory(prefix="railgreen_native_") as tmp:
         sources = Path(tmp) / "sources"
         sources.mkdir()
-        for source in model_sources(spec.folder):
+        for source in model_sources(spec.folder, fmi):
             shutil.copy2(source, sources / source.name)
-        _write_config_header(spec, sources, guid)
-        library = Path(tmp) / f"{model_identifier}.so"
-        compile_library(sources, library)
-        xml = model_description(variables=spec.variables, model_name=spec.name, model_identifier=model_identifier,
-                                guid=guid, step=spec.step, description=spec.description, tool="native C runtime",
-                                source_files=tuple(sorted(p.name for p in sources.glob("*.c"))))
-        files = {f"binaries/linux64/{model_identifier}.so": library}
+        _write_config_header(spec, sources, guid, groups=groups)
+        source_files = sorted(p.name for p in sources.glob("*.c"))
+        (sources / "buildDescription.xml").write_text(build_description(model_identifier=model_identifier,
+                                                                        source_files=source_files))
+        files = {}
+        for target in targets:
+            library = Path(tmp) / target.name / f"{model_identifier}{target.suffix}"  # a DLL's name is its own
+            library.parent.mkdir()
+            compile_library(sources, library, platform=target.name)
+            files[f"binaries/{target.name if fmi == 2 else target.fmi3_name}/{library.name}"] = library
+        if fmi == 3:
+            xml = model_description3(groups=groups, model_name=spec.name, model_identifier=model_identifier,
+                                     token=guid, step=spec.step, description=spec.description)
+        else:
+            xml = model_description(variables=spec.variables, model_name=spec.name, model_identifier=model_identifier,
+                                    guid=guid, step=spec.step, description=spec.description, tool="native C runtime",
+                                    source_files=tuple(source_files))
         files.update({f"sources/{p.name}": p for p in sorted(sources.iterdir())})
         files.update({f"resources/{name}": source for name, source in spec.resources.items()})  # config: compiled in
         _zip(out, xml, files)

@@ -508,3 +508,79 @@ def refusals(fmu: str, dt: float) -> dict:
             statuses[name] = int(err.status)
     slave.close()
     return {"statuses": statuses}
+
+
+# ---- FMI 3.0 ---------------------------------------------------------------------------------------------
+def fmi3_drive(fmu: str, dt: float, steps: int) -> dict:
+    """The moving_steps scenario through the FMI 3.0 API (arrays): w, w_obs, w_pred after each step; then a
+    refused step, a refused size, a state round trip and a serialized state continued in a new instance."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip_dir = extract(fmu)
+
+    def new() -> FMU3Slave:
+        slave = FMU3Slave(guid=md.guid, unzipDirectory=unzip_dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName="rail3")
+        slave.instantiate()
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        return slave
+
+    def go(slave: FMU3Slave, k0: int, n: int) -> list[float]:
+        out = []
+        for k in range(k0, k0 + n):
+            t = k * dt
+            slave.setFloat64([vr["F"], vr["x"]], [1 + math.sin(2 * math.pi * 772 * t), 0.5, -1.8 + 40 * t, -4.3 + 40 * t])
+            slave.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+            out.extend(slave.getFloat64([vr["w"], vr["w_obs"], vr["w_pred"]], nValues=5))
+        return out
+
+    slave = new()
+    result = {"outputs": go(slave, 0, steps), "sizes": slave.getUInt64([vr["n_contacts"], vr["n_observers"]])}
+    statuses = {}
+    for name, call in {"fractional step": lambda: slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=1.5 * dt),
+                       "another size": lambda: slave.setUInt64([vr["n_contacts"]], [3]),
+                       "output set": lambda: slave.setFloat64([vr["w"]], [0.0, 0.0])}.items():
+        try:
+            call()
+            statuses[name] = 0
+        except Exception as err:  # fmpy's FMICallException carries the status
+            statuses[name] = int(getattr(err, "status", -1))
+    result["statuses"] = statuses
+    state = slave.getFMUState()
+    once = go(slave, steps, steps)
+    slave.setFMUState(state)
+    result["again_equal"] = go(slave, steps, steps) == once
+    data = slave.serializeFMUState(state)
+    other = new()
+    other.setFMUState(other.deserializeFMUState(data))
+    result["other_equal"] = go(other, steps, steps) == once
+    for s in (other, slave):
+        s.terminate()
+        s.freeInstance()
+    return result
+
+
+def fmi3_simulate(fmu: str, dt: float, stop: float, start: dict) -> dict:
+    """fmpy.simulate_fmu of an FMI 3.0 FMU with array start values; the arrays' last rows."""
+    from fmpy import simulate_fmu
+
+    result = simulate_fmu(fmu, stop_time=stop, step_size=dt, output_interval=dt, start_values=start)
+    return {name: np.asarray(result[name][-1]).tolist() for name in ("w", "w_obs", "C0")}
+
+
+def two_contacts(fmu: str, dt: float, steps: int) -> dict:
+    """moving_steps through the FMI 2.0 API, with the outputs of fmi3_drive (w[1..2], w_obs[1], w_pred[1..2])."""
+    slave = Slave(fmu)
+    out = []
+    for k in range(steps):
+        t = k * dt
+        slave.set({"F[1]": 1 + math.sin(2 * math.pi * 772 * t), "x[1]": -1.8 + 40 * t, "F[2]": 0.5,
+                   "x[2]": -4.3 + 40 * t})
+        slave.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+        out.append(slave.get(["w[1]", "w[2]", "w_obs[1]", "w_pred[1]", "w_pred[2]"]))
+    slave.close()
+    return {"outputs": np.array(out).ravel().tolist()}

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import datetime
+import re
+from dataclasses import dataclass, replace
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, tostring
 
@@ -77,3 +79,110 @@ def model_description(*, variables: list[Variable], model_name: str, model_ident
         SubElement(initial, "Unknown", index=index[var.name], dependencies=" ".join(at_start),
                    dependenciesKind=" ".join(["dependent"] * len(at_start)))
     return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
+
+
+# ---- FMI 3.0: arrays of the same variables ---------------------------------------------------------------
+@dataclass(frozen=True)
+class Group:
+    """An FMI 3.0 variable: a run of the FMI 2.0 rows "name[1]".."name[n]" (an array) or one row (a scalar),
+    or a structural parameter (kind "UInt64": the size of the arrays that name it as their dimension)."""
+
+    name: str
+    kind: str  # "Float64", "Boolean" or "UInt64"
+    first_row: int  # the FMI 2.0 row (value reference) of its first element; -1 for a structural parameter
+    count: int
+    template: Variable  # the first row (causality, unit, description...)
+    dimension: str | None = None  # the structural parameter giving its size
+    starts: tuple = ()  # the start value of each element
+
+    @property
+    def description(self) -> str:
+        """The first row's description; for an array, of element i (its "1" read as "i")."""
+        return re.sub(r"\b1\b", "i", self.template.description) if self.dimension else self.template.description
+
+
+def fmi3_groups(variables: list[Variable], arrays: dict[str, tuple[str, ...]]) -> list[Group]:
+    """The FMI 3.0 variables of an FMI 2.0 list, value reference = position: the structural parameters of
+    `arrays` (name -> the arrays it sizes) first, then the rows, those named name[1]..name[n] of an array in
+    `arrays` as one array variable."""
+    size_of = {base: size for size, bases in arrays.items() for base in bases}
+    groups: list[Group] = []
+    counts: dict[str, int] = {size: 0 for size in arrays}
+    for row, var in enumerate(variables):
+        base = var.name.split("[")[0]
+        if base not in size_of:
+            groups.append(Group(base, "Float64" if var.kind == "Real" else var.kind, row, 1, var))
+        elif groups and groups[-1].name == base:
+            groups[-1] = Group(base, "Float64", groups[-1].first_row, groups[-1].count + 1, groups[-1].template,
+                               size_of[base])
+        else:
+            groups.append(Group(base, "Float64", row, 1, var, size_of[base]))
+    groups = [replace(g, starts=tuple(v.start for v in variables[g.first_row:g.first_row + g.count])) for g in groups]
+    for group in groups:
+        if group.dimension:
+            counts[group.dimension] = group.count
+    structural = [Group(size, "UInt64", -1, count, Variable(size, "UInt64", "structuralParameter",
+                                                            f"number of elements of {', '.join(arrays[size])} "
+                                                            "(compiled in: build another FMU for another size)",
+                                                            start=count, variability="fixed"))
+                  for size, count in counts.items() if count > 0]
+    return structural + [g for g in groups if not (g.dimension and counts[g.dimension] == 0)]
+
+
+def model_description3(*, groups: list[Group], model_name: str, model_identifier: str, token: str, step: float,
+                       description: str) -> bytes:
+    """The FMI 3.0 modelDescription.xml of the FMI 3.0 variables `groups` (value reference = position), for the
+    native co-simulation runtime."""
+    root = Element("fmiModelDescription", fmiVersion="3.0", modelName=model_name, instantiationToken=token,
+                   description=description, author="railgreen", version=__version__,
+                   generationTool=f"railgreen {__version__} (native C runtime)",
+                   generationDateAndTime=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                   variableNamingConvention="structured")
+    SubElement(root, "CoSimulation", modelIdentifier=model_identifier, canHandleVariableCommunicationStepSize="true",
+               canGetAndSetFMUState="true", canSerializeFMUState="true", hasEventMode="false",
+               providesIntermediateUpdate="false", canReturnEarlyAfterIntermediateUpdate="false")
+    units = SubElement(root, "UnitDefinitions")
+    for name, base in UNITS.items():
+        if name in {g.template.unit for g in groups} | {"s"}:  # s: the time
+            SubElement(SubElement(units, "Unit", name=name), "BaseUnit", **base)
+    categories = SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES.items():
+        SubElement(categories, "Category", name=name, description=text)
+    SubElement(root, "DefaultExperiment", startTime="0", stopTime="0.2", stepSize=repr(step))
+    model_vars = SubElement(root, "ModelVariables")
+    vr_of = {g.name: str(vr) for vr, g in enumerate(groups)}
+    for vr, g in enumerate(groups):
+        var = g.template
+        attrib = {"name": g.name, "valueReference": str(vr), "description": g.description,
+                  "causality": var.causality, "variability": var.variability}
+        if var.initial and var.causality != "structuralParameter":
+            attrib["initial"] = var.initial
+        if var.unit:
+            attrib["unit"] = var.unit
+        if var.limit is not None:
+            attrib.update(min=repr(-float(var.limit)), max=repr(float(var.limit)))
+        if var.start is not None:
+            attrib["start"] = _start3(g)
+        node = SubElement(model_vars, g.kind, **attrib)
+        if g.dimension:
+            SubElement(node, "Dimension", valueReference=vr_of[g.dimension])
+    SubElement(model_vars, "Float64", name="time", valueReference=str(len(groups)), causality="independent",
+               variability="continuous", description="simulation time", unit="s")  # not accessible by get/set
+    structure = SubElement(root, "ModelStructure")
+    inputs = [g for g in groups if g.template.causality == "input"]
+    outputs = [(vr, g) for vr, g in enumerate(groups) if g.template.causality == "output"]
+    for tag in ("Output", "InitialUnknown"):
+        for vr, g in outputs:
+            direct = [vr_of[i.name] for i in inputs if i.template.attribute in g.template.depends]
+            SubElement(structure, tag, valueReference=str(vr), dependencies=" ".join(direct),
+                       dependenciesKind=" ".join(["dependent"] * len(direct)))
+    return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
+
+
+def _start3(group: Group) -> str:
+    """The start attribute of an FMI 3.0 variable: all its elements' start values, space-separated."""
+    if group.kind == "Boolean":
+        return str(bool(group.template.start)).lower()
+    if group.kind == "UInt64":
+        return str(group.count)
+    return " ".join(repr(float(start)) for start in group.starts)

@@ -8,9 +8,13 @@ modelDescription.xml; the Python runtime's shim is compiled against the same hea
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
+from xml.sax.saxutils import escape
 
+from .model_description import Group
 from .variables import Variable
 
 FMI_DIR = Path(__file__).resolve().parent
@@ -20,6 +24,29 @@ PLUMBING = (FMI_DIR / "rg_fmi2.c", FMI_DIR / "rg_fmi2.h")
 CFLAGS = ("-std=c11", "-O3", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror",
           "-D_POSIX_C_SOURCE=200809L")
 SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
+
+
+@dataclass(frozen=True)
+class Platform:
+    """How the native runtime is compiled for one FMI 2.0 platform folder (binaries/<name>/)."""
+
+    name: str
+    fmi3_name: str  # its folder in an FMI 3.0 FMU
+    compiler: str
+    suffix: str  # of the shared library
+    flags: tuple[str, ...]  # compiler flags beyond CFLAGS
+    libraries: tuple[str, ...]  # linker flags after the sources
+    install: str  # what provides the compiler (for the error message)
+
+
+# win64: mingw-w64 cross-compiled on Linux; the C runtime is the system's msvcrt.dll, libgcc and mingw's own
+# pieces (its C99 printf: %zu, correctly rounded %g) are linked in statically, the kernel lock is an SRW lock
+# of KERNEL32: the DLL needs nothing beyond KERNEL32.dll and msvcrt.dll
+PLATFORMS = {
+    "linux64": Platform("linux64", "x86_64-linux", "cc", ".so", (), ("-lm", "-lpthread", "-ldl"), "a C compiler (Debian: gcc)"),
+    "win64": Platform("win64", "x86_64-windows", "x86_64-w64-mingw32-gcc", ".dll", ("-D__USE_MINGW_ANSI_STDIO=1",),
+                      ("-static-libgcc", "-static", "-lm"), "mingw-w64 (Debian: gcc-mingw-w64-x86-64)"),
+}
 
 
 def c_string(text: str) -> str:
@@ -37,12 +64,14 @@ def _c_value(value: object) -> str:
 
 def config_header(*, name: str, variables: list[Variable], attributes: tuple[str, ...],
                   defines: dict[str, object], arrays: dict[str, tuple[float, ...]] | None = None,
-                  macros: dict[str, str] | None = None, includes: tuple[str, ...] = ()) -> str:
+                  macros: dict[str, str] | None = None, includes: tuple[str, ...] = (),
+                  groups: list[Group] | None = None) -> str:
     """``<name>_config.h``: the model's attribute enumeration, #defines, constant arrays and variable table.
 
     attributes: the model fields variables refer to (RG_ATTR_<NAME>, in this order); defines: RG_<KEY> values;
     arrays: static const double RG_<KEY>[] (at least one element: C has no empty arrays); macros: raw
-    definitions (name -> body); includes: further headers."""
+    definitions (name -> body); includes: further headers; groups: the FMI 3.0 variables (RG3_VARIABLES, each
+    a run of rows of RG_VARIABLES) for the FMI 3.0 layer."""
     guard = f"{name.upper()}_CONFIG_H"
     rows = [f"    {{{c_string(v.name)}, RG_{v.kind.upper()}, RG_{v.causality.upper()}, RG_ATTR_{v.attribute.upper()}, "
             f"{v.index}, {float(v.start) if v.start is not None else 0.0!r}, {float(v.limit or 0.0)!r}}},"
@@ -56,13 +85,30 @@ def config_header(*, name: str, variables: list[Variable], attributes: tuple[str
     lines += [f"#define {macro} {body}" for macro, body in (macros or {}).items()] + [""]
     for key, values in (arrays or {}).items():
         lines.append(f"static const double RG_{key.upper()}[] = {{{', '.join(repr(float(v)) for v in values) or '0.0'}}};")
-    lines += ["", "static const rg_variable RG_VARIABLES[RG_N_VARIABLES] = {", *rows, "};", "", "#endif", ""]
-    return "\n".join(lines)
+    lines += ["", "static const rg_variable RG_VARIABLES[RG_N_VARIABLES] = {", *rows, "};", ""]
+    if groups is not None:
+        lines += _fmi3_table(groups)
+    return "\n".join(lines + ["#endif", ""])
 
 
-def model_sources(model_dir: Path) -> list[Path]:
-    """The C sources and headers a model's native FMU ships: its own and the generic plumbing."""
-    return sorted([*(model_dir / "native").glob("*.[ch]"), *PLUMBING])
+def _fmi3_table(groups: list[Group]) -> list[str]:
+    causality = {"structuralParameter": "PARAMETER", "parameter": "PARAMETER", "input": "INPUT", "output": "OUTPUT"}
+    rows = [f"    {{{c_string(g.name)}, RG3_{g.kind.upper()}, RG_{causality[g.template.causality]}, {g.first_row}, "
+            f"{g.count}}}," for g in groups]
+    return ["typedef enum { RG3_FLOAT64, RG3_BOOLEAN, RG3_UINT64 } rg3_kind;",
+            'static const char *const RG3_KIND_NAMES[] = {"Float64", "Boolean", "UInt64"};',
+            "typedef struct {", "    const char *name;", "    rg3_kind kind;", "    rg_causality causality;",
+            "    int first_row; /* its first element's row in RG_VARIABLES; -1 for a structural parameter */",
+            "    int count;     /* elements (a structural parameter: its value) */", "} rg3_variable;",
+            f"#define RG3_N_VARIABLES {len(groups)}", "static const rg3_variable RG3_VARIABLES[RG3_N_VARIABLES] = {",
+            *rows, "};", ""]
+
+
+def model_sources(model_dir: Path, fmi_version: int = 2) -> list[Path]:
+    """The C sources and headers a model's native FMU ships: its own (with the FMI layer of that version,
+    *_fmi2.c or *_fmi3.c) and the generic plumbing."""
+    other = "fmi3" if fmi_version == 2 else "fmi2"
+    return sorted([*(p for p in (model_dir / "native").glob("*.[ch]") if not p.stem.endswith(other)), *PLUMBING])
 
 
 def fmi_headers() -> Path:
@@ -72,11 +118,46 @@ def fmi_headers() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
-def compile_library(sources: Path, out: Path, *, sanitize: bool = False, extra: tuple[str, ...] = ()) -> None:
-    """Compile the .c files in ``sources`` (with its generated header) into the shared library ``out``."""
-    flags = CFLAGS + (SANITIZE_FLAGS if sanitize else ())
-    command = ["cc", *flags, *extra, "-shared", f"-I{fmi_headers()}", f"-I{sources}",
-               *sorted(str(p) for p in sources.glob("*.c")), "-o", str(out), "-lm", "-lpthread", "-ldl"]
+def build_description(*, model_identifier: str, source_files: list[str]) -> str:
+    """``sources/buildDescription.xml`` (FMI 3.0's format, which FMI 2.0.4 adopts): how sources/ alone builds
+    the binary: the C files, C11, the one definition, strict IEEE arithmetic (FMA contraction off, as numpy
+    computes) and the C math library (libm on Linux; part of the C runtime on Windows). The FMI headers come
+    from the importing tool."""
+    files = "\n".join(f'      <SourceFile name="{escape(name)}"/>' for name in source_files)
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{escape(model_identifier)}"
+      description="the native runtime; its binaries are built from these sources with the options below">
+    <SourceFileSet language="C11" compilerOptions="-ffp-contract=off">
+{files}
+      <PreprocessorDefinition name="_POSIX_C_SOURCE" value="200809L"/>
+    </SourceFileSet>
+    <Library name="m" external="true" description="the C math library (libm on Linux, in the C runtime on Windows)"/>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
+
+
+def platform_of(name: str) -> Platform:
+    """The platform called name ("linux64", "win64"), its compiler checked: a ValueError says what is missing."""
+    if name not in PLATFORMS:
+        raise ValueError(f"unknown platform {name!r}: the native runtime is built for {', '.join(PLATFORMS)}")
+    platform = PLATFORMS[name]
+    if shutil.which(platform.compiler) is None:
+        raise ValueError(f"the {name} binary needs the compiler {platform.compiler}: install {platform.install}")
+    return platform
+
+
+def compile_library(sources: Path, out: Path, *, sanitize: bool = False, extra: tuple[str, ...] = (),
+                    platform: str = "linux64") -> None:
+    """Compile the .c files in ``sources`` (with its generated header) into the shared library ``out`` for
+    platform ("linux64" with cc, "win64" with mingw-w64): the same flags (strict IEEE, -Werror) for both."""
+    target = platform_of(platform)
+    if sanitize and platform != "linux64":
+        raise ValueError("the sanitizers are for linux64 builds only")
+    flags = CFLAGS + target.flags + (SANITIZE_FLAGS if sanitize else ())
+    command = [target.compiler, *flags, *extra, "-shared", f"-I{fmi_headers()}", f"-I{sources}",
+               *sorted(str(p) for p in sources.glob("*.c")), "-o", str(out), *target.libraries]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"compiling {out.name} failed:\n{' '.join(command)}\n{result.stderr}")

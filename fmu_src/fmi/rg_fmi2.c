@@ -53,7 +53,8 @@ void rg_log(const fmi2CallbackFunctions *callbacks, const char *instance, fmi2St
     callbacks->logger(callbacks->componentEnvironment, instance, status, category, "%s", message);
 }
 
-/* Folder of a file: URI (file:///a/b, file:/a/b, file://localhost/a/b; %XX decoded) into `out`. */
+/* Folder of a file: URI (file:///a/b, file:/a/b, file://localhost/a/b; %XX decoded) into `out`; on Windows
+ * a drive letter after the slash starts the path (file:///C:/a/b -> C:/a/b). */
 int rg_resource_folder(const char *uri, char *out, size_t size)
 {
     const char *path = uri;
@@ -83,5 +84,12 @@ int rg_resource_folder(const char *uri, char *out, size_t size)
         n--;
     }
     out[n] = '\0';
+#if defined(_WIN32)
+    /* file:///C:/a/b names the folder C:/a/b on Windows (RFC 8089, a DOS path) */
+    if (n >= 3 && out[0] == '/' && ((out[1] | 0x20) >= 'a' && (out[1] | 0x20) <= 'z') && out[2] == ':' &&
+        (out[3] == '/' || out[3] == '\\' || out[3] == '\0')) {
+        memmove(out, out + 1, n);
+    }
+#endif
     return 0;
 }

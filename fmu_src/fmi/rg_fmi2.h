@@ -41,7 +41,8 @@ fmi2Status rg_check_categories(size_t n, const fmi2String categories[], char why
 #define RG_NO_OUTPUT_DERIVATIVES "output derivatives are not provided (maxOutputDerivativeOrder=0)"
 
 /* The folder of a file: URI (file:///a/b, file:/a/b, file://localhost/a/b; %XX decoded) in out[size]; 0 on
- * success, -1 if it is no file: URI or too long. */
+ * success, -1 if it is no file: URI or too long. On Windows a drive letter after the slash starts the path:
+ * file:///C:/a/b -> C:/a/b. */
 int rg_resource_folder(const char *uri, char *out, size_t size);
 
 /* Send a formatted message to the master's logger (nothing without one). */

@@ -9,6 +9,7 @@ from ...fmi.variables import Variable
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel, read by both runtimes
 CONFIG_FILE = "railtrack.json"  # resources/ of the Python runtime: its configuration (the native one compiles it in)
 ATTRIBUTES = (*FLAGS, "x_obs", "F", "x", "v", "w", "coupling")  # the model fields the variables refer to
+ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"), "n_observers": ("x_obs", "w_obs")}  # FMI 3.0
 
 
 def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:

@@ -228,3 +228,53 @@ double rg_kernel_evaluate(const rg_kernel *k, double x, double xi, int64_t lag)
     rg_bay_stencil(k, x, &bay_r, &y0, wy);
     return rg_kernel_value(k, lag, bay_r - bay_s, p0, wp, y0, wy, fabs(x - xi));
 }
+
+/* ---- the kernel shared by the instances of a process ------------------------------------------- */
+/* The lock around loading and releasing it: statically initialised, blocking, from the platform's own C
+ * library or kernel (an SRW lock of KERNEL32 on Windows: no pthread DLL for the win64 binary). */
+#if defined(_WIN32)
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+static SRWLOCK kernel_lock = SRWLOCK_INIT;
+#define LOCK_KERNEL() AcquireSRWLockExclusive(&kernel_lock)
+#define UNLOCK_KERNEL() ReleaseSRWLockExclusive(&kernel_lock)
+#else
+#include <pthread.h>
+static pthread_mutex_t kernel_lock = PTHREAD_MUTEX_INITIALIZER;
+#define LOCK_KERNEL() pthread_mutex_lock(&kernel_lock)
+#define UNLOCK_KERNEL() pthread_mutex_unlock(&kernel_lock)
+#endif
+static rg_kernel shared_kernel;
+static int kernel_users = 0;
+
+const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, char *error, size_t size)
+{
+    const rg_kernel *result = NULL;
+    LOCK_KERNEL();
+    char hash[RG_HASH_LENGTH + 1];
+    int readable = kernel_users == 0 ? rg_kernel_load(&shared_kernel, path, error, size) == 0
+                                     : rg_kernel_peek_hash(path, hash, error, size) == 0;
+    const char *found = kernel_users == 0 ? shared_kernel.hash : hash;
+    if (readable && strcmp(found, expected_hash) != 0) {
+        snprintf(error, size, "kernel file %s was built for %.12s, this FMU expects %.12s", path, found,
+                 expected_hash);
+        readable = 0;
+    }
+    if (readable) {
+        kernel_users++;
+        result = &shared_kernel;
+    } else if (kernel_users == 0) {
+        rg_kernel_free(&shared_kernel);
+    }
+    UNLOCK_KERNEL();
+    return result;
+}
+
+void rg_kernel_release(void)
+{
+    LOCK_KERNEL();
+    if (--kernel_users == 0) {
+        rg_kernel_free(&shared_kernel);
+    }
+    UNLOCK_KERNEL();
+}

@@ -36,6 +36,11 @@ typedef struct {
 
 /* Read and expand a kernel file; 0 on success, else -1 with a reason in `error`. */
 int rg_kernel_load(rg_kernel *kernel, const char *path, char *error, size_t error_size);
+/* The kernel of the file at path, loaded by the first instance of the process and shared by all (read-only);
+ * the file of a later instance must hold the same kernel (its header is read). NULL with the reason in error
+ * if the file is unreadable or its hash is not expected_hash. Each acquired kernel is released once. */
+const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, char *error, size_t size);
+void rg_kernel_release(void);
 /* The kernel hash in a kernel file's header (hash[RG_HASH_LENGTH + 1]); 0 on success, else -1 with a reason. */
 int rg_kernel_peek_hash(const char *path, char *hash, char *error, size_t error_size);
 void rg_kernel_free(rg_kernel *kernel);

@@ -5,7 +5,6 @@
  * taken fmi2Warning; the reason is logged whether or not debug logging is on. Instances share the
  * expanded kernel (read-only after loading).
  */
-#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -24,45 +23,6 @@ typedef struct {
     size_t size;
     unsigned char bytes[];
 } SavedState;
-
-/* ---- shared kernel ------------------------------------------------------------------------------ */
-static pthread_mutex_t kernel_lock = PTHREAD_MUTEX_INITIALIZER;
-static rg_kernel shared_kernel;
-static int kernel_users = 0;
-
-/* The kernel of path, loaded by the first instance and shared; another instance's path must hold the same
- * kernel (its header is read and its hash compared). */
-static const rg_kernel *acquire_kernel(const char *path, char *error, size_t size)
-{
-    const rg_kernel *result = NULL;
-    pthread_mutex_lock(&kernel_lock);
-    char hash[RG_HASH_LENGTH + 1];
-    int readable = kernel_users == 0 ? rg_kernel_load(&shared_kernel, path, error, size) == 0
-                                     : rg_kernel_peek_hash(path, hash, error, size) == 0;
-    const char *found = kernel_users == 0 ? shared_kernel.hash : hash;
-    if (readable && strcmp(found, RG_KERNEL_HASH) != 0) {
-        snprintf(error, size, "kernel file %s was built for %.12s, this FMU expects %.12s", path, found,
-                 RG_KERNEL_HASH);
-        readable = 0;
-    }
-    if (readable) {
-        kernel_users++;
-        result = &shared_kernel;
-    } else if (kernel_users == 0) {
-        rg_kernel_free(&shared_kernel);
-    }
-    pthread_mutex_unlock(&kernel_lock);
-    return result;
-}
-
-static void release_kernel(void)
-{
-    pthread_mutex_lock(&kernel_lock);
-    if (--kernel_users == 0) {
-        rg_kernel_free(&shared_kernel);
-    }
-    pthread_mutex_unlock(&kernel_lock);
-}
 
 /* ---- logging and verdicts ----------------------------------------------------------------------- */
 /* Log a refusal as an error and give fmi2Error (c: the instance). */
@@ -119,7 +79,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     snprintf(path, sizeof path, "%s/%s", folder, RG_KERNEL_FILE);
-    const rg_kernel *kernel = acquire_kernel(path, error, sizeof error);
+    const rg_kernel *kernel = rg_kernel_acquire(path, RG_KERNEL_HASH, error, sizeof error);
     if (kernel == NULL) {
         rg_log(functions, name, fmi2Error, "%s", error);
         return NULL;
@@ -128,7 +88,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (inst == NULL || rg_model_init(&inst->model, kernel) != 0) {
         rg_log(functions, name, fmi2Error, "not enough memory for a RailTrack instance");
         free(inst);
-        release_kernel();
+        rg_kernel_release();
         return NULL;
     }
     inst->callbacks = *functions;
@@ -144,7 +104,7 @@ void fmi2FreeInstance(fmi2Component c)
     }
     rg_model_free(&inst->model);
     free(inst);
-    release_kernel();
+    rg_kernel_release();
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
