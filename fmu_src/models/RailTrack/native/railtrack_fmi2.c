@@ -19,11 +19,6 @@ typedef struct {
     rg_model model;
 } Instance;
 
-typedef struct {
-    size_t size;
-    unsigned char bytes[];
-} SavedState;
-
 /* ---- logging and verdicts ----------------------------------------------------------------------- */
 /* Log a refusal as an error and give fmi2Error (c: the instance). */
 #define refuse(c, ...) \
@@ -220,38 +215,18 @@ NO_VARIABLES(fmi2SetInteger, fmi2Integer, const, "Integer")
 NO_VARIABLES(fmi2GetString, fmi2String, , "String")
 NO_VARIABLES(fmi2SetString, fmi2String, const, "String")
 
-/* ---- FMU state ---------------------------------------------------------------------------------- */
-static SavedState *new_state(Instance *inst, size_t size)
-{
-    SavedState *saved = malloc(sizeof(SavedState) + size);
-    if (saved == NULL) {
-        (void)refuse(inst, "%s", "not enough memory for the FMU state");
-    } else {
-        saved->size = size;
-    }
-    return saved;
-}
-
+/* ---- FMU state (rail_model.c keeps it) ------------------------------------------------------------ */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
-    Instance *inst = c;
     free(*state); /* a state passed back in is overwritten (FMI 2.0, 2.1.8) */
-    SavedState *saved = new_state(inst, rg_model_state_size(&inst->model));
-    if (saved != NULL) {
-        rg_model_save(&inst->model, saved->bytes);
-    }
-    *state = saved;
-    return saved ? fmi2OK : fmi2Error;
+    *state = rg_model_snapshot(&((Instance *)c)->model);
+    return *state ? fmi2OK : refuse(c, "%s", "not enough memory to save the FMU state");
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
-    const SavedState *saved = state;
-    if (saved == NULL) {
-        return refuse(c, "%s", "FMU state rejected: null state");
-    }
     char why[RG_WHY_SIZE];
-    return verdict(c, rg_model_restore(&((Instance *)c)->model, saved->bytes, saved->size, why), why);
+    return verdict(c, rg_model_resume(&((Instance *)c)->model, state, why), why);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
@@ -266,40 +241,21 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
 {
-    if (state == NULL) {
-        return refuse(c, "%s", "no FMU state to measure (null state)");
-    }
-    *size = ((const SavedState *)state)->size;
-    return fmi2OK;
+    char why[RG_WHY_SIZE];
+    return verdict(c, rg_saved_size(state, size, why), why);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
 {
-    const SavedState *saved = state;
-    if (saved == NULL) {
-        return refuse(c, "%s", "no FMU state to serialize (null state)");
-    }
-    if (size < saved->size) {
-        return refuse(c, "%s", "buffer too small for the serialized FMU state");
-    }
-    memcpy(bytes, saved->bytes, saved->size);
-    return fmi2OK;
+    char why[RG_WHY_SIZE];
+    return verdict(c, rg_saved_serialize(state, (unsigned char *)bytes, size, why), why);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
 {
-    Instance *inst = c;
     char why[RG_WHY_SIZE];
-    if (rg_model_check_state(&inst->model, (const unsigned char *)bytes, size, why) != RG_DONE) {
-        return refuse(inst, "%s", why);
-    }
-    SavedState *saved = new_state(inst, size);
-    if (saved == NULL) {
-        return fmi2Error;
-    }
-    memcpy(saved->bytes, bytes, size);
-    *state = saved;
-    return fmi2OK;
+    *state = rg_model_deserialize(&((Instance *)c)->model, (const unsigned char *)bytes, size, why);
+    return *state ? fmi2OK : refuse(c, "%s", why);
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,

@@ -19,11 +19,6 @@ typedef struct {
     rg_model model;
 } Instance;
 
-typedef struct {
-    size_t size;
-    unsigned char bytes[];
-} SavedState;
-
 static void log_status(Instance *inst, fmi3Status status, const char *message)
 {
     static const char *categories[] = {"logStatusOK", "logStatusWarning", "logStatusDiscard", "logStatusError",
@@ -388,30 +383,18 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
     return nvr == 0 ? fmi3OK : refuse(instance, "this FMU has no clocks");
 }
 
-/* ---- FMU state (the same bytes as the FMI 2.0 layer's) ----------------------------------------- */
+/* ---- FMU state (rail_model.c keeps it: the same bytes as the FMI 2.0 layer's) -------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state)
 {
-    Instance *inst = instance;
     free(*state);
-    SavedState *saved = malloc(sizeof(SavedState) + rg_model_state_size(&inst->model));
-    if (saved == NULL) {
-        *state = NULL;
-        return refuse(inst, "not enough memory to save the FMU state");
-    }
-    saved->size = rg_model_state_size(&inst->model);
-    rg_model_save(&inst->model, saved->bytes);
-    *state = saved;
-    return fmi3OK;
+    *state = rg_model_snapshot(&((Instance *)instance)->model);
+    return *state ? fmi3OK : refuse(instance, "not enough memory to save the FMU state");
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state)
 {
-    const SavedState *saved = state;
     char why[RG_WHY_SIZE];
-    if (saved == NULL) {
-        return refuse(instance, "FMU state rejected: null state");
-    }
-    return verdict(instance, rg_model_restore(&((Instance *)instance)->model, saved->bytes, saved->size, why), why);
+    return verdict(instance, rg_model_resume(&((Instance *)instance)->model, state, why), why);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
@@ -426,39 +409,21 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState state, size_t *size)
 {
-    if (state == NULL) {
-        return refuse(instance, "no FMU state to measure (null state)");
-    }
-    *size = ((const SavedState *)state)->size;
-    return fmi3OK;
+    char why[RG_WHY_SIZE];
+    return verdict(instance, rg_saved_size(state, size, why), why);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState state, fmi3Byte bytes[], size_t size)
 {
-    const SavedState *saved = state;
-    if (saved == NULL || size < saved->size) {
-        return refuse(instance, saved == NULL ? "no FMU state to serialize (null state)"
-                                              : "buffer too small for the serialized FMU state");
-    }
-    memcpy(bytes, saved->bytes, saved->size);
-    return fmi3OK;
+    char why[RG_WHY_SIZE];
+    return verdict(instance, rg_saved_serialize(state, bytes, size, why), why);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[], size_t size, fmi3FMUState *state)
 {
-    Instance *inst = instance;
     char why[RG_WHY_SIZE];
-    if (rg_model_check_state(&inst->model, bytes, size, why) != RG_DONE) {
-        return refuse(inst, why);
-    }
-    SavedState *saved = malloc(sizeof(SavedState) + size);
-    if (saved == NULL) {
-        return refuse(inst, "not enough memory for the FMU state");
-    }
-    saved->size = size;
-    memcpy(saved->bytes, bytes, size);
-    *state = saved;
-    return fmi3OK;
+    *state = rg_model_deserialize(&((Instance *)instance)->model, bytes, size, why);
+    return *state ? fmi3OK : refuse(instance, why);
 }
 
 /* ---- what this FMU does not provide ------------------------------------------------------------- */
