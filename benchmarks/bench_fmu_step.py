@@ -24,9 +24,10 @@ import pythonfmu
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-ROOT = Path(__file__).resolve().parents[1]
 from railgreen.build import build_railtrack_fmu
 from railgreen.fmus.fmi.native import CFLAGS, fmi_headers
+
+ROOT = Path(__file__).resolve().parents[1]
 
 DT = 2.5e-5
 SPEED, SPACING, FREQUENCY = 40.0, 2.5, 772.0
