@@ -211,7 +211,8 @@ def build_tag(spec: FmuSpec, runtime: str) -> str:
     """A short hash of everything that makes this FMU what it is: its identifier's suffix."""
     digest = hashlib.sha256(json.dumps([spec.name, [v.name for v in spec.variables], spec.config, spec.description,
                                         __version__, runtime]).encode())
-    for source in sorted((*model_sources(spec.folder), FMI_DIR / "status_shim.c", spec.folder / "slave.py")):
+    for source in sorted({*model_sources(spec.folder, 2), *model_sources(spec.folder, 3), FMI_DIR / "status_shim.c",
+                          spec.folder / "slave.py"}):
         digest.update(source.read_bytes())
     return digest.hexdigest()[:10]
 
