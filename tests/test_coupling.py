@@ -56,26 +56,38 @@ def _wheel_start(amplitude: float, frequency: float) -> dict:
     return {"roughness_amplitude": amplitude, "roughness_wavelength": 40.0 / frequency}
 
 
-def _force_gain(kernel, wheel: WheelParameters, duration: float, relative: float = CROSS_RUNTIME_BOUND) -> float:
-    """max |F_perturbed - F| / max |F| / relative, where the rail's predicted w is off by +-relative |w| (random
-    signs) at every step: how much a rail rounding error of that size moves the monolithic contact force."""
-    signs = np.random.default_rng(1)
-
-    class PerturbedRail(coupled.RailStream):
-        def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
-            w = super().predicted(known_lag, velocity)
-            return w + relative * np.abs(w) * signs.choice([-1.0, 1.0], size=w.shape)
-
-    exact = simulate_monolithic(kernel, [wheel], duration)["F"][:, 0]
-    with mock.patch.object(coupled, "RailStream", PerturbedRail):
-        perturbed = simulate_monolithic(kernel, [wheel], duration)["F"][:, 0]
-    return float(np.max(np.abs(perturbed - exact)) / np.max(np.abs(exact)) / relative)
+_REFERENCES: dict[tuple, tuple[np.ndarray, float]] = {}  # (wheel, steps, time points) -> (force, gain)
 
 
-def _assert_monolithic(kernel, wheel: WheelParameters, force: np.ndarray, times: list[float] | None, gain: float,
+def _monolithic_reference(kernel, wheel: WheelParameters, steps: int, times: list[float] | None,
+                          relative: float = CROSS_RUNTIME_BOUND) -> tuple[np.ndarray, float]:
+    """The monolithic contact force (N) over `steps` on the master's time points, and the error model's gain:
+    max |F_perturbed - F| / max |F| / relative, where the rail's predicted w is off by +-relative |w| (random
+    signs) at every step, i.e. how much a rail rounding error of that size moves the force. Computed once per
+    wheel, length and time points (masters of one kind share them)."""
+    key = (wheel, steps, None if times is None else tuple(times[:steps]))
+    if key not in _REFERENCES:
+        signs = np.random.default_rng(1)
+
+        class PerturbedRail(coupled.RailStream):
+            def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
+                w = super().predicted(known_lag, velocity)
+                return w + relative * np.abs(w) * signs.choice([-1.0, 1.0], size=w.shape)
+
+        duration = steps * SETTINGS.dt
+        exact = simulate_monolithic(kernel, [wheel], duration, times=key[2])["F"][:, 0]
+        with mock.patch.object(coupled, "RailStream", PerturbedRail):
+            perturbed = simulate_monolithic(kernel, [wheel], duration, times=key[2])["F"][:, 0]
+        _REFERENCES[key] = exact, float(np.max(np.abs(perturbed - exact)) / np.max(np.abs(exact)) / relative)
+    return _REFERENCES[key]
+
+
+def _assert_monolithic(kernel, wheel: WheelParameters, force: np.ndarray, times: list[float] | None,
                        label: str) -> None:
-    """force (one per step, after it) equals the monolithic solution on the same time points, within the error model."""
-    monolithic = simulate_monolithic(kernel, [wheel], len(force) * SETTINGS.dt, times=times)["F"][:, 0]
+    """force (one per step, after it) equals the monolithic solution on the same time points, within the error
+    model (whose gain is checked to be modest: no amplification the model would hide)."""
+    monolithic, gain = _monolithic_reference(kernel, wheel, len(force), times)
+    assert 1.0 < gain < 100.0, gain
     limit = SAFETY * gain * CROSS_RUNTIME_BOUND
     error = np.max(np.abs(force - monolithic)) / np.max(np.abs(monolithic))
     assert error < limit, f"{label}: {error:.2e} of the peak force, error model allows {limit:.2e}"
@@ -90,8 +102,6 @@ def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict
     assert one_wheel["problems"] == []
     h, amplitude = SETTINGS.dt, 1e-5
     wheel = WheelParameters(**_wheel_start(amplitude, frequency))
-    gain = _force_gain(kernel, wheel, STEPS * h)
-    assert 1.0 < gain < 100.0, gain  # the error model's premise: no amplification beyond a modest, measured gain
     ssp = str(Path(one_wheel["ssp"]).with_name(f"one_wheel_{int(frequency)}_{runtime}.ssp"))
     build_coupled_system(system="one_wheel", out=Path(ssp), wheel=wheel, settings=SETTINGS, progress=False,
                          runtime=runtime)
@@ -107,7 +117,7 @@ def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict
     for master, result in runs.items():
         force = np.asarray(result["outputs"][0])
         assert np.all(np.isfinite(force)), master
-        _assert_monolithic(kernel, wheel, force, result["times"], gain, f"{master}, {runtime} rail")
+        _assert_monolithic(kernel, wheel, force, result["times"], f"{master}, {runtime} rail")
 
 
 def test_loss_of_contact_is_handled(kernel, one_wheel: dict) -> None:
@@ -222,7 +232,6 @@ def test_long_runs_in_fixed_step_masters_stay_monolithic(kernel, one_wheel: dict
     result = run(f"{master}_system", timeout=1200, ssp=str(ssp), h=h, steps=steps, outputs=[["wheel1", "F"]])
     force = np.asarray(result["outputs"][0])
     assert np.all(np.isfinite(force))
-    _assert_monolithic(kernel, wheel, force[:compared], result["times"], _force_gain(kernel, wheel, 0.25),
-                       f"{master}, {runtime} rail, first 0.25 s")
+    _assert_monolithic(kernel, wheel, force[:compared], result["times"], f"{master}, {runtime} rail, first 0.25 s")
     quarter = steps // 4
     assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])  # no growth: stable
