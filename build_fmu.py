@@ -21,6 +21,7 @@ from railgreen import default_track_path
 from railgreen.build import RUNTIMES, SYSTEMS, build_coupled_system, build_railtrack_fmu, build_wheel_fmu, write_ssp
 from railgreen.fmus.models.Wheel.variables import WHEEL_PARAMETERS
 from railgreen.kernel import KernelSettings
+from railgreen.streaming import METHODS
 from railgreen.wheel import WheelParameters
 
 ROOT = Path(__file__).resolve().parent
@@ -53,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--platforms", type=lambda text: tuple(p.strip() for p in text.split(",") if p.strip()),
                         default=None, help="native RailTrack runtime: binaries for these platforms, comma-separated "
                                            "(linux64, win64; default linux64)")
+    parser.add_argument("--method", choices=METHODS, default="fast",
+                        help="RailTrack convolution: fast (near lags + decaying pole states: the cost does not grow "
+                             "with --memory) or exact (all lags of the table: the reference); default fast")
     parser.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                         help="FMI version of the RailTrack FMU (3: native runtime, arrays; default 2)")
     for name, unit, default, text in WHEEL_PARAMETERS:
@@ -78,15 +82,17 @@ def main(argv: list[str] | None = None) -> int:
     fmu_out = args.out.with_suffix(".fmu") if args.system else args.out
     summary = build_railtrack_fmu(track_file=args.track, contacts=args.contacts, observers=args.observers, out=fmu_out,
                                   settings=settings, cache_dir=args.cache_dir, initial_positions=args.positions,
-                                  runtime=args.runtime, platforms=args.platforms or ("linux64",), fmi=args.fmi)
+                                  runtime=args.runtime, platforms=args.platforms or ("linux64",), fmi=args.fmi,
+                                  method=args.method)
     if args.system:
         print(f"packed {write_ssp(system=args.system, out=args.out, fmus={'RailTrack.fmu': Path(summary['fmu'])})}")
     print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, {summary['runtime']} runtime for "
           f"{', '.join(summary['platforms'])}, model identifier {summary['model_identifier']})")
     print(f"  kernel {summary['kernel_file']}: {summary['kernel_bytes'] / 1e6:.2f} MB, measured interpolation error "
           f"{summary['kernel_accuracy']:.2e} of the kernel peak")
-    print(f"  contributions beyond +-{settings.influence_range} m are dropped; there the kernel is still "
-          f"{summary['peak_at_range']:.1%} of its peak (use --range for widely spaced contacts)")
+    print(f"  the kernel is tapered to zero over the last {settings.taper} m before +-{settings.influence_range} m; "
+          f"where the taper begins it is still {summary['peak_at_range']:.1%} of its peak (use --range for widely "
+          f"spaced contacts); {args.method} method")
     print(f"  {summary['seconds']:.1f} s in all; fmpy validate: {'no problems' if not summary['problems'] else ''}")
     for problem in summary["problems"]:
         print(f"  PROBLEM: {problem}")

@@ -34,8 +34,10 @@ from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c
 from .fmus.fmi.variables import Variable
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
-from .kernel import KernelSettings
+from .far_field import FarField
+from .kernel import GreenKernel, KernelSettings
 from .kernel_build import cached_kernel
+from .streaming import METHODS
 from .track import TrackParameters, default_track_path
 from .wheel import WheelParameters
 
@@ -46,7 +48,7 @@ SYSTEMS = {"rail": ("RailTrack.fmu",), "one_wheel": ("RailTrack.fmu", "Wheel.fmu
            "bogie": ("RailTrack.fmu", "Wheel.fmu")}
 RUNTIMES = ("python", "native")
 DEFAULT_CACHE = Path(".cache") / "kernels"  # below the folder the build runs in
-RAILTRACK_RUNTIME = ("kernel.py", "streaming.py", "railtrack.py")  # railgreen modules the Python runtime vendors
+RAILTRACK_RUNTIME = ("kernel.py", "far_field.py", "streaming.py", "railtrack.py")  # railgreen modules the Python runtime vendors
 WHEEL_RUNTIME = ("wheel.py",)  # the wheel needs no rail runtime
 
 
@@ -95,10 +97,15 @@ def guid_of(model_identifier: str) -> str:
 
 # ---- the RailTrack product ------------------------------------------------------------------------------
 def railtrack_config(*, contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...],
-                     kernel_hash: str, n_lags: int) -> dict:
-    """The one configuration of a RailTrack FMU (both runtimes read it: JSON or the generated C header)."""
+                     kernel: GreenKernel, method: str) -> dict:
+    """The one configuration of a RailTrack FMU (both runtimes read it: JSON or the generated C header);
+    far_values: the float64 values of the far field in a state (0 for the exact method)."""
+    if method not in METHODS:
+        raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    far_values = FarField(kernel, contacts, contacts + len(observers)).size() if method == "fast" else 0
     return {"contacts": contacts, "observers": list(observers), "initial_positions": list(initial_positions),
-            "kernel_hash": kernel_hash, "n_lags": n_lags}
+            "kernel_hash": kernel.metadata["kernel_hash"], "n_lags": kernel.n_lags, "fast": int(method == "fast"),
+            "far_values": far_values}
 
 
 def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description: str) -> FmuSpec:
@@ -111,8 +118,8 @@ def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description:
         resources={railtrack.KERNEL_FILE: kernel_file}, config=config, config_file=railtrack.CONFIG_FILE,
         arrays3=railtrack.ARRAYS,
         arrays={"observer_positions": tuple(config["observers"])},
-        state_check=("rail_state", "rg_state_check(bytes, size, RG_CONTACTS, RG_OBSERVERS, RG_N_LAGS, RG_KERNEL_HASH, "
-                                   "why, why_size)"))
+        state_check=("rail_state", "rg_state_check(bytes, size, RG_CONTACTS, RG_OBSERVERS, RG_N_LAGS, RG_FAR_VALUES, "
+                                   "RG_KERNEL_HASH, why, why_size)"))
 
 
 def _c_defines(spec: FmuSpec) -> dict[str, object]:
@@ -127,7 +134,8 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
                         observers: tuple[float, ...] = (), out: Path = Path("dist") / "RailTrack.fmu",
                         settings: KernelSettings = KernelSettings(), cache_dir: Path = DEFAULT_CACHE,
                         initial_positions: tuple[float, ...] | None = None, progress: bool = True,
-                        runtime: str | None = None, platforms: tuple[str, ...] = ("linux64",), fmi: int = 2) -> dict:
+                        runtime: str | None = None, platforms: tuple[str, ...] = ("linux64",), fmi: int = 2,
+                        method: str = "fast") -> dict:
     """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings).
 
     runtime: "native" (compiled C, needs no Python in the host; the default where a C compiler exists) or
@@ -152,13 +160,13 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
     config = railtrack_config(contacts=contacts, observers=tuple(observers), initial_positions=positions,
-                              kernel_hash=kernel.metadata["kernel_hash"], n_lags=kernel.n_lags)
+                              kernel=kernel, method=method)
     accuracy = kernel.metadata["accuracy"]["max_error_over_peak"]
     spec = railtrack_spec(
         config=config, kernel_file=kernel_file, step=settings.dt,
         description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
                      f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
-                     f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak"))
+                     f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak, {method} method"))
     tag = build_tag(spec, f"{runtime}-fmi{fmi}")
     if runtime == "native":
         model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=platforms, fmi=fmi)

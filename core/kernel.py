@@ -13,16 +13,24 @@ Tabulation (the track is periodic in d, so a source bay suffices):
 * reference part g_ref(|x - xi|, t): the same Timoshenko rail on the smeared support K_vv(omega)/d.
   It carries the slope jump of g at x = xi (the shear force jump) and nothing else; tabulated in
   r = |x - xi| >= 0 on a fine grid, so interpolation never straddles the kink.
+* range: the kernel is tapered to zero over the last ``taper`` metres of the influence range (a raised
+  cosine in |x - xi|, :func:`range_taper`), so that it stays smooth where it is cut.
 * support part g - g_ref: smooth except where receiver or source sits on a sleeper, which are
   the ends of each bay; tabulated on nodes covering [0, d] in the source's and the receiver's
   bay-local coordinates (p, y) for bay offsets n = -B..B, interpolated with 4-point cubic Lagrange
   stencils that stay inside a bay.
+* far field (the fast method, far_field.py): from lag L (``near_lags``) on, the kernel between the
+  track-fixed nodes of source and receiver is a sum of common decaying poles,
+  K_l(node p of bay b, node y of bay b + n) = Re sum_q C_q(n, p, y) lambda_q^(l - L)  for l >= L,
+  fitted by ESPRIT on the compressed time functions, with the residues' static sums constrained to the
+  exact static flexibility; the series runs on for ever (no memory cut-off) and decays by itself.
 * storage: the mirror x -> -x halves the sources (p <= d/2); the support part's time axis is
   compressed by a truncated SVD (the measured error is in the metadata). One file format, read by
   both runtimes (the native one in rail_kernel.c): ``kernel.bin``, little-endian, a fixed header
   (:data:`FILE_HEADER`: magic, version, metadata length, the array shapes, d, dt, reference step,
-  influence range, kernel hash, checksum), the float32 arrays, then the JSON metadata padded to
-  whole 32-bit words. The checksum is the sum of all words after the header times (2 i + 1), mod 2^64.
+  influence range, kernel hash, checksum), the float32 arrays (the far-field residues as re, im pairs
+  [2B+1][J+1 p][J+1 y][Q]), the float64 poles (re, im), then the JSON metadata padded to whole
+  32-bit words. The checksum is the sum of all words after the header times (2 i + 1), mod 2^64.
 """
 
 from __future__ import annotations
@@ -35,12 +43,12 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT_VERSION = 2  # bump whenever tabulation or layout changes: it is part of the cache key
+FORMAT_VERSION = 3  # bump whenever tabulation or layout changes: it is part of the cache key
 FILE_MAGIC = b"RGKERNEL"
-FILE_VERSION = 2  # RG_KERNEL_VERSION in rail_kernel.h
-#: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1), d, dt, reference step, range,
-#: kernel hash, checksum
-FILE_HEADER = struct.Struct("<8sII7q4d64sQ")
+FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
+#: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1, poles Q, near lags L), d, dt,
+#: reference step, range, taper, kernel hash, checksum
+FILE_HEADER = struct.Struct("<8sII9q5d64sQ")
 STORED = ("time_basis", "space_basis", "reference_time", "reference_space")  # in file order
 
 
@@ -55,31 +63,52 @@ class KernelSettings:
     dt: float = 2.5e-5
     memory: float = 0.1
     influence_range: float = 6.0
+    taper: float = 1.0
     f_max: float = 2200.0
     df: float = 1.0
     grid_step: float = 0.05
     reference_step: float = 0.01
     svd_tolerance: float = 1e-6
+    near_time: float = 1.25e-3
+    far_modes: int = 48
 
     def __post_init__(self) -> None:
         for name in ("dt", "memory", "influence_range", "f_max", "df", "grid_step", "reference_step"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"kernel setting {name} must be a positive number, got {value!r}")
+        if not self.taper < self.influence_range:
+            raise ValueError(f"taper ({self.taper} m) must be shorter than the influence range ({self.influence_range} m)")
         if not 0 <= self.svd_tolerance < 1e-2:
             raise ValueError(f"svd_tolerance must be in [0, 1e-2), got {self.svd_tolerance!r}")
         if self.n_lags < 2:
             raise ValueError(f"memory ({self.memory} s) must hold at least 2 steps of dt ({self.dt} s)")
+        if not 2 <= self.near_lags <= self.n_lags // 4:
+            raise ValueError(f"near_time ({self.near_time} s) must hold 2 .. memory/4 steps of dt ({self.dt} s)")
+        if not (isinstance(self.far_modes, int) and 2 <= self.far_modes <= 256):
+            raise ValueError(f"far_modes must be an integer in 2..256, got {self.far_modes!r}")
 
     @property
     def n_lags(self) -> int:
         """M = memory / dt (rounded)."""
         return int(round(self.memory / self.dt))
 
+    @property
+    def near_lags(self) -> int:
+        """L = near_time / dt (rounded): the lags the fast method convolves exactly."""
+        return int(round(self.near_time / self.dt))
+
     def content_hash(self, track_hash: str) -> str:
         """Hash of track + settings + format: the kernel cache key."""
         payload = json.dumps({"track": track_hash, "settings": asdict(self), "format": FORMAT_VERSION}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def range_taper(distance: np.ndarray, influence_range: float, taper: float) -> np.ndarray:
+    """1 up to influence_range - taper, a raised cosine down to 0 at influence_range, 0 beyond (distance in m)."""
+    start = influence_range - taper
+    phase = np.clip((np.asarray(distance, float) - start) / taper, 0.0, 1.0)
+    return 0.5 + 0.5 * np.cos(np.pi * phase)
 
 
 def _stencil(u: np.ndarray, last: int) -> tuple[np.ndarray, np.ndarray]:
@@ -97,6 +126,8 @@ class GreenKernel:
 
     support: (M, 2B+1, J+1, J+1) over (lag, bay offset n + B, source node p_j, receiver node y_i), m/N.
     reference: (M, Jr+1) over (lag, r node), m/N.
+    poles: (Q,) complex lambda_q (|lambda| < 1, per kernel dt); residues: (2B+1, J+1, J+1, Q) complex C_q, m/N;
+    near_lags: L, the first far-field lag.
     """
 
     spacing: float
@@ -105,6 +136,9 @@ class GreenKernel:
     reference: np.ndarray
     reference_step: float
     metadata: dict
+    poles: np.ndarray
+    residues: np.ndarray
+    near_lags: int
 
     @property
     def n_lags(self) -> int:
@@ -114,6 +148,11 @@ class GreenKernel:
     def influence_range(self) -> float:
         """Receiver-source distance (m) beyond which the kernel is taken as zero."""
         return float(self.metadata["settings"]["influence_range"])
+
+    @property
+    def taper(self) -> float:
+        """Length (m) over which the kernel is tapered to zero before the influence range."""
+        return float(self.metadata["settings"]["taper"])
 
     @property
     def bays(self) -> int:
@@ -140,9 +179,9 @@ class GreenKernel:
 
     def combined(self, lag: np.ndarray, offset: np.ndarray, p0: np.ndarray, wp: np.ndarray, y0: np.ndarray,
                  wy: np.ndarray, distance: np.ndarray) -> np.ndarray:
-        """Support + reference parts from precomputed stencils, zero beyond the influence range."""
+        """Support + reference parts from precomputed stencils, tapered to zero at the influence range."""
         total = self._support_sum(lag, offset, p0, wp, y0, wy) + self._reference_sum(lag, distance)
-        return np.where(distance <= self.influence_range, total, 0.0)
+        return total * range_taper(distance, self.influence_range, self.taper)
 
     def _support_sum(self, lag: np.ndarray, offset: np.ndarray, p0: np.ndarray, wp: np.ndarray,
                      y0: np.ndarray, wy: np.ndarray) -> np.ndarray:
@@ -181,13 +220,17 @@ class GreenKernel:
         kernel_hash = str(self.metadata["kernel_hash"]).encode()
         if len(kernel_hash) != 64:
             raise ValueError(f"kernel hash {kernel_hash!r} is not 64 hex digits")
-        payload = np.concatenate([np.ascontiguousarray(compressed[name], "<f4").ravel() for name in STORED])
+        residues = np.stack([self.residues.real, self.residues.imag], axis=-1)
+        payload = np.concatenate([np.ascontiguousarray(compressed[name], "<f4").ravel() for name in STORED]
+                                 + [np.ascontiguousarray(residues, "<f4").ravel()])
+        poles = np.ascontiguousarray(np.stack([self.poles.real, self.poles.imag], axis=-1), "<f8")
         meta = json.dumps(dict(self.metadata, format_version=FORMAT_VERSION)).encode()
         meta += b" " * (-len(meta) % 4)
-        body = payload.tobytes() + meta
-        shape = (time_basis.shape[0], *space_basis.shape, *reference_space.shape)
+        body = payload.tobytes() + poles.tobytes() + meta
+        shape = (time_basis.shape[0], *space_basis.shape, *reference_space.shape, self.poles.size, self.near_lags)
         header = FILE_HEADER.pack(FILE_MAGIC, FILE_VERSION, len(meta), *shape, self.spacing, self.dt,
-                                  self.reference_step, self.influence_range, kernel_hash, file_checksum(body))
+                                  self.reference_step, self.influence_range, self.taper, kernel_hash,
+                                  file_checksum(body))
         partial = path.with_name(path.name + ".partial")
         partial.write_bytes(header + body)
         partial.replace(path)
@@ -202,13 +245,14 @@ class GreenKernel:
             raise KernelFileError(f"{path}: not a readable kernel file ({err})") from None
         if len(data) < FILE_HEADER.size or data[:8] != FILE_MAGIC:
             raise KernelFileError(f"{path}: not a readable kernel file (bad magic or too short)")
-        magic, version, meta_bytes, m, rank, nb, half, nn, ref_rank, ref_nodes, *_, checksum = \
+        magic, version, meta_bytes, m, rank, nb, half, nn, ref_rank, ref_nodes, n_poles, near, *_, checksum = \
             FILE_HEADER.unpack(data[:FILE_HEADER.size])
         if version != FILE_VERSION:
             raise KernelFileError(f"{path}: kernel file version {version}, this runtime reads {FILE_VERSION}")
-        sizes = (m * rank, rank * nb * half * nn, m * ref_rank, ref_rank * ref_nodes)
+        sizes = (m * rank, rank * nb * half * nn, m * ref_rank, ref_rank * ref_nodes, nb * nn * nn * n_poles * 2,
+                 4 * n_poles)
         body = data[FILE_HEADER.size:]
-        if min(sizes) < 1 or len(body) != 4 * sum(sizes) + meta_bytes:
+        if min(sizes) < 1 or not 1 <= near < m or len(body) != 4 * sum(sizes) + meta_bytes:
             raise KernelFileError(f"{path}: truncated or oversized kernel file")
         if file_checksum(body) != checksum:
             raise KernelFileError(f"{path}: kernel arrays do not match their checksum (corrupt file)")
@@ -221,13 +265,17 @@ class GreenKernel:
         if expected_hash is not None and meta.get("kernel_hash") != expected_hash:
             raise KernelFileError(f"{path}: kernel was built for {meta.get('kernel_hash', '?')[:12]}, "
                                   f"expected {expected_hash[:12]} (other track or settings)")
-        words = np.frombuffer(body, dtype="<f4", count=sum(sizes))
-        shapes = ((m, rank), (rank, nb, half, nn), (m, ref_rank), (ref_rank, ref_nodes))
-        bounds = np.cumsum((0,) + sizes)
-        arrays = {name: words[a:b].reshape(shape) for name, a, b, shape in zip(STORED, bounds, bounds[1:], shapes)}
+        words = np.frombuffer(body, dtype="<f4", count=sum(sizes[:5]))
+        shapes = ((m, rank), (rank, nb, half, nn), (m, ref_rank), (ref_rank, ref_nodes), (nb, nn, nn, n_poles, 2))
+        bounds = np.cumsum((0,) + sizes[:5])
+        arrays = {name: words[a:b].reshape(shape)
+                  for name, a, b, shape in zip(STORED + ("residues",), bounds, bounds[1:], shapes)}
         support, reference = expand_arrays(arrays)
+        residues = arrays["residues"].astype(float)
+        poles = np.frombuffer(body, dtype="<f8", count=2 * n_poles, offset=4 * bounds[-1]).reshape(-1, 2)
         return cls(spacing=meta["spacing"], dt=meta["dt"], support=support, reference=reference,
-                   reference_step=meta["reference_step"], metadata=meta)
+                   reference_step=meta["reference_step"], metadata=meta, poles=poles[:, 0] + 1j * poles[:, 1],
+                   residues=residues[..., 0] + 1j * residues[..., 1], near_lags=int(near))
 
 
 def file_checksum(body: bytes) -> int:

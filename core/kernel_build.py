@@ -11,7 +11,7 @@ import numpy as np
 
 from .free_rail import beam_on_foundation_receptance
 from .green import Band, green_from_receptance, receptance_with_static
-from .kernel import GreenKernel, KernelSettings, expand_arrays
+from .kernel import GreenKernel, KernelSettings, _stencil, expand_arrays, range_taper
 from .receptance import STATIC_HZ
 from .supports import support_stiffness
 from .track import TrackParameters
@@ -42,6 +42,75 @@ def _compress(table: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarr
     return time_basis, space_basis.reshape((rank,) + table.shape[1:]), float(error)
 
 
+def _decimation(settings: KernelSettings) -> int:
+    """Samples per ESPRIT sample: as coarse as keeps the decimated Nyquist frequency above 1.15 f_max."""
+    return max(1, int(1.0 / (2.3 * settings.f_max * settings.dt)))
+
+
+def _esprit_poles(functions: np.ndarray, modes: int, decimation: int) -> np.ndarray:
+    """Common poles (per kernel dt) of the columns of functions (lags, k): ESPRIT on their stacked Hankel
+    matrices, decimated; the upper half-plane and real ones (the others are their conjugates)."""
+    samples = functions[::decimation]
+    rows = samples.shape[0] // 2
+    hankel = np.hstack([np.lib.stride_tricks.sliding_window_view(column, rows).T for column in samples.T])
+    subspace = np.linalg.svd(hankel, full_matrices=False)[0][:, :modes]
+    shift = np.linalg.lstsq(subspace[:-1], subspace[1:], rcond=None)[0]
+    poles = np.linalg.eigvals(shift).astype(complex) ** (1.0 / decimation)
+    poles = poles[poles.imag >= 0]
+    return np.where(np.abs(poles) < 1, poles, poles / np.abs(poles) ** 2)  # reflect any unstable one inside
+
+
+def _residues(functions: np.ndarray, totals: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """Complex a (Q, k) with Re sum_q a_q lambda_q^l ~ functions[l] (least squares) and sum over l = 0..inf
+    of it = totals exactly (the static flexibility)."""
+    lags = np.arange(functions.shape[0])[:, None]
+    powers = poles[None, :] ** lags
+    design = np.hstack([powers.real, -powers.imag])
+    geometric = 1.0 / (1.0 - poles)
+    constraint = np.concatenate([geometric.real, -geometric.imag])[None, :]
+    gram = np.block([[design.T @ design, constraint.T], [constraint, np.zeros((1, 1))]])
+    solution = np.linalg.lstsq(gram, np.vstack([design.T @ functions, totals[None, :]]), rcond=None)[0][:-1]
+    return solution[: poles.size] + 1j * solution[poles.size:]
+
+
+def _node_pair_bases(arrays: dict[str, np.ndarray], spacing: float, reference_step: float) -> np.ndarray:
+    """The space bases of support and reference part on node pairs: (rank + reference rank, 2B+1, J+1, J+1)."""
+    rank, ref_rank = arrays["space_basis"].shape[0], arrays["reference_space"].shape[0]
+    support, reference = expand_arrays({"time_basis": np.eye(rank), "space_basis": arrays["space_basis"],
+                                        "reference_time": np.eye(ref_rank),
+                                        "reference_space": arrays["reference_space"]})
+    nb, nn = support.shape[1], support.shape[2]
+    offsets = np.arange(nb) - (nb - 1) // 2
+    nodes = np.arange(nn) * spacing / (nn - 1)
+    distance = np.abs(offsets[:, None, None] * spacing + nodes[None, None, :] - nodes[None, :, None])
+    first, weights = _stencil(distance / reference_step, reference.shape[1] - 1)
+    windows = reference[:, first[..., None] + np.arange(4)]  # (ref rank, nb, nn, nn, 4)
+    inside = distance <= (reference.shape[1] - 1) * reference_step
+    return np.concatenate([support, np.where(inside, np.einsum("k...c,...c->k...", windows, weights), 0.0)])
+
+
+def fit_far_field(arrays: dict[str, np.ndarray], settings: KernelSettings, spacing: float
+                  ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """Poles (Q,), residues (2B+1, J+1, J+1, Q) of the far field (lags >= near_lags) and the fit's accuracy."""
+    functions = np.hstack([arrays["time_basis"], arrays["reference_time"]]).astype(float)
+    near, m = settings.near_lags, settings.n_lags
+    fitted, totals = functions[near: m - 1], functions[near:].sum(axis=0)  # the last lag holds the static tail
+    poles = _esprit_poles(fitted, settings.far_modes, _decimation(settings))
+    coefficients = _residues(fitted, totals, poles)
+    bases = _node_pair_bases(arrays, spacing, settings.reference_step)
+    nb, nn = bases.shape[1], bases.shape[2]
+    distance = np.abs((np.arange(nb) - (nb - 1) // 2)[:, None, None] * spacing
+                      + (np.arange(nn)[None, None, :] - np.arange(nn)[None, :, None]) * spacing / (nn - 1))
+    residues = np.einsum("qk,knpy->npyq", coefficients, bases)
+    residues *= range_taper(distance, settings.influence_range, settings.taper)[..., None]
+    powers = poles[None, :] ** np.arange(fitted.shape[0])[:, None]
+    error = ((powers.real @ coefficients.real - powers.imag @ coefficients.imag) - fitted) @ bases.reshape(
+        bases.shape[0], -1)
+    peak = np.max(np.abs(functions[: m - 1] @ bases.reshape(bases.shape[0], -1)))
+    return poles, residues, {"poles": int(poles.size), "max_abs_pole": float(np.max(np.abs(poles))),
+                             "max_error_over_peak": float(np.max(np.abs(error)) / peak)}
+
+
 def _reference_foundation(track: TrackParameters, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     omega = 2 * np.pi * np.where(f == 0, STATIC_HZ, f)
     return omega, support_stiffness(track, omega)[:, 1, 1] / track.d
@@ -66,7 +135,7 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     omega, foundation = _reference_foundation(track, f)
     r_nodes = settings.reference_step * np.arange(math.ceil((bays + 1) * d / settings.reference_step) + 1)
     started = time.perf_counter()
-    bar = tqdm(total=5, desc="kernel", unit="stage", disable=not progress)
+    bar = tqdm(total=6, desc="kernel", unit="stage", disable=not progress)
 
     full = receptance_with_static(track, receivers, sources, f)
     bar.update()
@@ -82,29 +151,33 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     bar.update()
     arrays = {"time_basis": time_basis, "space_basis": space_basis,
               "reference_time": reference_time, "reference_space": reference_space}
+    poles, residues, far_accuracy = fit_far_field(arrays, settings, d)
+    bar.update()
     meta = {
         "track_hash": track.content_hash(), "kernel_hash": settings.content_hash(track.content_hash()),
         "settings": asdict(settings), "spacing": d, "dt": settings.dt, "reference_step": settings.reference_step,
         "bays": bays, "nodes": int(nodes.size), "svd_rank": int(time_basis.shape[1]), "svd_error": svd_error,
         "reference_svd_rank": int(reference_time.shape[1]), "reference_svd_error": reference_error,
+        "far_field": far_accuracy,
         "track": track.to_dict(), "railgreen_version": __import__("railgreen").__version__,
     }
     table, ref = expand_arrays(arrays)
     kernel = GreenKernel(spacing=d, dt=settings.dt, support=table, reference=ref,
-                         reference_step=settings.reference_step, metadata=meta)
+                         reference_step=settings.reference_step, metadata=meta, poles=poles,
+                         residues=residues, near_lags=settings.near_lags)
     meta["accuracy"] = measure_accuracy(kernel, track, settings)
     meta["peak_at_range_over_peak"] = _peak_at_range(kernel, track, settings)
     meta["build_seconds"] = time.perf_counter() - started
-    meta["stored_bytes"] = int(sum(a.nbytes for a in arrays.values()))
+    meta["stored_bytes"] = int(sum(a.nbytes for a in arrays.values()) + 8 * residues.size + 16 * poles.size)
     bar.update()
     bar.close()
     return kernel, arrays
 
 
 def _peak_at_range(kernel: GreenKernel, track: TrackParameters, settings: KernelSettings) -> float:
-    """max |K| just inside the influence range over the peak: what dropping the rest leaves out."""
+    """max |K| where the range taper begins over the peak: what tapering and dropping the rest leave out."""
     sources = np.linspace(-track.d / 2, track.d / 2, 9)
-    edge = settings.influence_range * (1 - 1e-9)
+    edge = settings.influence_range - settings.taper
     lags = np.arange(settings.n_lags - 1)[:, None]
     at_edge = np.abs(kernel.evaluate(np.concatenate([sources + edge, sources - edge])[None, :],
                                      np.concatenate([sources, sources])[None, :], lags))
@@ -114,7 +187,7 @@ def _peak_at_range(kernel: GreenKernel, track: TrackParameters, settings: Kernel
 
 def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: KernelSettings,
                      seed: int = 1) -> dict[str, float]:
-    """Interpolated kernel vs direct evaluation at random off-grid pairs: max error / peak |g| (all lags)."""
+    """Interpolated kernel vs direct evaluation (both tapered) at random off-grid pairs: max error / peak |g|."""
     rng = np.random.default_rng(seed)
     d = track.d
     sources = rng.uniform(-1.5 * d, 1.5 * d, ACCURACY_SAMPLES)
@@ -122,6 +195,7 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     receivers[:4] = sources[:4] + rng.uniform(-0.02, 0.02, 4)  # near the x = xi kink
     band = Band(settings.f_max, settings.df)
     direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies), band, settings)
+    direct *= range_taper(np.abs(receivers[:, None] - sources[None, :]), settings.influence_range, settings.taper)
     lags = np.arange(settings.n_lags)[:, None, None]
     table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)
     interior = slice(0, settings.n_lags - 1)

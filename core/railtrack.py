@@ -32,8 +32,9 @@ from .streaming import LONGEST_RAMP, RailStream, StepRefused, format_real, step_
 LIMITS = {"F": 1e12, "x": 1e9, "v": 1e6, "x_obs": 1e9}
 FLAGS = ("start_static", "cross_coupling", "delayed_inputs")
 STATE_MAGIC = b"RGSTATE\0"
-STATE_VERSION = 3
-#: magic, version, contacts, observers, reserved, n_lags, head, interval, steps_done, the three flags, pad, kernel hash
+STATE_VERSION = 4
+#: magic, version, contacts, observers, fast method (0/1), n_lags, head, interval, steps_done, the three flags, pad,
+#: kernel hash
 STATE_HEADER = struct.Struct("<8s4I4q4i64s")
 
 
@@ -49,13 +50,13 @@ class RailTrackModel:
     """The RailTrack FMU's behaviour for N contacts and fixed observers, on one kernel."""
 
     def __init__(self, kernel: GreenKernel, contacts: int, observers: tuple[float, ...] = (),
-                 initial_positions: tuple[float, ...] | None = None) -> None:
+                 initial_positions: tuple[float, ...] | None = None, method: str = "fast") -> None:
         self.kernel, self.contacts = kernel, int(contacts)
         self.start_observers = tuple(float(x) for x in observers)
         self.start_positions = tuple(float(x) for x in (initial_positions or (0.0,) * self.contacts))
         if len(self.start_positions) != self.contacts:
             raise ValueError(f"{len(self.start_positions)} initial positions for {self.contacts} contacts")
-        self.stream = RailStream(kernel, self.contacts, self.start_observers)
+        self.stream = RailStream(kernel, self.contacts, self.start_observers, method=method)
         self.reset()
 
     def reset(self) -> None:
@@ -156,7 +157,8 @@ class RailTrackModel:
     def _layout(self) -> tuple[int, int]:
         """(header bytes, float64 values) of a state of this model."""
         n, m = self.contacts, self.kernel.n_lags
-        return STATE_HEADER.size, 2 * n * m + 4 * n + 3 * n + len(self.start_observers) + 3 * n
+        far = 0 if self.stream.far is None else self.stream.far.size()
+        return STATE_HEADER.size, 2 * n * m + 4 * n + 3 * n + len(self.start_observers) + 3 * n + far
 
     def to_bytes(self) -> bytes:
         """The whole state: header (:data:`STATE_HEADER`) then float64 rings, inputs, anchor, F, x, v, x_obs,
@@ -164,11 +166,12 @@ class RailTrackModel:
         if not self.initialized:
             self.exit_initialization()
         s = self.stream
-        header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, self.contacts, len(self.start_observers), 0,
+        header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, self.contacts, len(self.start_observers), self._fast(),
                                    self.kernel.n_lags, s.head, s.interval, self.steps_done,
                                    *(int(self.flags[f]) for f in FLAGS), 0, self._kernel_hash())
+        far = [] if s.far is None else [a.ravel() for a in s.far.arrays()]
         values = np.concatenate([s.force.ravel(), s.position.ravel(), s.inputs.ravel(), s.anchor.ravel(),
-                                 self._current(), self.values["x_obs"], self.started_with])
+                                 self._current(), self.values["x_obs"], self.started_with, *far])
         return header + values.astype("<f8").tobytes()
 
     def restore(self, data: bytes) -> None:
@@ -188,14 +191,14 @@ class RailTrackModel:
         self._unpack(fields, values)
 
     def _header_problem(self, fields: tuple) -> str | None:
-        magic, version, contacts, observers, _, n_lags, head, interval, steps_done, *_, kernel = fields
+        magic, version, contacts, observers, fast, n_lags, head, interval, steps_done, *_, kernel = fields
         if magic != STATE_MAGIC:
             return "not a railgreen state (bad magic)"
         if version != STATE_VERSION:
             return "state version differs from this runtime's"
-        if (contacts, observers, n_lags, kernel) != (self.contacts, len(self.start_observers), self.kernel.n_lags,
-                                                     self._kernel_hash()):
-            return "state belongs to another kernel or number of contacts/observers"
+        if (contacts, observers, n_lags, fast, kernel) != (self.contacts, len(self.start_observers), self.kernel.n_lags,
+                                                           self._fast(), self._kernel_hash()):
+            return "state belongs to another kernel, method or number of contacts/observers"
         if not (0 <= head < n_lags and 1 <= interval <= LONGEST_RAMP and steps_done >= 0):
             return "state counters out of range (corrupt state)"
         return None
@@ -207,14 +210,18 @@ class RailTrackModel:
         inputs, anchor, current = rest[: 2 * n], rest[2 * n: 4 * n], rest[4 * n: 7 * n]
         self.values = {"F": current[:n].tolist(), "x": current[n: 2 * n].tolist(), "v": current[2 * n:].tolist(),
                        "x_obs": rest[7 * n: 7 * n + k].tolist()}
-        self.started_with = rest[7 * n + k:].copy()
+        self.started_with = rest[7 * n + k: 10 * n + k].copy()
         self.flags = dict(zip(FLAGS, (bool(start_static), bool(cross_coupling), bool(delayed_inputs))))
         self.steps_done, self.problem = int(steps_done), ""
         self.stream.observers = np.array(self.values["x_obs"])
         self.stream.cross_coupling = self.flags["cross_coupling"]
         self.stream.restore({"force": ring[0], "position": ring[1], "inputs": inputs.reshape(2, n),
-                             "anchor": anchor.reshape(2, n), "head": int(head), "interval": int(interval)})
+                             "anchor": anchor.reshape(2, n), "head": int(head), "interval": int(interval),
+                             "far": rest[10 * n + k:]})
         self._outputs = self._coupling = None
+
+    def _fast(self) -> int:
+        return int(self.stream.method == "fast")
 
     def _kernel_hash(self) -> bytes:
         return str(self.kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]

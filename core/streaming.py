@@ -13,6 +13,13 @@ Time discretisation (chosen for FMI co-simulation, where inputs arrive at commun
 * ``start(static=True)``: the initial forces have stood at the initial positions for ever, so the
   rail starts in static equilibrium (no drop transient); ``static=False``: the rail is at rest.
 
+Two methods, one kernel file: ``exact`` convolves all M lags of the table (its last lag carries the static
+tail); ``fast`` (the default) convolves the first L lags (``kernel.near_lags``), or the whole live interval
+when a step is longer, and keeps every older sample in the pole states of :class:`~railgreen.far_field.FarField`,
+which decay by themselves (no memory cut-off; the cost per step does not depend on the memory). A sample
+enters the far field when it is committed and at least L lags old; at the start, the history of lags >= L
+enters it at once, the oldest sample of the ring standing for ever before it.
+
 State (forces, positions, counters) is a handful of arrays; :meth:`snapshot` / :meth:`restore`
 copy it (the RailTrack model, railtrack.py, serialises it).
 """
@@ -23,10 +30,12 @@ import math
 
 import numpy as np
 
+from .far_field import FarField
 from .kernel import GreenKernel
 
 STEP_TOLERANCE = 1e-9  # relative tolerance on "a step is an integer multiple of dt"
 LONGEST_RAMP = 2.0**53  # samples: a longer step interpolates its inputs as over 2^53 samples (< 1e-11 apart)
+METHODS = ("fast", "exact")
 
 
 class StepRefused(ValueError):
@@ -60,10 +69,12 @@ class RailStream:
     """Rail displacement at N contacts (each a moving force and receiver) and fixed observers."""
 
     def __init__(self, kernel: GreenKernel, n_contacts: int, observers: tuple[float, ...] = (),
-                 cross_coupling: bool = True) -> None:
+                 cross_coupling: bool = True, method: str = "fast") -> None:
         if n_contacts < 1:
             raise ValueError(f"need at least one contact, got {n_contacts}")
-        self.kernel = kernel
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        self.kernel, self.method = kernel, method
         self.n_contacts = int(n_contacts)
         self.observers = np.asarray(observers, dtype=float).reshape(-1)
         self.cross_coupling = bool(cross_coupling)
@@ -76,6 +87,7 @@ class RailStream:
         self.anchor = np.zeros((2, n))  # (force, position) at the last communication point
         self._stencils = self._source_stencils(np.arange(m))
         self._cache: np.ndarray | None = None
+        self.far: FarField | None = None
 
     # ---- driving ----------------------------------------------------------------------------------
     def start(self, forces: np.ndarray, positions: np.ndarray, static: bool = True,
@@ -94,6 +106,10 @@ class RailStream:
         self.head, self.interval = 0, 1
         self._refresh_live()
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
+        if self.method == "fast":
+            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)
+            self._absorb(np.arange(self.kernel.near_lags, self.kernel.n_lags), oldest_for_ever=True)
+        self._cache = None
 
     def set_inputs(self, forces: np.ndarray, positions: np.ndarray) -> None:
         """New inputs at the current time (they also shape the live samples of the last interval)."""
@@ -106,9 +122,13 @@ class RailStream:
         if not (n_samples >= 1 and n_samples == math.floor(n_samples)):
             raise ValueError(f"a step must advance at least one sample (a whole number), got {n_samples}")
         self._refresh_live()
+        far_before = self._near_end()
         self.anchor = self.inputs.copy()
         self.head = (self.head - int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
         self.interval = int(min(n_samples, LONGEST_RAMP))
+        if self.far is not None:
+            self.far.decay(n_samples)
+            self._absorb(np.arange(self._near_end(), int(min(far_before + n_samples, self.kernel.n_lags))))
         self._refresh_live()
         self._cache = None
 
@@ -125,7 +145,11 @@ class RailStream:
         of then has been overwritten by the step, so its static tail (about 1e-4 of w) is missing."""
         self._refresh_live()
         receivers = np.concatenate([self.position[:, self._slots(np.array([1]))[0]], self.observers])
-        return self._evaluate_at(receivers, np.arange(1, self.kernel.n_lags), lead=-1)
+        if self.far is None:
+            return self._evaluate_at(receivers, np.arange(1, self.kernel.n_lags), lead=-1)
+        end = min(self._near_end(), self.kernel.n_lags - 1)
+        far = self.far.values(np.arange(receivers.size), receivers, shift=-1, moving=self._sample(end))
+        return self._evaluate_at(receivers, np.arange(1, end + 1), lead=-1, far=far)
 
     def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
         """Displacement at the contacts one sample ahead, counting the samples of stream lag >= 1 only.
@@ -137,8 +161,15 @@ class RailStream:
         displacement implicitly: w(t + dt) = predicted + C1 F(t) + C0 F(t + dt).
         """
         ahead = self._extrapolated(1, known_lag, velocity)
-        lags = np.arange(1, self.kernel.n_lags)
-        return self._evaluate_at(np.concatenate([ahead, self.observers]), lags, lead=1)[: self.n_contacts]
+        if self.far is None:
+            lags = np.arange(1, self.kernel.n_lags)
+            return self._evaluate_at(np.concatenate([ahead, self.observers]), lags, lead=1)[: self.n_contacts]
+        end = self._near_end()
+        if end == self.kernel.near_lags:  # the sample at lag L - 1 enters the far field with the next sample
+            far = self.far.values(np.arange(self.n_contacts), ahead, shift=1, moving=self._sample(end - 1))
+            return self._evaluate_at(ahead, np.arange(1, end - 1), lead=1, far=far)
+        far = self.far.values(np.arange(self.n_contacts), ahead, shift=1)
+        return self._evaluate_at(ahead, np.arange(1, end), lead=1, far=far)
 
     def compliances(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(C0, C1), m/N: kernel weights of a contact's own force at lags 0 and 1, one sample ahead."""
@@ -147,6 +178,28 @@ class RailStream:
                 self.kernel.evaluate(ahead, now, np.ones(self.n_contacts, int)))
 
     # ---- internals --------------------------------------------------------------------------------
+    def _near_end(self) -> int:
+        """First stream lag held by the far field: L, or the live interval if longer (at most M)."""
+        return min(max(self.kernel.near_lags, self.interval), self.kernel.n_lags)
+
+    def _sample(self, lag: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, forces) of the contacts' sample at a stream lag."""
+        slot = self._slots(np.array([lag]))[0]
+        return self.position[:, slot], self.force[:, slot]
+
+    def _absorb(self, lags: np.ndarray, oldest_for_ever: bool = False) -> None:
+        """Hand the committed samples at these stream lags (ascending) to the far field, oldest first."""
+        if lags.size == 0:
+            return
+        lags = lags[::-1]
+        weights = self.kernel.poles[None, :] ** (lags - self.kernel.near_lags)[:, None]
+        if oldest_for_ever:
+            weights[0] /= 1.0 - self.kernel.poles
+        slots = self._slots(lags)
+        sources = np.repeat(np.arange(self.n_contacts), lags.size)
+        self.far.absorb(sources, self.position[:, slots].ravel(), self.force[:, slots].ravel(),
+                        np.tile(weights, (self.n_contacts, 1)))
+
     def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
         """Contact positions `samples` dt after the current time, linear from lag known_lag (speed or last two)."""
         self._refresh_live()
@@ -186,10 +239,15 @@ class RailStream:
 
     def _evaluate(self) -> np.ndarray:
         receivers = np.concatenate([self.inputs[1], self.observers])
-        return self._evaluate_at(receivers, np.arange(self.kernel.n_lags), lead=0)
+        if self.far is None:
+            return self._evaluate_at(receivers, np.arange(self.kernel.n_lags), lead=0)
+        far = self.far.values(np.arange(receivers.size), receivers)
+        return self._evaluate_at(receivers, np.arange(self._near_end()), lead=0, far=far)
 
-    def _evaluate_at(self, receivers: np.ndarray, lags: np.ndarray, lead: int) -> np.ndarray:
-        """sum over sources and the given stream lags of K_{lag + lead}(receiver, source) F (lags past M dropped)."""
+    def _evaluate_at(self, receivers: np.ndarray, lags: np.ndarray, lead: int,
+                     far: np.ndarray | None = None) -> np.ndarray:
+        """sum over sources and the given stream lags of K_{lag + lead}(receiver, source) F (lags past M dropped),
+        plus the far field's (receiver, source) contributions if given."""
         lags = lags[(lags + lead < self.kernel.n_lags) & (lags + lead >= 0)]
         slots = self._slots(lags)
         bay_s, p0, wp = (a[:, slots] for a in self._stencils)  # (N, L[, 4])
@@ -203,6 +261,8 @@ class RailStream:
                                       np.broadcast_to(wy[:, None, None], shape + (4,)),
                                       np.abs(receivers[:, None, None] - xi[None]))
         contributions = np.einsum("rjl,jl->rj", values, force)
+        if far is not None:
+            contributions += far
         if not self.cross_coupling:
             contributions[: self.n_contacts] *= np.eye(self.n_contacts)
         return contributions.sum(axis=1)
@@ -210,8 +270,9 @@ class RailStream:
     # ---- state ------------------------------------------------------------------------------------
     def snapshot(self) -> dict:
         """A deep copy of the state (restorable with :meth:`restore`)."""
+        far = None if self.far is None else np.concatenate([a.ravel() for a in self.far.arrays()])
         return {"force": self.force.copy(), "position": self.position.copy(), "inputs": self.inputs.copy(),
-                "anchor": self.anchor.copy(), "head": self.head, "interval": self.interval}
+                "anchor": self.anchor.copy(), "head": self.head, "interval": self.interval, "far": far}
 
     def restore(self, state: dict) -> None:
         """Continue from a :meth:`snapshot` (bit-identical outputs afterwards)."""
@@ -221,4 +282,7 @@ class RailStream:
         self.inputs, self.anchor = state["inputs"].copy(), state["anchor"].copy()
         self.head, self.interval = int(state["head"]), int(state["interval"])
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
+        if self.method == "fast":
+            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)
+            self.far.load(state["far"])
         self._cache = None

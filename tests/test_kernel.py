@@ -10,7 +10,7 @@ import pytest
 
 from railgreen import TrackParameters, build
 from railgreen.green import Band, receptance_with_static
-from railgreen.kernel import GreenKernel, KernelFileError, KernelSettings
+from railgreen.kernel import GreenKernel, KernelFileError, KernelSettings, range_taper
 from railgreen.kernel_build import _discrete, build_kernel, cached_kernel
 from railgreen.receptance import static_receptance
 
@@ -31,6 +31,7 @@ def test_interpolation_error_below_a_thousandth_of_the_peak(built, track: TrackP
     receivers = np.concatenate([rng.uniform(-3.5, 3.5, 10), [d / 2, 1.5 * d, 0.013]])  # within the 6 m range
     band = Band(SETTINGS.f_max, SETTINGS.df)
     direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies), band, SETTINGS)
+    direct *= range_taper(np.abs(receivers[:, None] - sources[None, :]), SETTINGS.influence_range, SETTINGS.taper)
     lags = np.arange(SETTINGS.n_lags)[:, None, None]
     table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)
     peak = np.max(np.abs(direct[:-1]))

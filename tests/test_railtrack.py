@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from railgreen import TrackParameters
+from railgreen.far_field import FarField
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import build_kernel
 from railgreen.railtrack import STATE_HEADER, RailTrackModel, Refused, ValueKept
@@ -85,15 +86,20 @@ def test_state_bytes_round_trip_and_refusals(kernel) -> None:
     other = RailTrackModel(kernel, 2, observers=(0.5,))
     other.restore(blob)
     assert _moving(other, 5, 7) == first
-    assert len(blob) == STATE_HEADER.size + 8 * (2 * 2 * kernel.n_lags + 10 * 2 + 1)
+    far_values = FarField(kernel, 2, 3).size()  # the fast method's pole states: 2 sources, 2 contacts + 1 observer
+    assert len(blob) == STATE_HEADER.size + 8 * (2 * 2 * kernel.n_lags + 10 * 2 + 1 + far_values)
     damaged = {"magic": b"x" + blob[1:], "bytes, expected": blob[:-8],
                "non-finite": blob[:-8] + np.array([np.nan]).tobytes()}
     for message, data in damaged.items():
         with pytest.raises(Refused, match=message):
             other.restore(data)
-    with pytest.raises(Refused, match="another kernel or number of contacts"):
-        RailTrackModel(kernel, 2, observers=(0.7, 0.8)).restore(blob[:STATE_HEADER.size] + blob[STATE_HEADER.size:]
-                                                                + bytes(8))
+    for other_model in (RailTrackModel(kernel, 2, observers=(0.7, 0.8)),
+                        RailTrackModel(kernel, 2, observers=(0.5,), method="exact")):
+        other_model.exit_initialization()
+        header, values = other_model._layout()
+        padded = blob[: header + 8 * values] + bytes(max(0, header + 8 * values - len(blob)))  # the size it expects
+        with pytest.raises(Refused, match="another kernel, method or number of contacts"):
+            other_model.restore(padded)
     assert _moving(other, 5, 7) != first  # the refusals left `other` where it was (after its own 5 steps)
 
 

@@ -27,8 +27,9 @@ def test_static_start_gives_static_deflection(kernel, track: TrackParameters) ->
     np.testing.assert_allclose(s.displacements(), static, rtol=2e-4)
 
 
-def test_long_step_equals_linearly_interpolated_short_steps(kernel) -> None:
-    long, short = RailStream(kernel, 1), RailStream(kernel, 1)
+@pytest.mark.parametrize("method", ["exact", "fast"])
+def test_long_step_equals_linearly_interpolated_short_steps(kernel, method: str) -> None:
+    long, short = RailStream(kernel, 1, method=method), RailStream(kernel, 1, method=method)
     for s in (long, short):
         s.start([1.0], [0.0])
     long.advance(10)
@@ -36,7 +37,14 @@ def test_long_step_equals_linearly_interpolated_short_steps(kernel) -> None:
     for k in range(1, 11):
         short.advance(1)
         short.set_inputs([1.0 + 0.2 * k], [0.04 * k])
-    np.testing.assert_allclose(long.displacements(), short.displacements(), rtol=1e-12)
+    if method == "exact":
+        np.testing.assert_allclose(long.displacements(), short.displacements(), rtol=1e-12)
+        return
+    # fast: the long step keeps its live lags L..9 exact, the short steps hand them to the pole states, whose
+    # fit error is at most far_field.max_error_over_peak of the peak kernel value per lag (forces <= 3 N)
+    fitted_lags = 10 - kernel.near_lags
+    bound = fitted_lags * kernel.metadata["far_field"]["max_error_over_peak"] * np.abs(kernel.support).max() * 3.0
+    assert abs(long.displacements()[0] - short.displacements()[0]) <= bound
 
 
 def test_snapshot_round_trips_bit_identically(kernel) -> None:

@@ -36,7 +36,7 @@ class RailTrack(Fmi2Slave):
         config = json.loads((resources / CONFIG_FILE).read_text())
         kernel = GreenKernel.load(resources / KERNEL_FILE, expected_hash=config["kernel_hash"])
         self.model = RailTrackModel(kernel, config["contacts"], tuple(config["observers"]),
-                                    tuple(config["initial_positions"]))
+                                    tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact")
         for var in railtrack_variables(config["contacts"], tuple(config["observers"]),
                                        tuple(config["initial_positions"])):
             self.register_variable(self._fmi_variable(var))

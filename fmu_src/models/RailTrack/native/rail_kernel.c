@@ -9,7 +9,7 @@
 #define EXPAND_BLOCK 8 /* lags expanded together: one cache line of each lag-innermost row */
 
 typedef struct {
-    int64_t n_lags, rank, offsets, half, nodes, ref_rank, ref_nodes;
+    int64_t n_lags, rank, offsets, half, nodes, ref_rank, ref_nodes, poles, near_lags;
 } file_shape;
 
 static int fail(char *error, size_t size, const char *what, const char *path)
@@ -99,7 +99,7 @@ static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint32_t *meta_b
 {
     char magic[8];
     uint32_t version_and_meta[2];
-    double reals[4];
+    double reals[5];
     if (read_exact(file, magic, 8) || memcmp(magic, RG_KERNEL_MAGIC, 8) != 0) {
         return -1;
     }
@@ -116,6 +116,9 @@ static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint32_t *meta_b
     k->dt = reals[1];
     k->reference_step = reals[2];
     k->influence_range = reals[3];
+    k->taper = reals[4];
+    k->n_poles = s->poles;
+    k->near_lags = s->near_lags;
     k->n_lags = s->n_lags;
     k->bays = (s->offsets - 1) / 2;
     k->nodes = s->nodes;
@@ -124,6 +127,8 @@ static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint32_t *meta_b
     int sane = s->n_lags >= 2 && s->rank >= 1 && s->offsets >= 1 && s->offsets % 2 == 1 && s->nodes >= 4 &&
                s->half >= 1 && s->half <= s->nodes && 2 * s->half >= s->nodes && s->ref_rank >= 1 &&
                s->ref_nodes >= 4 && k->spacing > 0 && k->dt > 0 && k->reference_step > 0 && k->influence_range > 0 &&
+               k->taper > 0 && k->taper < k->influence_range && s->poles >= 1 && s->poles <= 1024 &&
+               s->near_lags >= 1 && s->near_lags < s->n_lags &&
                s->n_lags < 100000000 && s->rank < 100000 && s->offsets < 100000 && s->nodes < 10000 &&
                s->ref_nodes < 10000000 && s->ref_rank < 100000 && *meta_bytes % 4 == 0 && *meta_bytes < (1u << 24);
     return sane ? 0 : -4;
@@ -159,7 +164,8 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
     }
     size_t n_time = (size_t)(s.n_lags * s.rank), n_space = (size_t)(s.rank * s.offsets * s.half * s.nodes);
     size_t n_rtime = (size_t)(s.n_lags * s.ref_rank), n_rspace = (size_t)(s.ref_rank * s.ref_nodes);
-    size_t words = n_time + n_space + n_rtime + n_rspace, body = words + meta_bytes / 4;
+    size_t n_residues = (size_t)(s.offsets * s.nodes * s.nodes * s.poles * 2), n_pole_words = (size_t)(4 * s.poles);
+    size_t words = n_time + n_space + n_rtime + n_rspace + n_residues + n_pole_words, body = words + meta_bytes / 4;
     float *payload = malloc(body * sizeof(float)); /* the arrays, then the metadata words (unused here) */
     int short_read = payload == NULL || read_exact(file, payload, body * sizeof(float));
     int trailing = !short_read && fgetc(file) != EOF;
@@ -176,7 +182,12 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
     double *rows = malloc((size_t)(EXPAND_BLOCK * widest) * sizeof(double));
     k->support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.n_lags) * sizeof(double));
     k->reference = malloc((size_t)(s.ref_nodes * s.n_lags) * sizeof(double));
-    if (rows == NULL || k->support == NULL || k->reference == NULL) {
+    k->residues = malloc(n_residues * sizeof(double));
+    k->poles = malloc((size_t)(2 * s.poles) * sizeof(double));
+    k->near_support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.near_lags) * sizeof(double));
+    k->near_reference = malloc((size_t)(s.ref_nodes * s.near_lags) * sizeof(double));
+    if (rows == NULL || k->support == NULL || k->reference == NULL || k->residues == NULL || k->poles == NULL ||
+        k->near_support == NULL || k->near_reference == NULL) {
         free(payload);
         free(rows);
         rg_kernel_free(k);
@@ -184,6 +195,18 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
     }
     expand_support(k, &s, payload, payload + n_time, rows);
     expand_reference(k, &s, payload + n_time + n_space, payload + n_time + n_space + n_rtime, rows);
+    const float *residues = payload + n_time + n_space + n_rtime + n_rspace;
+    for (size_t i = 0; i < n_residues; i++) {
+        k->residues[i] = (double)residues[i];
+    }
+    memcpy(k->poles, residues + n_residues, (size_t)(2 * s.poles) * sizeof(double)); /* little-endian float64 */
+    for (int64_t row = 0; row < s.offsets * s.nodes * s.nodes; row++) {
+        memcpy(k->near_support + row * s.near_lags, k->support + row * s.n_lags, (size_t)s.near_lags * sizeof(double));
+    }
+    for (int64_t row = 0; row < s.ref_nodes; row++) {
+        memcpy(k->near_reference + row * s.near_lags, k->reference + row * s.n_lags,
+               (size_t)s.near_lags * sizeof(double));
+    }
     free(rows);
     free(payload);
     return 0;
@@ -208,8 +231,16 @@ void rg_kernel_free(rg_kernel *k)
 {
     free(k->support);
     free(k->reference);
+    free(k->residues);
+    free(k->poles);
+    free(k->near_support);
+    free(k->near_reference);
+    k->near_support = NULL;
+    k->near_reference = NULL;
     k->support = NULL;
     k->reference = NULL;
+    k->residues = NULL;
+    k->poles = NULL;
 }
 
 void rg_bay_stencil(const rg_kernel *k, double x, int64_t *bay, int64_t *first, double w[4])

@@ -16,7 +16,7 @@
 #include <stdint.h>
 
 #define RG_KERNEL_MAGIC "RGKERNEL"
-#define RG_KERNEL_VERSION 2u
+#define RG_KERNEL_VERSION 3u
 #define RG_HASH_LENGTH 64
 
 typedef struct {
@@ -28,10 +28,17 @@ typedef struct {
     double dt;             /* s */
     double reference_step; /* m */
     double influence_range;/* m */
+    double taper;          /* m: the kernel is tapered to zero over the last `taper` m of the range */
     double node_step;      /* d / J, m */
+    int64_t n_poles;       /* Q: far-field poles */
+    int64_t near_lags;     /* L: the first far-field lag */
     char hash[RG_HASH_LENGTH + 1];
     double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N */
     double *reference;     /* [Jr+1][M], m/N */
+    double *near_support;  /* [2B+1][J+1][J+1][L]: lags 0..L-1 of support, compact (the fast method's hot data) */
+    double *near_reference;/* [Jr+1][L] */
+    double *poles;         /* [Q][2]: lambda_q (re, im) per kernel dt */
+    double *residues;      /* [2B+1][J+1 p][J+1 y][Q][2]: C_q (re, im), m/N */
 } rg_kernel;
 
 /* Read and expand a kernel file; 0 on success, else -1 with a reason in `error`. */
@@ -91,7 +98,16 @@ static inline double rg_reference_value(const rg_kernel *k, int64_t lag, double 
     return wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
 }
 
-/* K_lag(x, xi), m/N: support part from stencils + reference part, zero beyond the influence range.
+/* The range taper at distance (m): 1, a raised cosine over the last `taper` m of the range, 0 beyond
+ * (railgreen.kernel.range_taper). */
+static inline double rg_range_taper(const rg_kernel *k, double distance)
+{
+    double phase = (distance - (k->influence_range - k->taper)) / k->taper;
+    phase = phase > 0.0 ? (phase < 1.0 ? phase : 1.0) : 0.0;
+    return 0.5 + 0.5 * cos(3.14159265358979323846 * phase);
+}
+
+/* K_lag(x, xi), m/N: support part from stencils + reference part, tapered to zero at the influence range.
  * offset = receiver bay - source bay; p0/wp the source's stencil, y0/wy the receiver's. */
 static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t offset, int64_t p0, const double wp[4],
                                      int64_t y0, const double wy[4], double distance)
@@ -108,7 +124,7 @@ static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t of
             total += wp[a] * (wy[0] * row[0] + wy[1] * row[m] + wy[2] * row[2 * m] + wy[3] * row[3 * m]);
         }
     }
-    return total;
+    return total * rg_range_taper(k, distance);
 }
 
 /* K_lag(x, xi) from positions, m/N. */

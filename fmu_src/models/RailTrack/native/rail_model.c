@@ -15,7 +15,8 @@ int rg_model_init(rg_model *m, const rg_kernel *kernel)
 {
     memset(m, 0, sizeof *m);
     m->kernel = kernel;
-    if (rg_stream_init(&m->stream, kernel, N, N_OBS, RG_OBSERVER_POSITIONS, 1) != 0) {
+    if (rg_stream_init(&m->stream, kernel, N, N_OBS, RG_OBSERVER_POSITIONS, 1, RG_FAST) != 0 ||
+        (RG_FAST && m->stream.far.count != (size_t)RG_FAR_VALUES)) {
         return -1;
     }
     rg_model_reset(m);
@@ -206,19 +207,20 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
 /* ---- state bytes (rail_state.h) ----------------------------------------------------------------- */
 size_t rg_model_state_size(const rg_model *m)
 {
-    return rg_state_size(N, N_OBS, m->kernel->n_lags);
+    return rg_state_size(N, N_OBS, m->kernel->n_lags, RG_FAR_VALUES);
 }
 
-#define STATE_FIELDS 9
+#define STATE_FIELDS 10
 
 /* The float64 fields of the state after its header, in order (rail_state.h): addresses and sizes. */
 static void state_fields(rg_model *m, double *fields[STATE_FIELDS], size_t sizes[STATE_FIELDS])
 {
     rg_stream *s = &m->stream;
     size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
-    double *at[] = {s->force, s->position, s->inputs, s->anchor, m->F, m->x, m->v, m->x_obs, m->started_with};
+    double *at[] = {s->force, s->position, s->inputs,         s->anchor,        m->F,  m->x,
+                    m->v,     m->x_obs,    m->started_with, s->far.values};
     size_t bytes[] = {ring, ring, 2 * N * sizeof(double), 2 * N * sizeof(double), sizeof m->F, sizeof m->x,
-                      sizeof m->v, N_OBS * sizeof(double), sizeof m->started_with};
+                      sizeof m->v, N_OBS * sizeof(double), sizeof m->started_with, RG_FAR_VALUES * sizeof(double)};
     memcpy(fields, at, sizeof at);
     memcpy(sizes, bytes, sizeof bytes);
 }
@@ -229,7 +231,7 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
         rg_model_exit_initialization(m);
     }
     const rg_stream *s = &m->stream;
-    rg_state_header h = {.version = RG_STATE_VERSION, .contacts = N, .observers = N_OBS,
+    rg_state_header h = {.version = RG_STATE_VERSION, .contacts = N, .observers = N_OBS, .fast = RG_FAST,
                          .n_lags = m->kernel->n_lags, .head = s->head, .interval = s->interval,
                          .steps_done = m->steps_done, .start_static = m->flags[RG_ATTR_START_STATIC],
                          .cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING],
@@ -241,13 +243,16 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
     size_t sizes[STATE_FIELDS], at = sizeof h;
     state_fields(m, fields, sizes);
     for (int f = 0; f < STATE_FIELDS; at += sizes[f++]) {
-        memcpy(bytes + at, fields[f], sizes[f]);
+        if (sizes[f] > 0) { /* the far field of the exact method: none */
+            memcpy(bytes + at, fields[f], sizes[f]);
+        }
     }
 }
 
 rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why)
 {
-    int bad = rg_state_check(bytes, size, N, N_OBS, m->kernel->n_lags, m->kernel->hash, why, RG_WHY_SIZE);
+    int bad = rg_state_check(bytes, size, N, N_OBS, m->kernel->n_lags, RG_FAR_VALUES, m->kernel->hash, why,
+                             RG_WHY_SIZE);
     return bad ? RG_REFUSED : RG_DONE;
 }
 
@@ -265,7 +270,9 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     size_t sizes[STATE_FIELDS], at = sizeof h;
     state_fields(m, fields, sizes);
     for (int f = 0; f < STATE_FIELDS; at += sizes[f++]) {
-        memcpy(fields[f], bytes + at, sizes[f]);
+        if (sizes[f] > 0) {
+            memcpy(fields[f], bytes + at, sizes[f]);
+        }
     }
     rg_stream *s = &m->stream;
     m->flags[RG_ATTR_START_STATIC] = h.start_static != 0;

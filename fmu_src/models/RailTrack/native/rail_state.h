@@ -2,7 +2,8 @@
  * railgreen native runtime: the RailTrack FMU state bytes, one layout for both runtimes (the Python one
  * writes it in railtrack.py, RailTrackModel.to_bytes): a little-endian header, then float64 values:
  * force ring [n][M], position ring [n][M], inputs [2][n], anchor [2][n], F [n], x [n], v [n], x_obs [k],
- * and the (F, x, v) the stream started from [3n]. Slot s of a ring holds lag s - head (mod M).
+ * the (F, x, v) the stream started from [3n], and with the fast method the far field's values (rail_far.h).
+ * Slot s of a ring holds lag s - head (mod M).
  */
 #ifndef RAIL_STATE_H
 #define RAIL_STATE_H
@@ -11,23 +12,23 @@
 #include <stdint.h>
 
 #define RG_STATE_MAGIC "RGSTATE"  /* and a NUL: 8 bytes */
-#define RG_STATE_VERSION 3u
+#define RG_STATE_VERSION 4u
 #define RG_STATE_HASH_LENGTH 64
 
 typedef struct {
     char magic[8];
-    uint32_t version, contacts, observers, reserved;
+    uint32_t version, contacts, observers, fast;
     int64_t n_lags, head, interval, steps_done;
     int32_t start_static, cross_coupling, delayed_inputs, pad;
     char kernel[RG_STATE_HASH_LENGTH];
 } rg_state_header;
 
-/* Bytes of a state of n contacts, k observers and M lags. */
-size_t rg_state_size(int n, int k, int64_t n_lags);
+/* Bytes of a state of n contacts, k observers, M lags and far_values far-field values (0: exact method). */
+size_t rg_state_size(int n, int k, int64_t n_lags, size_t far_values);
 
 /* 0 if bytes are a state of this configuration, else -1 with the reason in why[why_size] (the text of
  * railgreen.railtrack.RailTrackModel.restore). */
-int rg_state_check(const unsigned char *bytes, size_t size, int n, int k, int64_t n_lags, const char *kernel_hash,
-                   char *why, size_t why_size);
+int rg_state_check(const unsigned char *bytes, size_t size, int n, int k, int64_t n_lags, size_t far_values,
+                   const char *kernel_hash, char *why, size_t why_size);
 
 #endif

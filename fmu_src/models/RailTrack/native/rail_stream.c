@@ -40,7 +40,7 @@ static void refresh_live(rg_stream *s)
 }
 
 int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, const double *observers,
-                   int cross_coupling)
+                   int cross_coupling, int fast)
 {
     memset(s, 0, sizeof *s);
     size_t ring = (size_t)n * (size_t)kernel->n_lags;
@@ -56,8 +56,9 @@ int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, cons
     s->scaled = calloc(4 * ring, sizeof(double));
     s->inputs = calloc(2 * (size_t)n, sizeof(double));
     s->anchor = calloc(2 * (size_t)n, sizeof(double));
+    s->fast = fast;
     if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->scaled || !s->inputs ||
-        !s->anchor) {
+        !s->anchor || (fast && rg_far_init(&s->far, kernel, n, n + n_obs) != 0)) {
         rg_stream_free(s);
         return -1;
     }
@@ -78,7 +79,41 @@ void rg_stream_free(rg_stream *s)
     free(s->scaled);
     free(s->inputs);
     free(s->anchor);
+    rg_far_free(&s->far);
     memset(s, 0, sizeof *s);
+}
+
+/* First stream lag held by the far field: L, or the live interval if longer (at most M). */
+static int64_t near_end(const rg_stream *s)
+{
+    int64_t m = s->kernel->n_lags, end = s->interval > s->kernel->near_lags ? s->interval : s->kernel->near_lags;
+    return end < m ? end : m;
+}
+
+/* Hand the committed samples at stream lags lo..hi-1 to the far field, oldest first, contact by contact;
+ * with oldest_for_ever the oldest stands for ever before its time (the start). */
+static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, int oldest_for_ever)
+{
+    const rg_kernel *k = s->kernel;
+    int64_t m = k->n_lags, q_count = k->n_poles;
+    double weight[2 * 1024];
+    for (int j = 0; j < s->n; j++) {
+        for (int64_t lag = hi - 1; lag >= lo; lag--) {
+            for (int64_t q = 0; q < q_count; q++) {
+                rg_pole_power(k->poles + 2 * q, (double)(lag - k->near_lags), weight + 2 * q);
+                if (oldest_for_ever && lag == hi - 1) {
+                    double one_minus[2] = {1.0 - k->poles[2 * q], -k->poles[2 * q + 1]};
+                    double d = one_minus[0] * one_minus[0] + one_minus[1] * one_minus[1];
+                    double re = (weight[2 * q] * one_minus[0] + weight[2 * q + 1] * one_minus[1]) / d;
+                    double im = (weight[2 * q + 1] * one_minus[0] - weight[2 * q] * one_minus[1]) / d;
+                    weight[2 * q] = re;
+                    weight[2 * q + 1] = im;
+                }
+            }
+            int64_t slot = slot_of(s, lag);
+            rg_far_absorb(&s->far, j, s->position[j * m + slot], s->force[j * m + slot], weight);
+        }
+    }
 }
 
 void rg_stream_start(rg_stream *s, const double *forces, const double *positions, int is_static, const double *speeds)
@@ -99,6 +134,10 @@ void rg_stream_start(rg_stream *s, const double *forces, const double *positions
     s->head = 0;
     s->interval = 1;
     refresh_live(s);
+    if (s->fast) {
+        rg_far_reset(&s->far);
+        absorb_lags(s, s->kernel->near_lags, m, 1);
+    }
 }
 
 void rg_stream_set_inputs(rg_stream *s, const double *forces, const double *positions)
@@ -122,30 +161,37 @@ rg_real_text rg_format_real(double value)
 
 int rg_step_samples(double step_size, double dt, double *samples, char *why, size_t size)
 {
-    rg_real_text step = rg_format_real(step_size), time_step = rg_format_real(dt);
     double count = isfinite(step_size) ? step_size / dt : NAN;
     double whole = isfinite(count) ? nearbyint(count) : count;  /* ties to even, as Python's round */
+    int accepted = count >= 1 - RG_STEP_TOLERANCE && fabs(count - whole) <= RG_STEP_TOLERANCE * fmax(1.0, count);
+    if (accepted && !isinf(count)) {
+        *samples = whole;
+        return 0;
+    }
+    rg_real_text step = rg_format_real(step_size), time_step = rg_format_real(dt); /* for the reason only */
     if (isinf(count) && count > 0) {
         snprintf(why, size, "communication step %s s refused: it exceeds the longest step this runtime counts in "
                  "kernel time steps of %s s", step.text, time_step.text);
         return -1;
     }
-    if (!(count >= 1 - RG_STEP_TOLERANCE && fabs(count - whole) <= RG_STEP_TOLERANCE * fmax(1.0, count))) {
-        snprintf(why, size, "communication step %s s refused: it must be a positive integer multiple of the kernel "
-                 "time step %s s", step.text, time_step.text);
-        return -1;
-    }
-    *samples = whole;
-    return 0;
+    snprintf(why, size, "communication step %s s refused: it must be a positive integer multiple of the kernel "
+             "time step %s s", step.text, time_step.text);
+    return -1;
 }
 
 void rg_stream_advance(rg_stream *s, double n_samples)
 {
     int64_t m = s->kernel->n_lags, shift = (int64_t)fmod(n_samples, (double)m);
     refresh_live(s);
+    int64_t far_before = near_end(s);
     memcpy(s->anchor, s->inputs, 2 * (size_t)s->n * sizeof(double));
     s->head = ((s->head - shift) % m + m) % m;
     s->interval = (int64_t)fmin(n_samples, RG_LONGEST_RAMP);
+    if (s->fast) {
+        rg_far_decay(&s->far, n_samples);
+        double reach = (double)far_before + n_samples;
+        absorb_lags(s, near_end(s), reach < (double)m ? (int64_t)reach : m, 0);
+    }
     refresh_live(s);
 }
 
@@ -174,19 +220,34 @@ typedef struct {
     int64_t l0, count;                        /* kernel lag of the first sample, number of samples */
 } segment;
 
+/* The tables of lags 0..stride-1: the kernel's full ones, or the compact near ones (lags < L). */
+typedef struct {
+    const double *support, *reference;
+    int64_t stride;
+} lag_table;
+
 /* F g_ref(|x - xi|, lag) of the segment's sample i (zero beyond the influence range). */
-static double reference_one(const rg_kernel *k, const receiver *r, const segment *g, int64_t i)
+static double reference_one(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g, int64_t i)
 {
     double distance = fabs(r->x - g->position[i]);
-    return distance <= k->influence_range ? g->force[i] * rg_reference_value(k, g->l0 + i, distance) : 0.0;
+    if (!(distance <= k->influence_range && distance <= (double)(k->ref_nodes - 1) * k->reference_step)) {
+        return 0.0;
+    }
+    int64_t r0;
+    double wr[4];
+    rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
+    const double *column = t->reference + r0 * t->stride + g->l0 + i;
+    double value = wr[0] * column[0] + wr[1] * column[t->stride] + wr[2] * column[2 * t->stride] +
+                   wr[3] * column[3 * t->stride];
+    return g->force[i] * value * rg_range_taper(k, distance);
 }
 
 /* sum over the segment of F g_ref(|x - xi|, lag), two lags at a time where they share a stencil. */
-static double reference_sum(const rg_kernel *k, const receiver *r, const segment *g)
+static double reference_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
 {
-    int64_t m = k->n_lags, last = k->ref_nodes - 1, i = 0;
+    int64_t m = t->stride, last = k->ref_nodes - 1, i = 0;
     double step = k->reference_step, table = (double)last * step, total = 0.0;
-    double limit = table < k->influence_range ? table : k->influence_range;
+    double untapered = k->influence_range - k->taper, limit = table < untapered ? table : untapered;
     v2d paired = {0.0, 0.0};
     for (; i + 2 <= g->count; i += 2) {
         double d0 = fabs(r->x - g->position[i]), d1 = fabs(r->x - g->position[i + 1]);
@@ -196,30 +257,30 @@ static double reference_sum(const rg_kernel *k, const receiver *r, const segment
             if (f == rg_stencil_first(u[1], last)) {
                 v2d s = u - (v2d){(double)f, (double)f}, w[4];
                 LAGRANGE_WEIGHTS(s, w);
-                const double *column = k->reference + f * m + g->l0 + i;
+                const double *column = t->reference + f * m + g->l0 + i;
                 paired += load2(g->force + i) * (w[0] * load2(column) + w[1] * load2(column + m) +
                                                  w[2] * load2(column + 2 * m) + w[3] * load2(column + 3 * m));
                 continue;
             }
         }
-        total += reference_one(k, r, g, i) + reference_one(k, r, g, i + 1);
+        total += reference_one(k, t, r, g, i) + reference_one(k, t, r, g, i + 1);
     }
     for (; i < g->count; i++) {
-        total += reference_one(k, r, g, i);
+        total += reference_one(k, t, r, g, i);
     }
     return total + paired[0] + paired[1];
 }
 
 /* Support part of `len` lags on one source stencil from `block` (the table at its first node pair and
  * first lag): sum_l sum_a (F wp_a)(l) sum_b wy_b T[a][b][l]. */
-static double run_support(const rg_kernel *k, const double *block, const double *scaled, int64_t len,
-                          const double wy[4])
+static double run_support(const rg_kernel *k, const lag_table *t, const double *block, const double *scaled,
+                          int64_t len, const double wy[4])
 {
-    int64_t m = k->n_lags, nn = k->nodes;
+    int64_t m = t->stride, nn = k->nodes, ring = k->n_lags; /* table rows m apart, scaled rows a ring apart */
     v2d w0 = {wy[0], wy[0]}, w1 = {wy[1], wy[1]}, w2 = {wy[2], wy[2]}, w3 = {wy[3], wy[3]}, paired = {0.0, 0.0};
     double tail = 0.0;
     for (int a = 0; a < 4; a++) {
-        const double *r0 = block + a * nn * m, *r1 = r0 + m, *r2 = r1 + m, *r3 = r2 + m, *f = scaled + a * m;
+        const double *r0 = block + a * nn * m, *r1 = r0 + m, *r2 = r1 + m, *r3 = r2 + m, *f = scaled + a * ring;
         int64_t i = 0;
         for (; i + 2 <= len; i += 2) {
             paired += load2(f + i) * (w0 * load2(r0 + i) + w1 * load2(r1 + i) + w2 * load2(r2 + i) +
@@ -233,25 +294,27 @@ static double run_support(const rg_kernel *k, const double *block, const double 
 }
 
 /* sum over the segment of the support part, in runs of lags whose source stays on one stencil. */
-static double support_sum(const rg_kernel *k, const receiver *r, const segment *g)
+static double support_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
 {
-    double total = 0.0;
+    double total = 0.0, untapered = k->influence_range - k->taper;
     for (int64_t i = 0; i < g->count;) {
-        if (!(fabs(r->x - g->position[i]) <= k->influence_range)) {
+        double distance = fabs(r->x - g->position[i]);
+        if (!(distance <= k->influence_range)) {
             i++;
             continue;
         }
-        int64_t end = i + 1;
-        while (end < g->count && g->bay[end] == g->bay[i] && g->first[end] == g->first[i] &&
-               fabs(r->x - g->position[end]) <= k->influence_range) {
+        int64_t end = i + 1;  /* a run: one stencil, untapered (a tapered sample is a run of its own) */
+        while (distance <= untapered && end < g->count && g->bay[end] == g->bay[i] && g->first[end] == g->first[i] &&
+               fabs(r->x - g->position[end]) <= untapered) {
             end++;
         }
         int64_t offset = r->bay - g->bay[i];
         if (offset >= -k->bays && offset <= k->bays) {
-            const double *block = k->support +
-                                  (((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first) * k->n_lags +
+            const double *block = t->support +
+                                  (((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first) * t->stride +
                                   g->l0 + i;
-            total += run_support(k, block, g->scaled + i, end - i, r->weights);
+            double run = run_support(k, t, block, g->scaled + i, end - i, r->weights);
+            total += distance <= untapered ? run : run * rg_range_taper(k, distance);
         }
         i = end;
     }
@@ -265,26 +328,41 @@ static double pair_sum(const rg_stream *s, int j, double x, int64_t lo, int64_t 
     rg_bay_stencil(s->kernel, x, &r.bay, &r.first, r.weights);
     const rg_kernel *k = s->kernel;
     int64_t m = k->n_lags;
+    lag_table t = {k->support, k->reference, m};
+    if (hi + lead <= k->near_lags) { /* only near lags: the compact tables */
+        t = (lag_table){k->near_support, k->near_reference, k->near_lags};
+    }
     double total = 0.0;
     for (int64_t lag = lo; lag < hi;) {  /* lags run through the ring in order; it wraps at most once */
         int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag;
         segment g = {s->force + j * m + slot, s->position + j * m + slot, s->scaled + 4 * j * m + slot,
                      s->bay + j * m + slot, s->first + j * m + slot, lag + lead, count};
-        total += reference_sum(k, &r, &g) + support_sum(k, &r, &g);
+        total += reference_sum(k, &t, &r, &g) + support_sum(k, &t, &r, &g);
         lag += count;
     }
     return total;
 }
 
-/* out[r] = sum over sources and stream lags lo..hi-1 of K_{lag + lead}(receiver r, source) F. */
-static void evaluate_at(const rg_stream *s, const double *receivers, int n_receivers, int64_t lo, int64_t hi,
-                        int64_t lead, double *out)
+/* out[r] = sum over sources and stream lags lo..hi-1 of K_{lag + lead}(receiver r, source) F, plus with the
+ * fast method the far field shifted by `shift` samples, with the sample at stream lag `moving` entering
+ * (shift +1) or leaving (-1) it (moving < 0: none; see far_field.py, FarField.values). */
+static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, int64_t lo, int64_t hi,
+                        int64_t lead, int shift, int64_t moving, double *out)
 {
+    int64_t m = s->kernel->n_lags, slot = slot_of(s, moving < 0 ? 0 : moving);
+    double far[s->n], moving_position[s->n], moving_force[s->n];
+    for (int j = 0; j < s->n; j++) {
+        moving_position[j] = s->position[j * m + slot];
+        moving_force[j] = s->force[j * m + slot];
+    }
     for (int r = 0; r < n_receivers; r++) {
+        if (s->fast) {
+            rg_far_values(&s->far, r, receivers[r], shift, moving < 0 ? NULL : moving_position, moving_force, far);
+        }
         out[r] = 0.0;
         for (int j = 0; j < s->n; j++) {
             if (s->cross_coupling || r >= s->n || r == j) {
-                out[r] += pair_sum(s, j, receivers[r], lo, hi, lead);
+                out[r] += pair_sum(s, j, receivers[r], lo, hi, lead) + (s->fast ? far[j] : 0.0);
             }
         }
     }
@@ -301,7 +379,7 @@ void rg_stream_displacements(rg_stream *s, double *out)
 {
     double receivers[s->n + s->n_obs];
     receivers_with_observers(s, s->inputs + s->n, receivers);
-    evaluate_at(s, receivers, s->n + s->n_obs, 0, s->kernel->n_lags, 0, out);
+    evaluate_at(s, receivers, s->n + s->n_obs, 0, s->fast ? near_end(s) : s->kernel->n_lags, 0, 0, -1, out);
 }
 
 void rg_stream_previous_displacements(rg_stream *s, double *out)
@@ -312,7 +390,8 @@ void rg_stream_previous_displacements(rg_stream *s, double *out)
         contacts[j] = s->position[j * m + slot];
     }
     receivers_with_observers(s, contacts, receivers);
-    evaluate_at(s, receivers, s->n + s->n_obs, 1, m, -1, out);
+    int64_t end = s->fast && near_end(s) < m - 1 ? near_end(s) : m - 1;
+    evaluate_at(s, receivers, s->n + s->n_obs, 1, end + 1, -1, -1, end, out);
 }
 
 /* Contact positions `samples` dt after now, linear from lag known_lag (speeds, else the last two samples). */
@@ -330,7 +409,12 @@ void rg_stream_predicted(rg_stream *s, int64_t known_lag, const double *speeds, 
 {
     double ahead[s->n];
     extrapolated(s, 1, known_lag, speeds, ahead);
-    evaluate_at(s, ahead, s->n, 1, s->kernel->n_lags - 1, 1, out);
+    int64_t m = s->kernel->n_lags, end = s->fast && near_end(s) < m - 1 ? near_end(s) : m - 1;
+    if (s->fast && end == s->kernel->near_lags) { /* the sample at lag L - 1 enters the far field next */
+        evaluate_at(s, ahead, s->n, 1, end - 1, 1, 1, end - 1, out);
+    } else {
+        evaluate_at(s, ahead, s->n, 1, end, 1, 1, -1, out);
+    }
 }
 
 void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds, double *c0, double *c1)

@@ -3,11 +3,13 @@
  *
  * The C twin of core/streaming.py (RailStream), with the same time discretisation: samples every
  * kernel dt, forces and positions linear between communication points (the newest interval stays
- * live until the next step), trapezoidal weights with the static tail in the last lag.
+ * live until the next step), trapezoidal weights with the static tail in the last lag; and the same
+ * two methods: exact (all M lags) or fast (the near lags, the older samples in the far field, rail_far.h).
  */
 #ifndef RAIL_STREAM_H
 #define RAIL_STREAM_H
 
+#include "rail_far.h"
 #include "rail_kernel.h"
 
 #define RG_STEP_TOLERANCE 1e-9  /* relative tolerance on "a step is an integer multiple of dt" */
@@ -28,11 +30,13 @@ typedef struct {
     int64_t interval;      /* samples since the last communication point (at most RG_LONGEST_RAMP) */
     double *inputs;        /* [2][n]: current (force, position) */
     double *anchor;        /* [2][n]: (force, position) at the last communication point */
+    int fast;              /* 1: the fast method (far field in `far`), 0: exact */
+    rg_far far;            /* receivers: the contacts, then the observers */
 } rg_stream;
 
 /* Allocate a stream for n contacts and the observers (m); 0 on success. */
 int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, const double *observers,
-                   int cross_coupling);
+                   int cross_coupling, int fast);
 void rg_stream_free(rg_stream *s);
 
 /* Reset the history: the forces (N) have acted for ever at the positions (m) (static) or never (rail at
@@ -61,8 +65,8 @@ void rg_stream_predicted(rg_stream *s, int64_t known_lag, const double *speeds, 
 /* Kernel weights (m/N) of each contact's own force at lags 0 and 1, one sample ahead. */
 void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds, double *c0, double *c1);
 
-/* Continue from a saved history written into force, position, inputs and anchor: set the counters and
- * recompute the stencils. */
+/* Continue from a saved history written into force, position, inputs, anchor (and the far field's values):
+ * set the counters and recompute the stencils. */
 void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval);
 
 #endif

@@ -1,0 +1,318 @@
+/* railgreen native runtime: the far field of the fast method (see rail_far.h and core/far_field.py). */
+#include "rail_far.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Complex arithmetic on (re, im) pairs, written out as numpy computes it. */
+static inline void cmul(const double *a, const double *b, double *out)
+{
+    double re = a[0] * b[0] - a[1] * b[1], im = a[0] * b[1] + a[1] * b[0];
+    out[0] = re;
+    out[1] = im;
+}
+
+static inline void cdiv(const double *a, const double *b, double *out)
+{
+    double denominator = b[0] * b[0] + b[1] * b[1];
+    double re = (a[0] * b[0] + a[1] * b[1]) / denominator, im = (a[1] * b[0] - a[0] * b[1]) / denominator;
+    out[0] = re;
+    out[1] = im;
+}
+
+static int64_t floor_div(int64_t a, int64_t b)
+{
+    int64_t q = a / b;
+    return (a % b != 0 && (a < 0) != (b < 0)) ? q - 1 : q;
+}
+
+int64_t rg_far_bay_slots(const rg_kernel *kernel)
+{
+    int64_t wanted = 2 * (2 * kernel->bays + 1), slots = 1;
+    while (slots < wanted) {
+        slots *= 2;
+    }
+    return slots;
+}
+
+size_t rg_far_count(const rg_kernel *kernel, int sources, int receivers)
+{
+    size_t w = (size_t)rg_far_bay_slots(kernel), q = (size_t)kernel->n_poles, s = (size_t)sources;
+    size_t r = (size_t)receivers;
+    return s * w + s * w * (size_t)kernel->nodes * q * 2 + 2 * q + r * s * RG_CACHE_SLOTS +
+           r * s * RG_CACHE_SLOTS * q * 2;
+}
+
+int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers)
+{
+    memset(far, 0, sizeof *far);
+    far->kernel = kernel;
+    far->sources = sources;
+    far->receivers = receivers;
+    far->bay_slots = rg_far_bay_slots(kernel);
+    far->poles = kernel->n_poles;
+    far->nodes = kernel->nodes;
+    far->count = rg_far_count(kernel, sources, receivers);
+    far->values = malloc(far->count * sizeof(double));
+    if (far->values == NULL) {
+        return -1;
+    }
+    size_t w = (size_t)far->bay_slots, q = (size_t)far->poles, s = (size_t)sources;
+    far->tags = far->values;
+    far->state = far->tags + s * w;
+    far->scale = far->state + s * w * (size_t)far->nodes * q * 2;
+    far->keys = far->scale + 2 * q;
+    far->cache = far->keys + (size_t)receivers * s * RG_CACHE_SLOTS;
+    rg_far_reset(far);
+    return 0;
+}
+
+void rg_far_free(rg_far *far)
+{
+    free(far->values);
+    far->values = NULL;
+}
+
+void rg_far_reset(rg_far *far)
+{
+    memset(far->values, 0, far->count * sizeof(double));
+    size_t w = (size_t)far->bay_slots, s = (size_t)far->sources, r = (size_t)far->receivers;
+    for (size_t i = 0; i < s * w; i++) {
+        far->tags[i] = RG_EMPTY;
+    }
+    for (int64_t q = 0; q < far->poles; q++) {
+        far->scale[2 * q] = 1.0;
+    }
+    for (size_t i = 0; i < r * s * RG_CACHE_SLOTS; i++) {
+        far->keys[i] = RG_EMPTY;
+    }
+}
+
+void rg_pole_power(const double *pole, double samples, double *power)
+{
+    if (samples == 0.0 || samples == 1.0) { /* the step's own cases, without a library call */
+        power[0] = samples == 0.0 ? 1.0 : pole[0];
+        power[1] = samples == 0.0 ? 0.0 : pole[1];
+        return;
+    }
+    double radius = hypot(pole[0], pole[1]), angle = atan2(pole[1], pole[0]);
+    double magnitude = exp(samples * log(radius)), turn = fmod(samples * angle, 2.0 * 3.14159265358979323846);
+    power[0] = magnitude * cos(turn);
+    power[1] = magnitude * sin(turn);
+}
+
+void rg_far_decay(rg_far *far, double samples)
+{
+    int64_t q_count = far->poles;
+    double factor[2 * 1024], scale[2 * 1024];
+    int keep = 1;
+    for (int64_t q = 0; q < q_count; q++) {
+        rg_pole_power(far->kernel->poles + 2 * q, samples, factor + 2 * q);
+        cdiv(far->scale + 2 * q, factor + 2 * q, scale + 2 * q);
+        double squared = scale[2 * q] * scale[2 * q] + scale[2 * q + 1] * scale[2 * q + 1];
+        keep = keep && squared <= RG_LARGEST_SCALE * RG_LARGEST_SCALE; /* false for inf and NaN too */
+    }
+    size_t entries = (size_t)far->receivers * (size_t)far->sources * RG_CACHE_SLOTS;
+    for (size_t e = 0; e < entries; e++) {
+        if (far->keys[e] == RG_EMPTY) {
+            continue;
+        }
+        double *cache = far->cache + e * (size_t)q_count * 2;
+        for (int64_t q = 0; q < q_count; q++) {
+            cmul(cache + 2 * q, factor + 2 * q, cache + 2 * q);
+        }
+    }
+    if (keep) {
+        memcpy(far->scale, scale, (size_t)(2 * q_count) * sizeof(double));
+        return;
+    }
+    double rescale[2 * 1024];
+    for (int64_t q = 0; q < q_count; q++) {
+        cdiv(factor + 2 * q, far->scale + 2 * q, rescale + 2 * q);
+    }
+    size_t rows = (size_t)far->sources * (size_t)far->bay_slots * (size_t)far->nodes;
+    for (size_t e = 0; e < rows; e++) {
+        double *state = far->state + e * (size_t)q_count * 2;
+        for (int64_t q = 0; q < q_count; q++) {
+            cmul(state + 2 * q, rescale + 2 * q, state + 2 * q);
+        }
+    }
+    for (int64_t q = 0; q < q_count; q++) {
+        far->scale[2 * q] = 1.0;
+        far->scale[2 * q + 1] = 0.0;
+    }
+}
+
+/* The residues C_q(offset, p, y) (offset in -B..B): Q (re, im) pairs. */
+static inline const double *residues_at(const rg_far *far, int64_t offset, int64_t p, int64_t y)
+{
+    int64_t nn = far->nodes;
+    return far->kernel->residues + ((((offset + far->kernel->bays) * nn + p) * nn + y) * far->poles) * 2;
+}
+
+static double *cache_at(const rg_far *far, int row, int source, int64_t slot)
+{
+    return far->cache + ((((size_t)row * (size_t)far->sources + (size_t)source) * RG_CACHE_SLOTS + (size_t)slot) *
+                         (size_t)far->poles) * 2;
+}
+
+static double *key_at(const rg_far *far, int row, int source, int64_t slot)
+{
+    return far->keys + ((size_t)row * (size_t)far->sources + (size_t)source) * RG_CACHE_SLOTS + (size_t)slot;
+}
+
+static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
+{
+    return far->state + ((((size_t)source * (size_t)far->bay_slots + (size_t)slot) * (size_t)far->nodes +
+                          (size_t)p) * (size_t)far->poles) * 2;
+}
+
+void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight)
+{
+    int64_t bay, first, q_count = far->poles, nn = far->nodes, bays = far->kernel->bays;
+    double stencil[4];
+    rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    int64_t slot = ((bay % far->bay_slots) + far->bay_slots) % far->bay_slots;
+    double *tag = far->tags + (size_t)source * (size_t)far->bay_slots + (size_t)slot;
+    if (*tag != (double)bay) {
+        *tag = (double)bay;
+        memset(state_at(far, source, slot, 0), 0, (size_t)(nn * q_count * 2) * sizeof(double));
+    }
+    double amounts[4], scaled_weight[2 * 1024];
+    int unit = 1; /* weight 1 for every pole: a sample entering at lag L, the common case */
+    for (int64_t q = 0; q < q_count; q++) {
+        cmul(weight + 2 * q, far->scale + 2 * q, scaled_weight + 2 * q);
+        unit = unit && weight[2 * q] == 1.0 && weight[2 * q + 1] == 0.0;
+    }
+    for (int a = 0; a < 4; a++) {
+        amounts[a] = force * stencil[a];
+        double *state = state_at(far, source, slot, first + a);
+        for (int64_t q = 0; q < 2 * q_count; q++) {
+            state[q] += amounts[a] * scaled_weight[q];
+        }
+    }
+    for (int row = 0; row < far->receivers; row++) {
+        for (int64_t s = 0; s < RG_CACHE_SLOTS; s++) {
+            double key = *key_at(far, row, source, s);
+            if (key == RG_EMPTY) {
+                continue;
+            }
+            int64_t node_key = (int64_t)key, receiver_bay = floor_div(node_key, nn), offset = receiver_bay - bay;
+            if (offset < -bays || offset > bays) {
+                continue;
+            }
+            int64_t node = node_key - receiver_bay * nn;
+            double *cache = cache_at(far, row, source, s), sum[2 * 1024];
+            const double *r0 = residues_at(far, offset, first, node), *r1 = residues_at(far, offset, first + 1, node);
+            const double *r2 = residues_at(far, offset, first + 2, node), *r3 = residues_at(far, offset, first + 3, node);
+            for (int64_t q = 0; q < 2 * q_count; q++) {
+                sum[q] = amounts[0] * r0[q] + amounts[1] * r1[q] + amounts[2] * r2[q] + amounts[3] * r3[q];
+            }
+            if (unit) {
+                for (int64_t q = 0; q < 2 * q_count; q++) {
+                    cache[q] += sum[q];
+                }
+                continue;
+            }
+            for (int64_t q = 0; q < q_count; q++) {
+                double product[2];
+                cmul(sum + 2 * q, weight + 2 * q, product);
+                cache[2 * q] += product[0];
+                cache[2 * q + 1] += product[1];
+            }
+        }
+    }
+}
+
+/* E of one receiver node (key) from the states of a source, into cache[Q][2]. */
+static void node_value(const rg_far *far, int source, int64_t key, double *cache)
+{
+    int64_t nn = far->nodes, q_count = far->poles, bays = far->kernel->bays;
+    int64_t receiver_bay = floor_div(key, nn), node = key - receiver_bay * nn;
+    memset(cache, 0, (size_t)(2 * q_count) * sizeof(double));
+    for (int64_t slot = 0; slot < far->bay_slots; slot++) {
+        double tag = far->tags[(size_t)source * (size_t)far->bay_slots + (size_t)slot];
+        if (tag == RG_EMPTY) {
+            continue;
+        }
+        int64_t offset = receiver_bay - (int64_t)tag;
+        if (offset < -bays || offset > bays) {
+            continue;
+        }
+        for (int64_t p = 0; p < nn; p++) {
+            const double *residue = residues_at(far, offset, p, node), *state = state_at(far, source, slot, p);
+            for (int64_t q = 0; q < q_count; q++) {
+                double product[2];
+                cmul(residue + 2 * q, state + 2 * q, product);
+                cache[2 * q] += product[0];
+                cache[2 * q + 1] += product[1];
+            }
+        }
+    }
+    for (int64_t q = 0; q < q_count; q++) {
+        cdiv(cache + 2 * q, far->scale + 2 * q, cache + 2 * q);
+    }
+}
+
+/* E at a receiver node of a sample at far lag L (entering or leaving the far field): share[Q][2]. */
+static void moving_share(const rg_far *far, int64_t receiver_bay, int64_t node, double position, double force,
+                          double *share)
+{
+    int64_t bay, first, q_count = far->poles, bays = far->kernel->bays;
+    double stencil[4];
+    rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    memset(share, 0, (size_t)(2 * q_count) * sizeof(double));
+    int64_t offset = receiver_bay - bay;
+    if (offset < -bays || offset > bays) {
+        return;
+    }
+    for (int64_t q = 0; q < q_count; q++) {
+        for (int a = 0; a < 4; a++) {
+            const double *residue = residues_at(far, offset, first + a, node) + 2 * q;
+            double amount = stencil[a] * force;
+            share[2 * q] += amount * residue[0];
+            share[2 * q + 1] += amount * residue[1];
+        }
+    }
+}
+
+void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
+                   const double *moving_force, double *out)
+{
+    int64_t bay, first, q_count = far->poles, nn = far->nodes;
+    double stencil[4];
+    rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    for (int source = 0; source < far->sources; source++) {
+        double total = 0.0;
+        for (int a = 0; a < 4; a++) {
+            int64_t key = bay * nn + first + a, slot = ((key % RG_CACHE_SLOTS) + RG_CACHE_SLOTS) % RG_CACHE_SLOTS;
+            double *stored = key_at(far, row, source, slot), *cache = cache_at(far, row, source, slot);
+            if (*stored != (double)key) {
+                *stored = (double)key;
+                node_value(far, source, key, cache);
+            }
+            double share[2 * 1024];
+            if (moving_position != NULL) {
+                moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
+            }
+            double sum = 0.0;
+            for (int64_t q = 0; q < q_count; q++) {
+                double value[2] = {cache[2 * q], cache[2 * q + 1]};
+                if (shift == 1) {
+                    cmul(value, far->kernel->poles + 2 * q, value);
+                    if (moving_position != NULL) {
+                        value[0] += share[2 * q];
+                        value[1] += share[2 * q + 1];
+                    }
+                } else if (shift == -1) {
+                    double reduced[2] = {value[0] - share[2 * q], value[1] - share[2 * q + 1]};
+                    cdiv(reduced, far->kernel->poles + 2 * q, value);
+                }
+                sum += value[0];
+            }
+            total += stencil[a] * sum;
+        }
+        out[source] = total;
+    }
+}

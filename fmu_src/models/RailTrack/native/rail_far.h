@@ -1,0 +1,46 @@
+/*
+ * railgreen native runtime: the far field of the fast method, the C twin of core/far_field.py (FarField):
+ * the samples older than the near lags as decaying pole states on track-fixed nodes, lazily scaled node
+ * loads per source and bay slot, and E_q at the receiver nodes of 8 cache slots per (receiver, source).
+ * All of it lives in one float64 array in the order the state is serialised: tags [S][W], state
+ * [S][W][J+1][Q][2], scale [Q][2], keys [R][S][8], cache [R][S][8][Q][2] (complex values as re, im).
+ */
+#ifndef RAIL_FAR_H
+#define RAIL_FAR_H
+
+#include "rail_kernel.h"
+
+#define RG_CACHE_SLOTS 8
+#define RG_EMPTY (-4611686018427387904.0) /* -2^62: the tag / key of an unused slot */
+#define RG_LARGEST_SCALE 1e100
+
+typedef struct {
+    const rg_kernel *kernel;
+    int sources, receivers;
+    int64_t bay_slots, poles, nodes;
+    double *values;  /* the whole state, serialised order */
+    double *tags, *state, *scale, *keys, *cache; /* views into values */
+    size_t count;    /* doubles in values */
+} rg_far;
+
+/* Bay slots per source: the power of two >= 2 (2B + 1). */
+int64_t rg_far_bay_slots(const rg_kernel *kernel);
+/* float64 values of the far state of S sources and R receivers. */
+size_t rg_far_count(const rg_kernel *kernel, int sources, int receivers);
+int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers);
+void rg_far_free(rg_far *far);
+/* No history: zero states, empty slots. */
+void rg_far_reset(rg_far *far);
+/* Time moves on by samples kernel steps (a whole number >= 1). */
+void rg_far_decay(rg_far *far, double samples);
+/* Add one sample of a source: position (m), force (N), pole weights weight[Q][2] (lambda^(lag - L)). */
+void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight);
+/* Far-field w (m) at a receiver (cache row, position m) from each source: out[S]. shift +1: one sample
+ * later (E lambda), plus the share of the samples (moving_position[S], moving_force[S]) entering if not
+ * NULL; -1: one sample earlier, before those samples entered ((E - share) / lambda); 0: now. */
+void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
+                   const double *moving_force, double *out);
+/* lambda^samples (re, im) of pole q into power[2]. */
+void rg_pole_power(const double *pole, double samples, double *power);
+
+#endif
