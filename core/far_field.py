@@ -103,9 +103,8 @@ class FarField:
                moving: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Far-field w (m) at receivers (cache rows, positions m) from each source: (receivers, S).
 
-        shift +1: one sample later, E lambda, plus the share of `moving` if given (positions, forces per
-        source: the sample now at stream lag L - 1, which will have entered); -1: one sample earlier,
-        before `moving` (the sample now at lag L) entered: (E - its share) / lambda; 0: now.
+        shift +1: one sample later with no sample entering (E lambda); -1: one sample earlier, before
+        `moving` (positions, forces per source: the sample now at lag L) entered: (E - its share) / lambda.
         """
         bay, first, stencil = self.kernel.source_stencil(np.asarray(positions, float))
         keys = bay[:, None] * self.nodes + first[:, None] + np.arange(4)  # (R, 4)
@@ -114,11 +113,27 @@ class FarField:
         nodes = self.cache[rows[:, None, None], np.arange(self.sources)[None, :, None], slots[:, None, :]]
         if shift == 1:
             nodes = nodes * self.poles
-            if moving is not None:
-                nodes = nodes + self._share(bay, first, *moving)
         elif shift == -1:
             nodes = (nodes - self._share(bay, first, *moving)) / self.poles
         return np.einsum("ra,rsaq->rs", stencil, nodes).real
+
+    def direct(self, receivers: np.ndarray, positions: np.ndarray, forces: np.ndarray,
+               weights: np.ndarray) -> np.ndarray:
+        """Re sum_k sum_q weight_kq C_q(receiver, source_k) F_k for samples not in the states: (R, S) m.
+
+        positions, forces: (S, k) per source; weights: (k, Q) (lambda^(lag - L) or sums of them)."""
+        bay, first, stencil = self.kernel.source_stencil(np.asarray(receivers, float))
+        columns = self.residues[:, :, first[:, None] + np.arange(4)]  # (nb, p, R, 4 y, Q)
+        receiver_residues = np.einsum("npryq,ry->rnpq", columns, stencil)  # (R, nb, nn, Q)
+        source_bay, source_first, source_stencil = self.kernel.source_stencil(positions)  # (S, k)
+        offset = bay[:, None, None] - source_bay[None]  # (R, S, k)
+        inside = np.abs(offset) <= self.bays
+        rows = np.arange(bay.size)[:, None, None, None]
+        blocks = receiver_residues[rows, np.clip(offset, -self.bays, self.bays)[..., None] + self.bays,
+                                   source_first[None, :, :, None] + np.arange(4)]  # (R, S, k, 4, Q)
+        amounts = source_stencil * forces[..., None]  # (S, k, 4)
+        per_sample = np.einsum("rskaq,ska,kq->rsk", blocks, amounts, weights).real
+        return np.where(inside, per_sample, 0.0).sum(axis=2)
 
     def _share(self, bay: np.ndarray, first: np.ndarray, positions: np.ndarray, forces: np.ndarray) -> np.ndarray:
         """E at the receiver stencils (R, 4 nodes) of one sample per source at far lag L: (R, S, 4, Q)."""

@@ -127,7 +127,8 @@ class GreenKernel:
     support: (M, 2B+1, J+1, J+1) over (lag, bay offset n + B, source node p_j, receiver node y_i), m/N.
     reference: (M, Jr+1) over (lag, r node), m/N.
     poles: (Q,) complex lambda_q (|lambda| < 1, per kernel dt); residues: (2B+1, J+1, J+1, Q) complex C_q, m/N;
-    near_lags: L, the first far-field lag.
+    near_lags: L, the first far-field lag; n_lags: M. A kernel loaded for the fast method alone tabulates only
+    the lags below L (``tabulated_lags``), so its memory does not grow with M.
     """
 
     spacing: float
@@ -139,9 +140,11 @@ class GreenKernel:
     poles: np.ndarray
     residues: np.ndarray
     near_lags: int
+    n_lags: int
 
     @property
-    def n_lags(self) -> int:
+    def tabulated_lags(self) -> int:
+        """Lags in the tables: M, or L for a kernel loaded with ``fast_only``."""
         return self.support.shape[0]
 
     @property
@@ -236,8 +239,9 @@ class GreenKernel:
         partial.replace(path)
 
     @classmethod
-    def load(cls, path: str | Path, expected_hash: str | None = None) -> GreenKernel:
-        """Load a kernel file; a corrupt, foreign-format or mismatched file raises KernelFileError."""
+    def load(cls, path: str | Path, expected_hash: str | None = None, fast_only: bool = False) -> GreenKernel:
+        """Load a kernel file; a corrupt, foreign-format or mismatched file raises KernelFileError.
+        fast_only: tabulate the lags below L only (what the fast method reads)."""
         path = Path(path)
         try:
             data = path.read_bytes()
@@ -270,12 +274,14 @@ class GreenKernel:
         bounds = np.cumsum((0,) + sizes[:5])
         arrays = {name: words[a:b].reshape(shape)
                   for name, a, b, shape in zip(STORED + ("residues",), bounds, bounds[1:], shapes)}
+        if fast_only:
+            arrays["time_basis"], arrays["reference_time"] = arrays["time_basis"][:near], arrays["reference_time"][:near]
         support, reference = expand_arrays(arrays)
         residues = arrays["residues"].astype(float)
         poles = np.frombuffer(body, dtype="<f8", count=2 * n_poles, offset=4 * bounds[-1]).reshape(-1, 2)
         return cls(spacing=meta["spacing"], dt=meta["dt"], support=support, reference=reference,
                    reference_step=meta["reference_step"], metadata=meta, poles=poles[:, 0] + 1j * poles[:, 1],
-                   residues=residues[..., 0] + 1j * residues[..., 1], near_lags=int(near))
+                   residues=residues[..., 0] + 1j * residues[..., 1], near_lags=int(near), n_lags=int(m))
 
 
 def file_checksum(body: bytes) -> int:

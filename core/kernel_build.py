@@ -18,6 +18,9 @@ from .track import TrackParameters
 
 #: random receiver/source pairs (each) used to measure the kernel's interpolation accuracy
 ACCURACY_SAMPLES = 24
+#: decimated samples ESPRIT reads at most (the poles of a long memory come from its first part; the residues
+#: are fitted over all of it): bounds the Hankel SVD
+ESPRIT_SAMPLES = 1024
 
 
 def _discrete(receptance: np.ndarray, band: Band, settings: KernelSettings) -> np.ndarray:
@@ -95,7 +98,8 @@ def fit_far_field(arrays: dict[str, np.ndarray], settings: KernelSettings, spaci
     functions = np.hstack([arrays["time_basis"], arrays["reference_time"]]).astype(float)
     near, m = settings.near_lags, settings.n_lags
     fitted, totals = functions[near: m - 1], functions[near:].sum(axis=0)  # the last lag holds the static tail
-    poles = _esprit_poles(fitted, settings.far_modes, _decimation(settings))
+    decimation = _decimation(settings)
+    poles = _esprit_poles(fitted[: ESPRIT_SAMPLES * decimation], settings.far_modes, decimation)
     coefficients = _residues(fitted, totals, poles)
     bases = _node_pair_bases(arrays, spacing, settings.reference_step)
     nb, nn = bases.shape[1], bases.shape[2]
@@ -164,7 +168,7 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     table, ref = expand_arrays(arrays)
     kernel = GreenKernel(spacing=d, dt=settings.dt, support=table, reference=ref,
                          reference_step=settings.reference_step, metadata=meta, poles=poles,
-                         residues=residues, near_lags=settings.near_lags)
+                         residues=residues, near_lags=settings.near_lags, n_lags=settings.n_lags)
     meta["accuracy"] = measure_accuracy(kernel, track, settings)
     meta["peak_at_range_over_peak"] = _peak_at_range(kernel, track, settings)
     meta["build_seconds"] = time.perf_counter() - started

@@ -14,11 +14,12 @@ Time discretisation (chosen for FMI co-simulation, where inputs arrive at commun
   rail starts in static equilibrium (no drop transient); ``static=False``: the rail is at rest.
 
 Two methods, one kernel file: ``exact`` convolves all M lags of the table (its last lag carries the static
-tail); ``fast`` (the default) convolves the first L lags (``kernel.near_lags``), or the whole live interval
-when a step is longer, and keeps every older sample in the pole states of :class:`~railgreen.far_field.FarField`,
-which decay by themselves (no memory cut-off; the cost per step does not depend on the memory). A sample
-enters the far field when it is committed and at least L lags old; at the start, the history of lags >= L
-enters it at once, the oldest sample of the ring standing for ever before it.
+tail); ``fast`` (the default) takes a sample at kernel lag k < L (``kernel.near_lags``) from the table and at
+k >= L from the poles, Re sum_q C_q lambda_q^(k - L) (no memory cut-off: they decay by themselves). A sample
+enters the pole states of :class:`~railgreen.far_field.FarField` once it is committed and at least L lags
+old, so a step costs L lags plus a few far-field nodes whatever the memory; only the samples of a live
+interval longer than L are summed one by one. The ring holds M samples: a live interval longer than M is
+taken as its oldest ring sample before that (at the start: for ever, as the exact method's static tail).
 
 State (forces, positions, counters) is a handful of arrays; :meth:`snapshot` / :meth:`restore`
 copy it (the RailTrack model, railtrack.py, serialises it).
@@ -74,6 +75,8 @@ class RailStream:
             raise ValueError(f"need at least one contact, got {n_contacts}")
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        if method == "exact" and kernel.tabulated_lags < kernel.n_lags:
+            raise ValueError("the exact method needs all lags of the kernel: load it without fast_only")
         self.kernel, self.method = kernel, method
         self.n_contacts = int(n_contacts)
         self.observers = np.asarray(observers, dtype=float).reshape(-1)
@@ -108,7 +111,7 @@ class RailStream:
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
         if self.method == "fast":
             self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)
-            self._absorb(np.arange(self.kernel.near_lags, self.kernel.n_lags), oldest_for_ever=True)
+            self._absorb(np.arange(self.kernel.near_lags, self.kernel.n_lags), shift=0, span=math.inf)
         self._cache = None
 
     def set_inputs(self, forces: np.ndarray, positions: np.ndarray) -> None:
@@ -122,13 +125,14 @@ class RailStream:
         if not (n_samples >= 1 and n_samples == math.floor(n_samples)):
             raise ValueError(f"a step must advance at least one sample (a whole number), got {n_samples}")
         self._refresh_live()
-        far_before = self._near_end()
+        if self.far is not None:  # the samples that are L or more lags old after the step, read before it
+            self.far.decay(n_samples)
+            oldest_new = max(self.kernel.near_lags, n_samples) - n_samples  # their lags now, from ...
+            lags = np.arange(int(max(0.0, oldest_new)), self._near_end())  # ... to the first one held already
+            self._absorb(lags, shift=n_samples, span=self.interval)
         self.anchor = self.inputs.copy()
         self.head = (self.head - int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
         self.interval = int(min(n_samples, LONGEST_RAMP))
-        if self.far is not None:
-            self.far.decay(n_samples)
-            self._absorb(np.arange(self._near_end(), int(min(far_before + n_samples, self.kernel.n_lags))))
         self._refresh_live()
         self._cache = None
 
@@ -149,7 +153,7 @@ class RailStream:
             return self._evaluate_at(receivers, np.arange(1, self.kernel.n_lags), lead=-1)
         end = min(self._near_end(), self.kernel.n_lags - 1)
         far = self.far.values(np.arange(receivers.size), receivers, shift=-1, moving=self._sample(end))
-        return self._evaluate_at(receivers, np.arange(1, end + 1), lead=-1, far=far)
+        return self._fast_evaluate(receivers, np.arange(1, end + 1), lead=-1, far=far)
 
     def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
         """Displacement at the contacts one sample ahead, counting the samples of stream lag >= 1 only.
@@ -164,12 +168,8 @@ class RailStream:
         if self.far is None:
             lags = np.arange(1, self.kernel.n_lags)
             return self._evaluate_at(np.concatenate([ahead, self.observers]), lags, lead=1)[: self.n_contacts]
-        end = self._near_end()
-        if end == self.kernel.near_lags:  # the sample at lag L - 1 enters the far field with the next sample
-            far = self.far.values(np.arange(self.n_contacts), ahead, shift=1, moving=self._sample(end - 1))
-            return self._evaluate_at(ahead, np.arange(1, end - 1), lead=1, far=far)
         far = self.far.values(np.arange(self.n_contacts), ahead, shift=1)
-        return self._evaluate_at(ahead, np.arange(1, end), lead=1, far=far)
+        return self._fast_evaluate(ahead, np.arange(1, self._near_end()), lead=1, far=far)
 
     def compliances(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(C0, C1), m/N: kernel weights of a contact's own force at lags 0 and 1, one sample ahead."""
@@ -182,19 +182,31 @@ class RailStream:
         """First stream lag held by the far field: L, or the live interval if longer (at most M)."""
         return min(max(self.kernel.near_lags, self.interval), self.kernel.n_lags)
 
+    def _pole_weights(self, lags: np.ndarray, shift: float, span: float) -> np.ndarray:
+        """(n, Q) pole weights of ring samples at stream lags, seen `shift` samples later: lambda^(lag + shift - L),
+        and for the oldest ring sample (lag M - 1) of a live interval of `span` > M samples the sum over the
+        kernel lags it stands for, up to span - 1 + shift (span inf: for ever)."""
+        poles, near = self.kernel.poles, self.kernel.near_lags
+        weights = poles[None, :] ** (lags + shift - near)[:, None]
+        oldest = lags == self.kernel.n_lags - 1
+        if np.any(oldest) and span > self.kernel.n_lags:
+            covered = span - (self.kernel.n_lags - 1)  # samples the oldest one stands for
+            rest = 0.0 if math.isinf(covered) else poles ** covered
+            weights[oldest] *= (1.0 - rest) / (1.0 - poles)
+        return weights
+
     def _sample(self, lag: int) -> tuple[np.ndarray, np.ndarray]:
         """(positions, forces) of the contacts' sample at a stream lag."""
         slot = self._slots(np.array([lag]))[0]
         return self.position[:, slot], self.force[:, slot]
 
-    def _absorb(self, lags: np.ndarray, oldest_for_ever: bool = False) -> None:
-        """Hand the committed samples at these stream lags (ascending) to the far field, oldest first."""
+    def _absorb(self, lags: np.ndarray, shift: float, span: float) -> None:
+        """Hand the committed samples at these stream lags (ascending) to the far field, oldest first, with
+        the weights of `shift` samples later (:meth:`_pole_weights`, the live interval having been `span`)."""
         if lags.size == 0:
             return
         lags = lags[::-1]
-        weights = self.kernel.poles[None, :] ** (lags - self.kernel.near_lags)[:, None]
-        if oldest_for_ever:
-            weights[0] /= 1.0 - self.kernel.poles
+        weights = self._pole_weights(lags, shift, span)
         slots = self._slots(lags)
         sources = np.repeat(np.arange(self.n_contacts), lags.size)
         self.far.absorb(sources, self.position[:, slots].ravel(), self.force[:, slots].ravel(),
@@ -242,7 +254,18 @@ class RailStream:
         if self.far is None:
             return self._evaluate_at(receivers, np.arange(self.kernel.n_lags), lead=0)
         far = self.far.values(np.arange(receivers.size), receivers)
-        return self._evaluate_at(receivers, np.arange(self._near_end()), lead=0, far=far)
+        return self._fast_evaluate(receivers, np.arange(self._near_end()), lead=0, far=far)
+
+    def _fast_evaluate(self, receivers: np.ndarray, lags: np.ndarray, lead: int, far: np.ndarray) -> np.ndarray:
+        """The fast method's sum over the given stream lags: kernel lag lag + lead < L from the table, the others
+        from the poles (live samples of a long interval, or a sample that will enter the far field), plus far."""
+        near = lags + lead < self.kernel.near_lags
+        poles = lags[~near]
+        if poles.size:
+            slots = self._slots(poles)
+            weights = self._pole_weights(poles, lead, self.interval)
+            far = far + self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
+        return self._evaluate_at(receivers, lags[near], lead, far=far)
 
     def _evaluate_at(self, receivers: np.ndarray, lags: np.ndarray, lead: int,
                      far: np.ndarray | None = None) -> np.ndarray:

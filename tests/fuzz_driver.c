@@ -636,7 +636,7 @@ int main(int argc, char **argv)
     char path[4400], error[512];
     rg_kernel kernel;
     snprintf(path, sizeof path, "%s/%s", argv[1], RG_KERNEL_FILE);
-    if (rg_kernel_load(&kernel, path, error, sizeof error) != 0) {
+    if (rg_kernel_load(&kernel, path, RG_FAST, error, sizeof error) != 0) {
         fprintf(stderr, "cannot read the kernel's dt: %s\n", error);
         return 2;
     }

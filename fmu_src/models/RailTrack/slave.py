@@ -34,7 +34,8 @@ class RailTrack(Fmi2Slave):
         super().__init__(**kwargs)
         resources = Path(self.resources)
         config = json.loads((resources / CONFIG_FILE).read_text())
-        kernel = GreenKernel.load(resources / KERNEL_FILE, expected_hash=config["kernel_hash"])
+        kernel = GreenKernel.load(resources / KERNEL_FILE, expected_hash=config["kernel_hash"],
+                                  fast_only=bool(config["fast"]))
         self.model = RailTrackModel(kernel, config["contacts"], tuple(config["observers"]),
                                     tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact")
         for var in railtrack_variables(config["contacts"], tuple(config["observers"]),

@@ -277,6 +277,31 @@ static void moving_share(const rg_far *far, int64_t receiver_bay, int64_t node, 
     }
 }
 
+double rg_far_direct(const rg_far *far, double receiver, double position, double force, const double *weight)
+{
+    int64_t bay_r, y0, bay, p0, q_count = far->poles, bays = far->kernel->bays;
+    double wy[4], wp[4];
+    rg_bay_stencil(far->kernel, receiver, &bay_r, &y0, wy);
+    rg_bay_stencil(far->kernel, position, &bay, &p0, wp);
+    int64_t offset = bay_r - bay;
+    if (offset < -bays || offset > bays) {
+        return 0.0;
+    }
+    double total = 0.0;
+    for (int64_t q = 0; q < q_count; q++) {
+        double sum[2] = {0.0, 0.0};
+        for (int a = 0; a < 4; a++) {
+            for (int b = 0; b < 4; b++) {
+                const double *residue = residues_at(far, offset, p0 + a, y0 + b) + 2 * q;
+                sum[0] += wp[a] * wy[b] * residue[0];
+                sum[1] += wp[a] * wy[b] * residue[1];
+            }
+        }
+        total += weight[2 * q] * sum[0] - weight[2 * q + 1] * sum[1];
+    }
+    return total * force;
+}
+
 void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
                    const double *moving_force, double *out)
 {
@@ -293,7 +318,7 @@ void rg_far_values(rg_far *far, int row, double position, int shift, const doubl
                 node_value(far, source, key, cache);
             }
             double share[2 * 1024];
-            if (moving_position != NULL) {
+            if (shift == -1) {
                 moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
             }
             double sum = 0.0;
@@ -301,10 +326,6 @@ void rg_far_values(rg_far *far, int row, double position, int shift, const doubl
                 double value[2] = {cache[2 * q], cache[2 * q + 1]};
                 if (shift == 1) {
                     cmul(value, far->kernel->poles + 2 * q, value);
-                    if (moving_position != NULL) {
-                        value[0] += share[2 * q];
-                        value[1] += share[2 * q + 1];
-                    }
                 } else if (shift == -1) {
                     double reduced[2] = {value[0] - share[2 * q], value[1] - share[2 * q + 1]};
                     cdiv(reduced, far->kernel->poles + 2 * q, value);

@@ -36,10 +36,13 @@ void rg_far_decay(rg_far *far, double samples);
 /* Add one sample of a source: position (m), force (N), pole weights weight[Q][2] (lambda^(lag - L)). */
 void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight);
 /* Far-field w (m) at a receiver (cache row, position m) from each source: out[S]. shift +1: one sample
- * later (E lambda), plus the share of the samples (moving_position[S], moving_force[S]) entering if not
- * NULL; -1: one sample earlier, before those samples entered ((E - share) / lambda); 0: now. */
+ * later with no sample entering (E lambda); -1: one sample earlier, before the samples (moving_position[S],
+ * moving_force[S]) now at lag L entered ((E - share) / lambda); 0: now. */
 void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
                    const double *moving_force, double *out);
+/* Re sum_q weight_q C_q(receiver, source) F (m) of one sample (position m, force N) that is not in the
+ * states, at a receiver position (m): the fast method's live samples older than L. */
+double rg_far_direct(const rg_far *far, double receiver, double position, double force, const double *weight);
 /* lambda^samples (re, im) of pole q into power[2]. */
 void rg_pole_power(const double *pole, double samples, double *power);
 

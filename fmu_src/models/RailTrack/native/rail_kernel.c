@@ -50,10 +50,12 @@ static void expand_rows(const float *time, const float *space, int64_t rank, int
     }
 }
 
-/* Full support table: stored sources p_j, j < half, and their mirror g(p, y, n) = g(d - p, d - y, -n). */
-static void expand_support(rg_kernel *k, const file_shape *s, const float *time, const float *space, double *rows)
+/* Support table of lags 0..m-1 (stride m): stored sources p_j, j < half, and their mirror
+ * g(p, y, n) = g(d - p, d - y, -n). */
+static void expand_support(double *table, int64_t m, const file_shape *s, const float *time, const float *space,
+                           double *rows)
 {
-    int64_t m = s->n_lags, nn = s->nodes, nb = s->offsets, half = s->half, columns = nb * half * nn;
+    int64_t nn = s->nodes, nb = s->offsets, half = s->half, columns = nb * half * nn;
     for (int64_t l0 = 0; l0 < m; l0 += EXPAND_BLOCK) {
         int64_t count = m - l0 < EXPAND_BLOCK ? m - l0 : EXPAND_BLOCK;
         expand_rows(time, space, s->rank, columns, l0, count, rows);
@@ -61,9 +63,9 @@ static void expand_support(rg_kernel *k, const file_shape *s, const float *time,
             for (int64_t j = 0; j < half; j++) {
                 for (int64_t y = 0; y < nn; y++) {
                     int64_t c = (n * half + j) * nn + y;
-                    double *direct = k->support + ((n * nn + j) * nn + y) * m + l0;
+                    double *direct = table + ((n * nn + j) * nn + y) * m + l0;
                     int64_t mirror_p = nn - 1 - j;
-                    double *mirror = k->support + (((nb - 1 - n) * nn + mirror_p) * nn + (nn - 1 - y)) * m + l0;
+                    double *mirror = table + (((nb - 1 - n) * nn + mirror_p) * nn + (nn - 1 - y)) * m + l0;
                     for (int64_t b = 0; b < count; b++) {
                         direct[b] = rows[b * columns + c];
                         if (mirror_p >= half) {
@@ -76,15 +78,16 @@ static void expand_support(rg_kernel *k, const file_shape *s, const float *time,
     }
 }
 
-static void expand_reference(rg_kernel *k, const file_shape *s, const float *time, const float *space, double *rows)
+static void expand_reference(double *table, int64_t m, const file_shape *s, const float *time, const float *space,
+                             double *rows)
 {
-    int64_t m = s->n_lags, columns = s->ref_nodes;
+    int64_t columns = s->ref_nodes;
     for (int64_t l0 = 0; l0 < m; l0 += EXPAND_BLOCK) {
         int64_t count = m - l0 < EXPAND_BLOCK ? m - l0 : EXPAND_BLOCK;
         expand_rows(time, space, s->ref_rank, columns, l0, count, rows);
         for (int64_t c = 0; c < columns; c++) {
             for (int64_t b = 0; b < count; b++) {
-                k->reference[c * m + l0 + b] = rows[b * columns + c];
+                table[c * m + l0 + b] = rows[b * columns + c];
             }
         }
     }
@@ -152,7 +155,7 @@ static FILE *open_kernel(const char *path, rg_kernel *k, file_shape *s, uint32_t
     return file;
 }
 
-int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_size)
+int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, size_t error_size)
 {
     memset(k, 0, sizeof *k);
     file_shape s;
@@ -180,33 +183,36 @@ int rg_kernel_load(rg_kernel *k, const char *path, char *error, size_t error_siz
     }
     int64_t widest = s.offsets * s.half * s.nodes > s.ref_nodes ? s.offsets * s.half * s.nodes : s.ref_nodes;
     double *rows = malloc((size_t)(EXPAND_BLOCK * widest) * sizeof(double));
-    k->support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.n_lags) * sizeof(double));
-    k->reference = malloc((size_t)(s.ref_nodes * s.n_lags) * sizeof(double));
+    if (!near_only) {
+        k->support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.n_lags) * sizeof(double));
+        k->reference = malloc((size_t)(s.ref_nodes * s.n_lags) * sizeof(double));
+    }
     k->residues = malloc(n_residues * sizeof(double));
     k->poles = malloc((size_t)(2 * s.poles) * sizeof(double));
     k->near_support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.near_lags) * sizeof(double));
     k->near_reference = malloc((size_t)(s.ref_nodes * s.near_lags) * sizeof(double));
-    if (rows == NULL || k->support == NULL || k->reference == NULL || k->residues == NULL || k->poles == NULL ||
-        k->near_support == NULL || k->near_reference == NULL) {
+    if (rows == NULL || (!near_only && (k->support == NULL || k->reference == NULL)) || k->residues == NULL ||
+        k->poles == NULL || k->near_support == NULL || k->near_reference == NULL) {
         free(payload);
         free(rows);
         rg_kernel_free(k);
         return fail(error, error_size, "not enough memory for the expanded tables", path);
     }
-    expand_support(k, &s, payload, payload + n_time, rows);
-    expand_reference(k, &s, payload + n_time + n_space, payload + n_time + n_space + n_rtime, rows);
+    const float *reference_time = payload + n_time + n_space, *reference_space = reference_time + n_rtime;
+    expand_support(k->near_support, s.near_lags, &s, payload, payload + n_time, rows);
+    expand_reference(k->near_reference, s.near_lags, &s, reference_time, reference_space, rows);
+    if (!near_only) {
+        expand_support(k->support, s.n_lags, &s, payload, payload + n_time, rows);
+        expand_reference(k->reference, s.n_lags, &s, reference_time, reference_space, rows);
+    }
+    k->table_support = near_only ? k->near_support : k->support;
+    k->table_reference = near_only ? k->near_reference : k->reference;
+    k->table_lags = near_only ? s.near_lags : s.n_lags;
     const float *residues = payload + n_time + n_space + n_rtime + n_rspace;
     for (size_t i = 0; i < n_residues; i++) {
         k->residues[i] = (double)residues[i];
     }
     memcpy(k->poles, residues + n_residues, (size_t)(2 * s.poles) * sizeof(double)); /* little-endian float64 */
-    for (int64_t row = 0; row < s.offsets * s.nodes * s.nodes; row++) {
-        memcpy(k->near_support + row * s.near_lags, k->support + row * s.n_lags, (size_t)s.near_lags * sizeof(double));
-    }
-    for (int64_t row = 0; row < s.ref_nodes; row++) {
-        memcpy(k->near_reference + row * s.near_lags, k->reference + row * s.n_lags,
-               (size_t)s.near_lags * sizeof(double));
-    }
     free(rows);
     free(payload);
     return 0;
@@ -278,12 +284,13 @@ static pthread_mutex_t kernel_lock = PTHREAD_MUTEX_INITIALIZER;
 static rg_kernel shared_kernel;
 static int kernel_users = 0;
 
-const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, char *error, size_t size)
+const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, int near_only, char *error,
+                                   size_t size)
 {
     const rg_kernel *result = NULL;
     LOCK_KERNEL();
     char hash[RG_HASH_LENGTH + 1];
-    int readable = kernel_users == 0 ? rg_kernel_load(&shared_kernel, path, error, size) == 0
+    int readable = kernel_users == 0 ? rg_kernel_load(&shared_kernel, path, near_only, error, size) == 0
                                      : rg_kernel_peek_hash(path, hash, error, size) == 0;
     const char *found = kernel_users == 0 ? shared_kernel.hash : hash;
     if (readable && strcmp(found, expected_hash) != 0) {

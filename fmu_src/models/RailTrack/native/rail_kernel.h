@@ -33,20 +33,24 @@ typedef struct {
     int64_t n_poles;       /* Q: far-field poles */
     int64_t near_lags;     /* L: the first far-field lag */
     char hash[RG_HASH_LENGTH + 1];
-    double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N */
-    double *reference;     /* [Jr+1][M], m/N */
+    double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N (NULL if loaded near-only) */
+    double *reference;     /* [Jr+1][M], m/N (NULL if loaded near-only) */
     double *near_support;  /* [2B+1][J+1][J+1][L]: lags 0..L-1 of support, compact (the fast method's hot data) */
     double *near_reference;/* [Jr+1][L] */
+    const double *table_support, *table_reference; /* support and reference, or the near ones if loaded near-only */
+    int64_t table_lags;    /* their lags (and stride): M, or L */
     double *poles;         /* [Q][2]: lambda_q (re, im) per kernel dt */
     double *residues;      /* [2B+1][J+1 p][J+1 y][Q][2]: C_q (re, im), m/N */
 } rg_kernel;
 
-/* Read and expand a kernel file; 0 on success, else -1 with a reason in `error`. */
-int rg_kernel_load(rg_kernel *kernel, const char *path, char *error, size_t error_size);
+/* Read and expand a kernel file (near_only: the tables of lags below L alone, for the fast method); 0 on
+ * success, else -1 with a reason in `error`. */
+int rg_kernel_load(rg_kernel *kernel, const char *path, int near_only, char *error, size_t error_size);
 /* The kernel of the file at path, loaded by the first instance of the process and shared by all (read-only);
  * the file of a later instance must hold the same kernel (its header is read). NULL with the reason in error
  * if the file is unreadable or its hash is not expected_hash. Each acquired kernel is released once. */
-const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, char *error, size_t size);
+const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, int near_only, char *error,
+                                   size_t size);
 void rg_kernel_release(void);
 /* The kernel hash in a kernel file's header (hash[RG_HASH_LENGTH + 1]); 0 on success, else -1 with a reason. */
 int rg_kernel_peek_hash(const char *path, char *hash, char *error, size_t error_size);
@@ -91,10 +95,10 @@ static inline double rg_reference_value(const rg_kernel *k, int64_t lag, double 
     if (!(distance <= (double)(k->ref_nodes - 1) * k->reference_step)) {
         return 0.0;
     }
-    int64_t r0, m = k->n_lags;
+    int64_t r0, m = k->table_lags;
     double wr[4];
     rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
-    const double *column = k->reference + r0 * m + lag;
+    const double *column = k->table_reference + r0 * m + lag;
     return wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
 }
 
@@ -115,10 +119,10 @@ static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t of
     if (!(distance <= k->influence_range)) {
         return 0.0;
     }
-    int64_t m = k->n_lags, nn = k->nodes;
+    int64_t m = k->table_lags, nn = k->nodes;
     double total = rg_reference_value(k, lag, distance);
     if (offset >= -k->bays && offset <= k->bays) {
-        const double *block = k->support + (((offset + k->bays) * nn + p0) * nn + y0) * m + lag;
+        const double *block = k->table_support + (((offset + k->bays) * nn + p0) * nn + y0) * m + lag;
         for (int a = 0; a < 4; a++) {
             const double *row = block + a * nn * m;
             total += wp[a] * (wy[0] * row[0] + wy[1] * row[m] + wy[2] * row[2 * m] + wy[3] * row[3 * m]);

@@ -90,26 +90,41 @@ static int64_t near_end(const rg_stream *s)
     return end < m ? end : m;
 }
 
-/* Hand the committed samples at stream lags lo..hi-1 to the far field, oldest first, contact by contact;
- * with oldest_for_ever the oldest stands for ever before its time (the start). */
-static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, int oldest_for_ever)
+/* Pole weights weight[Q][2] of the ring sample at a stream lag seen `shift` samples later: lambda^(lag + shift
+ * - L); the oldest ring sample (lag M - 1) of a live interval of `span` > M samples stands for the kernel lags
+ * up to span - 1 + shift (span infinite: for ever): times (1 - lambda^(span - M + 1)) / (1 - lambda). */
+static void pole_weights(const rg_stream *s, int64_t lag, double shift, double span, double *weight)
 {
     const rg_kernel *k = s->kernel;
-    int64_t m = k->n_lags, q_count = k->n_poles;
+    int64_t m = k->n_lags;
+    for (int64_t q = 0; q < k->n_poles; q++) {
+        const double *pole = k->poles + 2 * q;
+        rg_pole_power(pole, (double)lag + shift - (double)k->near_lags, weight + 2 * q);
+        if (lag == m - 1 && span > (double)m) {
+            double rest[2] = {0.0, 0.0}, one_minus[2] = {1.0 - pole[0], -pole[1]};
+            if (isfinite(span)) {
+                rg_pole_power(pole, span - (double)(m - 1), rest);
+            }
+            double factor[2] = {1.0 - rest[0], -rest[1]}, d = one_minus[0] * one_minus[0] + one_minus[1] * one_minus[1];
+            double ratio[2] = {(factor[0] * one_minus[0] + factor[1] * one_minus[1]) / d,
+                               (factor[1] * one_minus[0] - factor[0] * one_minus[1]) / d};
+            double re = weight[2 * q] * ratio[0] - weight[2 * q + 1] * ratio[1];
+            double im = weight[2 * q] * ratio[1] + weight[2 * q + 1] * ratio[0];
+            weight[2 * q] = re;
+            weight[2 * q + 1] = im;
+        }
+    }
+}
+
+/* Hand the committed samples at stream lags lo..hi-1 to the far field, oldest first, contact by contact,
+ * with their weights `shift` samples later (the live interval having been `span`, see pole_weights). */
+static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, double span)
+{
+    int64_t m = s->kernel->n_lags;
     double weight[2 * 1024];
     for (int j = 0; j < s->n; j++) {
         for (int64_t lag = hi - 1; lag >= lo; lag--) {
-            for (int64_t q = 0; q < q_count; q++) {
-                rg_pole_power(k->poles + 2 * q, (double)(lag - k->near_lags), weight + 2 * q);
-                if (oldest_for_ever && lag == hi - 1) {
-                    double one_minus[2] = {1.0 - k->poles[2 * q], -k->poles[2 * q + 1]};
-                    double d = one_minus[0] * one_minus[0] + one_minus[1] * one_minus[1];
-                    double re = (weight[2 * q] * one_minus[0] + weight[2 * q + 1] * one_minus[1]) / d;
-                    double im = (weight[2 * q + 1] * one_minus[0] - weight[2 * q] * one_minus[1]) / d;
-                    weight[2 * q] = re;
-                    weight[2 * q + 1] = im;
-                }
-            }
+            pole_weights(s, lag, shift, span, weight);
             int64_t slot = slot_of(s, lag);
             rg_far_absorb(&s->far, j, s->position[j * m + slot], s->force[j * m + slot], weight);
         }
@@ -136,7 +151,7 @@ void rg_stream_start(rg_stream *s, const double *forces, const double *positions
     refresh_live(s);
     if (s->fast) {
         rg_far_reset(&s->far);
-        absorb_lags(s, s->kernel->near_lags, m, 1);
+        absorb_lags(s, s->kernel->near_lags, m, 0.0, INFINITY);
     }
 }
 
@@ -183,15 +198,14 @@ void rg_stream_advance(rg_stream *s, double n_samples)
 {
     int64_t m = s->kernel->n_lags, shift = (int64_t)fmod(n_samples, (double)m);
     refresh_live(s);
-    int64_t far_before = near_end(s);
+    if (s->fast) { /* the samples that are L or more lags old after the step, read before it */
+        rg_far_decay(&s->far, n_samples);
+        double oldest_new = fmax((double)s->kernel->near_lags, n_samples) - n_samples; /* their lags now */
+        absorb_lags(s, oldest_new > 0.0 ? (int64_t)oldest_new : 0, near_end(s), n_samples, (double)s->interval);
+    }
     memcpy(s->anchor, s->inputs, 2 * (size_t)s->n * sizeof(double));
     s->head = ((s->head - shift) % m + m) % m;
     s->interval = (int64_t)fmin(n_samples, RG_LONGEST_RAMP);
-    if (s->fast) {
-        rg_far_decay(&s->far, n_samples);
-        double reach = (double)far_before + n_samples;
-        absorb_lags(s, near_end(s), reach < (double)m ? (int64_t)reach : m, 0);
-    }
     refresh_live(s);
 }
 
@@ -328,7 +342,7 @@ static double pair_sum(const rg_stream *s, int j, double x, int64_t lo, int64_t 
     rg_bay_stencil(s->kernel, x, &r.bay, &r.first, r.weights);
     const rg_kernel *k = s->kernel;
     int64_t m = k->n_lags;
-    lag_table t = {k->support, k->reference, m};
+    lag_table t = {k->table_support, k->table_reference, k->table_lags};
     if (hi + lead <= k->near_lags) { /* only near lags: the compact tables */
         t = (lag_table){k->near_support, k->near_reference, k->near_lags};
     }
@@ -343,26 +357,39 @@ static double pair_sum(const rg_stream *s, int j, double x, int64_t lo, int64_t 
     return total;
 }
 
-/* out[r] = sum over sources and stream lags lo..hi-1 of K_{lag + lead}(receiver r, source) F, plus with the
- * fast method the far field shifted by `shift` samples, with the sample at stream lag `moving` entering
- * (shift +1) or leaving (-1) it (moving < 0: none; see far_field.py, FarField.values). */
+/* out[r] = sum over sources and stream lags lo..hi-1 of K_{lag + lead}(receiver r, source) F: with the fast
+ * method the kernel lags >= L from the poles, plus the far field shifted by `shift` samples, the sample at
+ * stream lag `moving` leaving it (shift -1; see far_field.py, FarField.values). */
 static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, int64_t lo, int64_t hi,
                         int64_t lead, int shift, int64_t moving, double *out)
 {
-    int64_t m = s->kernel->n_lags, slot = slot_of(s, moving < 0 ? 0 : moving);
+    int64_t m = s->kernel->n_lags, slot = slot_of(s, moving);
     double far[s->n], moving_position[s->n], moving_force[s->n];
     for (int j = 0; j < s->n; j++) {
         moving_position[j] = s->position[j * m + slot];
         moving_force[j] = s->force[j * m + slot];
     }
+    int64_t table_hi = hi, pole_lo = hi; /* fast: kernel lags below L from the table, the others from the poles */
+    if (s->fast) {
+        int64_t split = s->kernel->near_lags - lead;
+        table_hi = hi < split ? hi : split;
+        pole_lo = lo > split ? lo : split;
+    }
+    double weight[2 * 1024];
     for (int r = 0; r < n_receivers; r++) {
         if (s->fast) {
-            rg_far_values(&s->far, r, receivers[r], shift, moving < 0 ? NULL : moving_position, moving_force, far);
+            rg_far_values(&s->far, r, receivers[r], shift, moving_position, moving_force, far);
         }
         out[r] = 0.0;
         for (int j = 0; j < s->n; j++) {
             if (s->cross_coupling || r >= s->n || r == j) {
-                out[r] += pair_sum(s, j, receivers[r], lo, hi, lead) + (s->fast ? far[j] : 0.0);
+                double total = pair_sum(s, j, receivers[r], lo, table_hi, lead) + (s->fast ? far[j] : 0.0);
+                for (int64_t lag = pole_lo; lag < hi; lag++) {
+                    pole_weights(s, lag, (double)lead, (double)s->interval, weight);
+                    int64_t at = j * m + slot_of(s, lag);
+                    total += rg_far_direct(&s->far, receivers[r], s->position[at], s->force[at], weight);
+                }
+                out[r] += total;
             }
         }
     }
@@ -379,7 +406,7 @@ void rg_stream_displacements(rg_stream *s, double *out)
 {
     double receivers[s->n + s->n_obs];
     receivers_with_observers(s, s->inputs + s->n, receivers);
-    evaluate_at(s, receivers, s->n + s->n_obs, 0, s->fast ? near_end(s) : s->kernel->n_lags, 0, 0, -1, out);
+    evaluate_at(s, receivers, s->n + s->n_obs, 0, s->fast ? near_end(s) : s->kernel->n_lags, 0, 0, 0, out);
 }
 
 void rg_stream_previous_displacements(rg_stream *s, double *out)
@@ -410,11 +437,7 @@ void rg_stream_predicted(rg_stream *s, int64_t known_lag, const double *speeds, 
     double ahead[s->n];
     extrapolated(s, 1, known_lag, speeds, ahead);
     int64_t m = s->kernel->n_lags, end = s->fast && near_end(s) < m - 1 ? near_end(s) : m - 1;
-    if (s->fast && end == s->kernel->near_lags) { /* the sample at lag L - 1 enters the far field next */
-        evaluate_at(s, ahead, s->n, 1, end - 1, 1, 1, end - 1, out);
-    } else {
-        evaluate_at(s, ahead, s->n, 1, end, 1, 1, -1, out);
-    }
+    evaluate_at(s, ahead, s->n, 1, end, 1, 1, 0, out);
 }
 
 void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds, double *c0, double *c1)

@@ -74,7 +74,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     snprintf(path, sizeof path, "%s/%s", folder, RG_KERNEL_FILE);
-    const rg_kernel *kernel = rg_kernel_acquire(path, RG_KERNEL_HASH, error, sizeof error);
+    const rg_kernel *kernel = rg_kernel_acquire(path, RG_KERNEL_HASH, RG_FAST, error, sizeof error);
     if (kernel == NULL) {
         rg_log(functions, name, fmi2Error, "%s", error);
         return NULL;

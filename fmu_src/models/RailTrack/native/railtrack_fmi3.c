@@ -82,7 +82,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     size_t length = strlen(resourcePath);
     int separator = length > 0 && (resourcePath[length - 1] == '/' || resourcePath[length - 1] == '\\');
     snprintf(path, sizeof path, "%s%s%s", resourcePath, separator ? "" : "/", RG_KERNEL_FILE);
-    const rg_kernel *kernel = rg_kernel_acquire(path, RG_KERNEL_HASH, error, sizeof error);
+    const rg_kernel *kernel = rg_kernel_acquire(path, RG_KERNEL_HASH, RG_FAST, error, sizeof error);
     if (kernel == NULL) {
         refuse(&reporter, error);
         return NULL;
