@@ -106,17 +106,21 @@ class KernelSettings:
 
 def range_taper(distance: np.ndarray, influence_range: float, taper: float) -> np.ndarray:
     """1 up to influence_range - taper, a raised cosine down to 0 at influence_range, 0 beyond (distance in m)."""
-    start = influence_range - taper
-    phase = np.clip((np.asarray(distance, float) - start) / taper, 0.0, 1.0)
-    return 0.5 + 0.5 * np.cos(np.pi * phase)
+    phase = (np.asarray(distance, float) - (influence_range - taper)) / taper
+    if np.all(phase <= 0.0):  # the common case: nothing to taper (1 exactly, as the cosine gives it)
+        return np.ones_like(phase)
+    return 0.5 + 0.5 * np.cos(np.pi * np.minimum(np.maximum(phase, 0.0), 1.0))
 
 
 def _stencil(u: np.ndarray, last: int) -> tuple[np.ndarray, np.ndarray]:
     """First node index (0..last-3) and 4 cubic Lagrange weights for coordinate u in node units."""
-    first = np.clip(np.floor(u).astype(np.int64) - 1, 0, last - 3)
+    first = np.minimum(np.maximum(np.floor(u).astype(np.int64) - 1, 0), last - 3)
     s = u - first
-    weights = np.stack([-(s - 1) * (s - 2) * (s - 3) / 6, s * (s - 2) * (s - 3) / 2,
-                        -s * (s - 1) * (s - 3) / 2, s * (s - 1) * (s - 2) / 6], axis=-1)
+    weights = np.empty(np.shape(s) + (4,))
+    weights[..., 0] = -(s - 1) * (s - 2) * (s - 3) / 6
+    weights[..., 1] = s * (s - 2) * (s - 3) / 2
+    weights[..., 2] = -s * (s - 1) * (s - 3) / 2
+    weights[..., 3] = s * (s - 1) * (s - 2) / 6
     return first, weights
 
 

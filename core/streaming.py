@@ -90,6 +90,7 @@ class RailStream:
         self.anchor = np.zeros((2, n))  # (force, position) at the last communication point
         self._stencils = self._source_stencils(np.arange(m))
         self._cache: np.ndarray | None = None
+        self._stale = True  # the live samples need rewriting (inputs, anchor or time changed)
         self.far: FarField | None = None
 
     # ---- driving ----------------------------------------------------------------------------------
@@ -106,7 +107,7 @@ class RailStream:
         lags = np.arange(self.kernel.n_lags)
         back = np.zeros(self.n_contacts) if speeds is None else np.asarray(speeds, float) * self.kernel.dt
         self.position[:, self._slots(lags)] = self.anchor[1][:, None] - back[:, None] * lags[None, :]
-        self.head, self.interval = 0, 1
+        self.head, self.interval, self._stale = 0, 1, True
         self._refresh_live()
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
         if self.method == "fast":
@@ -117,7 +118,7 @@ class RailStream:
     def set_inputs(self, forces: np.ndarray, positions: np.ndarray) -> None:
         """New inputs at the current time (they also shape the live samples of the last interval)."""
         self.inputs = self._checked(forces, positions)
-        self._cache = None
+        self._cache, self._stale = None, True
 
     def advance(self, n_samples: float) -> None:
         """Commit the live interval and move time on by n_samples * dt (a whole number >= 1, any size, as
@@ -133,6 +134,7 @@ class RailStream:
         self.anchor = self.inputs.copy()
         self.head = (self.head - int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
         self.interval = int(min(n_samples, LONGEST_RAMP))
+        self._stale = True
         self._refresh_live()
         self._cache = None
 
@@ -234,6 +236,9 @@ class RailStream:
 
     def _refresh_live(self) -> None:
         """Write the live samples: linear from the last communication point (lag `interval`) to the inputs."""
+        if not self._stale:
+            return
+        self._stale = False
         lags = np.arange(min(self.interval, self.kernel.n_lags))
         fraction = (self.interval - lags) / self.interval  # 1 at lag 0
         slots = self._slots(lags)
@@ -303,7 +308,7 @@ class RailStream:
             raise ValueError(f"state has shape {state['force'].shape}, this stream {self.force.shape}")
         self.force, self.position = state["force"].copy(), state["position"].copy()
         self.inputs, self.anchor = state["inputs"].copy(), state["anchor"].copy()
-        self.head, self.interval = int(state["head"]), int(state["interval"])
+        self.head, self.interval, self._stale = int(state["head"]), int(state["interval"]), True
         self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
         if self.method == "fast":
             self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)

@@ -436,8 +436,8 @@ void rg_stream_predicted(rg_stream *s, int64_t known_lag, const double *speeds, 
 {
     double ahead[s->n];
     extrapolated(s, 1, known_lag, speeds, ahead);
-    int64_t m = s->kernel->n_lags, end = s->fast && near_end(s) < m - 1 ? near_end(s) : m - 1;
-    evaluate_at(s, ahead, s->n, 1, end, 1, 1, 0, out);
+    /* exact: kernel lags up to M - 1 (the table's); fast: the poles take kernel lag M too */
+    evaluate_at(s, ahead, s->n, 1, s->fast ? near_end(s) : s->kernel->n_lags - 1, 1, 1, 0, out);
 }
 
 void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds, double *c0, double *c1)
