@@ -1,13 +1,16 @@
-"""Per-step cost of the RailTrack FMU, Python and native runtimes side by side, N = 1, 2, 4 contacts.
+"""Per-step cost of the RailTrack FMU: fast vs exact method, both runtimes, N = 1, 2, 4, memory and range, the FE peer.
 
-    python benchmarks/bench_fmu_step.py [--steps 2000]
+    python benchmarks/bench_fmu_step.py [--steps 4000] [--python-steps 1000] [--no-long]
 
-Each step is doStep + setReal(F, x) + getReal(w), the co-simulation pattern, with the contacts
-2.5 m apart moving at 40 m/s and a 772 Hz force; the default kernel (dt = 25 us, memory 0.1 s,
-4000 lags). Two masters: fmpy's FMU2Slave loop (Python, ctypes) and, for the native FMU, a loop in
-C (benchmarks/native_step.c, compiled against the FMU's own sources/), which shows the runtime's cost
-without the master's. A trivial pythonfmu FMU gives fmpy's own per-step cost. Everything is built
-and timed in this one run; compare the ratios (absolute times drift with the machine's load).
+Each step is doStep + setReal(F, x) + getReal(w), the co-simulation pattern, with the contacts 2.5 m apart
+moving at 40 m/s and a 772 Hz force, dt = 25 us. Steady state only: every run first moves the contacts
+for one memory length untimed (a history that still holds the static start is cheaper for the exact
+method). Masters: a loop in C linked with the FMU's sources/ (benchmarks/native_step.c: the runtime's own
+cost), and fmpy's FMU2Slave (Python, ctypes), beside a trivial pythonfmu FMU (fmpy's own cost). The peer
+is a Newmark step of the time-domain FE model of the same track (benchmarks/fe_newmark.py, ~30 000 DOFs,
+banded Cholesky). Everything is built and timed in this one run: read the ratios, absolute times drift
+with the machine's load. --no-long skips the 1 s memory builds (a few minutes of kernel build the first
+time, 1.5 GB for the exact method's table).
 """
 
 from __future__ import annotations
@@ -24,8 +27,11 @@ import pythonfmu
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from fe_newmark import fe_newmark_us_per_step
 from railgreen.build import build_railtrack_fmu
 from railgreen.fmus.fmi.native import CFLAGS, fmi_headers
+from railgreen.kernel import KernelSettings
+from railgreen.track import TrackParameters, default_track_path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,8 +45,8 @@ def contact_inputs(n: int, t: float) -> list[float]:
     return forces + [-1.0 + SPEED * t - SPACING * i for i in range(n)]
 
 
-def fmpy_us_per_step(fmu: Path, n: int | None, steps: int) -> float:
-    """fmpy FMU2Slave loop; n = None for the trivial FMU (input u, output y)."""
+def fmpy_us_per_step(fmu: Path, n: int | None, warmup: int, steps: int) -> float:
+    """fmpy FMU2Slave loop, timed after `warmup` steps; n = None for the trivial FMU (input u, output y)."""
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=md.coSimulation.modelIdentifier,
@@ -54,8 +60,9 @@ def fmpy_us_per_step(fmu: Path, n: int | None, steps: int) -> float:
     inputs = (lambda t: [1.0]) if n is None else (lambda t: contact_inputs(n, t))
     slave.setReal(in_refs, inputs(0.0))
     slave.exitInitializationMode()
-    start = time.perf_counter()
-    for k in range(steps):
+    for k in range(warmup + steps):
+        if k == warmup:
+            start = time.perf_counter()
         slave.doStep(currentCommunicationPoint=k * DT, communicationStepSize=DT)
         slave.setReal(in_refs, inputs((k + 1) * DT))
         slave.getReal(out_refs)
@@ -65,7 +72,7 @@ def fmpy_us_per_step(fmu: Path, n: int | None, steps: int) -> float:
     return elapsed / steps * 1e6
 
 
-def c_us_per_step(fmu: Path, tmp: Path, steps: int) -> float:
+def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int) -> float:
     """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone)."""
     folder = tmp / (fmu.stem + "_src")
     with zipfile.ZipFile(fmu) as archive:
@@ -74,32 +81,68 @@ def c_us_per_step(fmu: Path, tmp: Path, steps: int) -> float:
     sources = [str(ROOT / "benchmarks" / "native_step.c"), *map(str, sorted((folder / "sources").glob("*.c")))]
     subprocess.run(["cc", *(f for f in CFLAGS if f != "-fPIC"), f"-I{fmi_headers()}", f"-I{folder / 'sources'}",
                     *sources, "-o", str(program), "-lm", "-lpthread"], check=True)
-    out = subprocess.run([str(program), str(folder / "resources"), repr(DT), str(steps), repr(SPEED), repr(SPACING),
-                          repr(FREQUENCY)], check=True, capture_output=True, text=True).stdout
+    out = subprocess.run([str(program), str(folder / "resources"), repr(DT), str(warmup), str(steps), repr(SPEED),
+                          repr(SPACING), repr(FREQUENCY)], check=True, capture_output=True, text=True).stdout
     return float(out.split()[0])
+
+
+class Bench:
+    """Builds the FMUs of one configuration on demand and times them (us/step)."""
+
+    def __init__(self, tmp: Path, steps: int, python_steps: int) -> None:
+        self.tmp, self.steps, self.python_steps = tmp, steps, python_steps
+
+    def fmu(self, runtime: str, method: str, n: int, memory: float, span: float) -> Path:
+        out = self.tmp / f"{runtime}-{method}-{n}-{memory}-{span}.fmu"
+        if not out.exists():
+            settings = KernelSettings(dt=DT, memory=memory, influence_range=span)
+            build_railtrack_fmu(contacts=n, out=out, progress=False, runtime=runtime, method=method, settings=settings)
+        return out
+
+    def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
+        warmup = int(round(memory / DT))
+        return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, self.steps)
+
+    def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
+        steps = self.steps if runtime == "native" else self.python_steps
+        return fmpy_us_per_step(self.fmu(runtime, method, n, memory, span), n, int(round(memory / DT)), steps)
+
+
+def _row(label: str, values: list[float | None], width: int = 13) -> str:
+    return f"{label:<34}" + "".join(f"{'-' if v is None else f'{v:.2f}':>{width}}" for v in values)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--python-steps", type=int, default=200, help="steps for the (slow) Python runtime")
+    parser.add_argument("--steps", type=int, default=4000, help="timed steps (native)")
+    parser.add_argument("--python-steps", type=int, default=1000, help="timed steps (Python runtime)")
+    parser.add_argument("--no-long", action="store_true", help="skip the 1 s memory configurations")
     args = parser.parse_args()
+    track = TrackParameters.from_toml(default_track_path())
     with tempfile.TemporaryDirectory() as folder:
-        tmp = Path(folder)
-        trivial = pythonfmu.FmuBuilder.build_FMU(ROOT / "benchmarks" / "trivial_slave.py", dest=tmp)
-        baseline = fmpy_us_per_step(trivial, None, args.steps)
-        print(f"fmpy loop with a trivial pythonfmu FMU: {baseline:.1f} us/step (the master's own cost)")
-        print(f"{'contacts':>8}{'Python, fmpy':>15}{'native, fmpy':>15}{'native, C loop':>16}"
-              f"{'Python/native (fmpy)':>22}{'Python/native (C)':>19}")
+        bench = Bench(Path(folder), args.steps, args.python_steps)
+        trivial = pythonfmu.FmuBuilder.build_FMU(ROOT / "benchmarks" / "trivial_slave.py", dest=Path(folder))
+        print(f"fmpy loop with a trivial pythonfmu FMU: {fmpy_us_per_step(trivial, None, 100, args.steps):.1f} us/step "
+              "(the master's own cost)")
+        fe, dofs = fe_newmark_us_per_step(track, steps=min(args.steps, 2000), dt=DT)
+        print(f"FE peer: Newmark step of {dofs} DOFs (banded Cholesky, scipy): {fe:.0f} us/step\n")
+        print("us per step (dt = 25 us: real time needs <= 25); memory 0.1 s, range 6 m unless said")
+        print(f"{'':<34}" + "".join(f"{h:>13}" for h in ("fast", "exact", "exact/fast", "FE/fast")))
         for n in (1, 2, 4):
-            fmus = {runtime: Path(build_railtrack_fmu(contacts=n, out=tmp / f"{runtime}{n}.fmu", progress=False,
-                                                      runtime=runtime)["fmu"]) for runtime in ("python", "native")}
-            python = fmpy_us_per_step(fmus["python"], n, args.python_steps)
-            native = fmpy_us_per_step(fmus["native"], n, args.steps)
-            native_c = c_us_per_step(fmus["native"], tmp, args.steps)
-            print(f"{n:>8}{python:>15.1f}{native:>15.1f}{native_c:>16.2f}{python / native:>22.1f}"
-                  f"{python / native_c:>19.1f}")
-    print(f"(us/step; real time at dt = {DT * 1e6:.0f} us needs <= {DT * 1e6:.0f} us/step)")
+            for label, measure in (("native, C loop", bench.native), ("native, fmpy", lambda m, k: bench.fmpy("native", m, k)),
+                                   ("Python, fmpy", lambda m, k: bench.fmpy("python", m, k))):
+                fast, exact = measure("fast", n), measure("exact", n)
+                print(_row(f"N = {n}, {label}", [fast, exact, exact / fast, fe / fast]))
+        print("\nindependence of memory and range (native C loop, N = 2):")
+        base = bench.native("fast", 2)
+        cases = [("range 20 m", dict(span=20.0))] + ([] if args.no_long else [("memory 1.0 s", dict(memory=1.0))])
+        for label, options in cases:
+            fast, exact = bench.native("fast", 2, **options), bench.native("exact", 2, **options)
+            print(_row(f"{label}", [fast, exact, exact / fast, fe / fast]) + f"   fast: {fast / base:.2f} x memory 0.1 s, range 6 m")
+        python_base = bench.fmpy("python", "fast", 2)
+        for label, options in cases:
+            python = bench.fmpy("python", "fast", 2, **options)
+            print(f"{label}, Python fmpy, fast: {python:.1f} us/step ({python / python_base:.2f} x memory 0.1 s, range 6 m)")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,9 @@
  * Per-step cost of a native RailTrack FMU without a Python master: doStep + fmi2SetReal(F, x) +
  * fmi2GetReal(w) in a C loop, linked with the FMU's own sources/ (see bench_fmu_step.py).
  *
- *     native_step RESOURCE_FOLDER DT STEPS SPEED SPACING FREQUENCY    -> prints "<us per step>"
+ *     native_step RESOURCE_FOLDER DT WARMUP STEPS SPEED SPACING FREQUENCY    -> prints "<us per step>"
+ *
+ * The first WARMUP steps (the contacts already moving) are not timed: time the steady state.
  */
 #include <math.h>
 #include <stdio.h>
@@ -43,14 +45,14 @@ static void inputs(double t, double speed, double spacing, double frequency, dou
 
 int main(int argc, char **argv)
 {
-    if (argc != 7) {
-        fprintf(stderr, "usage: %s RESOURCE_FOLDER DT STEPS SPEED SPACING FREQUENCY\n", argv[0]);
+    if (argc != 8) {
+        fprintf(stderr, "usage: %s RESOURCE_FOLDER DT WARMUP STEPS SPEED SPACING FREQUENCY\n", argv[0]);
         return 2;
     }
     char uri[4200];
     snprintf(uri, sizeof uri, "file://%s", argv[1]);
-    double dt = atof(argv[2]), speed = atof(argv[4]), spacing = atof(argv[5]), frequency = atof(argv[6]);
-    int steps = atoi(argv[3]);
+    double dt = atof(argv[2]), speed = atof(argv[5]), spacing = atof(argv[6]), frequency = atof(argv[7]);
+    int warmup = atoi(argv[3]), steps = atoi(argv[4]);
     static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2Component c = fmi2Instantiate("bench", fmi2CoSimulation, RG_GUID, uri, &callbacks, fmi2False, fmi2False);
     if (c == NULL) {
@@ -69,8 +71,10 @@ int main(int argc, char **argv)
     fmi2SetReal(c, in, 2 * RG_CONTACTS, values);
     fmi2ExitInitializationMode(c);
     struct timespec start, end;
-    clock_gettime(CLOCK_MONOTONIC, &start);
-    for (int k = 0; k < steps; k++) {
+    for (int k = 0; k < warmup + steps; k++) {
+        if (k == warmup) {
+            clock_gettime(CLOCK_MONOTONIC, &start);
+        }
         int failed = fmi2DoStep(c, k * dt, dt, fmi2True) != fmi2OK;
         inputs((k + 1) * dt, speed, spacing, frequency, values);
         failed |= fmi2SetReal(c, in, 2 * RG_CONTACTS, values) != fmi2OK;
