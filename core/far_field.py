@@ -27,6 +27,7 @@ import numpy as np
 from .kernel import GreenKernel
 
 CACHE_SLOTS = 8  # receiver nodes whose E is kept per (receiver, source): a stencil now and one sample ahead
+HELD_BEHIND, HELD_AHEAD = 2, 5  # keys kept around a stencil's first key k0: k0 - 2 .. k0 + 5 (others dropped)
 EMPTY = -(2.0**62)  # tag / key of an unused slot (exact in float64: states serialise as float64)
 LARGEST_SCALE = 1e100  # past this |scale| the lazy states are rescaled to scale 1
 
@@ -147,13 +148,18 @@ class FarField:
         return np.where(inside[:, :, None, None], share, 0.0)
 
     def _fill(self, rows: np.ndarray, keys: np.ndarray) -> None:
-        """Compute E for the cache keys that are not held yet (from the source states)."""
+        """Compute E for the cache keys that are not held yet (from the source states) and drop the held keys
+        far from them (a moving receiver leaves its old nodes: no more updates for them)."""
         slots = (keys % CACHE_SLOTS).astype(np.int64)
         for r, row in enumerate(rows):
+            held = self.keys[row]  # (S, slots)
+            far = (held != EMPTY) & ((held < keys[r, 0] - HELD_BEHIND) | (held > keys[r, 0] + HELD_AHEAD))
+            held[far] = EMPTY
+            self.cache[row][far] = 0.0
             for source in range(self.sources):
                 for key, slot in zip(keys[r], slots[r]):
-                    if self.keys[row, source, slot] != key:
-                        self.keys[row, source, slot] = key
+                    if held[source, slot] != key:
+                        held[source, slot] = key
                         self.cache[row, source, slot] = self._node_value(source, int(key))
 
     def _node_value(self, source: int, key: int) -> np.ndarray:

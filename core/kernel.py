@@ -13,8 +13,8 @@ Tabulation (the track is periodic in d, so a source bay suffices):
 * reference part g_ref(|x - xi|, t): the same Timoshenko rail on the smeared support K_vv(omega)/d.
   It carries the slope jump of g at x = xi (the shear force jump) and nothing else; tabulated in
   r = |x - xi| >= 0 on a fine grid, so interpolation never straddles the kink.
-* range: the kernel is tapered to zero over the last ``taper`` metres of the influence range (a raised
-  cosine in |x - xi|, :func:`range_taper`), so that it stays smooth where it is cut.
+* range: the kernel is tapered to zero over the last ``taper`` metres of the influence range (a quintic
+  smoothstep in |x - xi|, :func:`range_taper`), so that it stays smooth where it is cut.
 * support part g - g_ref: smooth except where receiver or source sits on a sleeper, which are
   the ends of each bay; tabulated on nodes covering [0, d] in the source's and the receiver's
   bay-local coordinates (p, y) for bay offsets n = -B..B, interpolated with 4-point cubic Lagrange
@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT_VERSION = 3  # bump whenever tabulation or layout changes: it is part of the cache key
+FORMAT_VERSION = 4  # bump whenever tabulation or layout changes: it is part of the cache key
 FILE_MAGIC = b"RGKERNEL"
 FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
 #: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1, poles Q, near lags L), d, dt,
@@ -105,11 +105,13 @@ class KernelSettings:
 
 
 def range_taper(distance: np.ndarray, influence_range: float, taper: float) -> np.ndarray:
-    """1 up to influence_range - taper, a raised cosine down to 0 at influence_range, 0 beyond (distance in m)."""
+    """1 up to influence_range - taper, then 1 - s^3 (10 - 15 s + 6 s^2) (smoothstep, s the fraction of the
+    taper passed: zero slope and curvature at both ends) down to 0 at influence_range, 0 beyond (m)."""
     phase = (np.asarray(distance, float) - (influence_range - taper)) / taper
-    if np.all(phase <= 0.0):  # the common case: nothing to taper (1 exactly, as the cosine gives it)
+    if np.all(phase <= 0.0):  # the common case: nothing to taper (1 exactly, as the polynomial gives it)
         return np.ones_like(phase)
-    return 0.5 + 0.5 * np.cos(np.pi * np.minimum(np.maximum(phase, 0.0), 1.0))
+    s = np.minimum(np.maximum(phase, 0.0), 1.0)
+    return 1.0 - s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
 def _stencil(u: np.ndarray, last: int) -> tuple[np.ndarray, np.ndarray]:

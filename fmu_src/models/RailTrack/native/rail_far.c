@@ -308,7 +308,16 @@ void rg_far_values(rg_far *far, int row, double position, int shift, const doubl
     int64_t bay, first, q_count = far->poles, nn = far->nodes;
     double stencil[4];
     rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    int64_t first_key = bay * nn + first;
     for (int source = 0; source < far->sources; source++) {
+        for (int64_t slot = 0; slot < RG_CACHE_SLOTS; slot++) { /* drop the keys a moving receiver left */
+            double *held = key_at(far, row, source, slot);
+            if (*held != RG_EMPTY && (*held < (double)(first_key - RG_HELD_BEHIND) ||
+                                      *held > (double)(first_key + RG_HELD_AHEAD))) {
+                *held = RG_EMPTY;
+                memset(cache_at(far, row, source, slot), 0, (size_t)(2 * q_count) * sizeof(double));
+            }
+        }
         double total = 0.0;
         for (int a = 0; a < 4; a++) {
             int64_t key = bay * nn + first + a, slot = ((key % RG_CACHE_SLOTS) + RG_CACHE_SLOTS) % RG_CACHE_SLOTS;

@@ -11,6 +11,8 @@
 #include "rail_kernel.h"
 
 #define RG_CACHE_SLOTS 8
+#define RG_HELD_BEHIND 2 /* keys kept around a stencil's first key k0: k0 - 2 .. k0 + 5 (far_field.py) */
+#define RG_HELD_AHEAD 5
 #define RG_EMPTY (-4611686018427387904.0) /* -2^62: the tag / key of an unused slot */
 #define RG_LARGEST_SCALE 1e100
 

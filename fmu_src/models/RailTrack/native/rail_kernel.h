@@ -102,13 +102,16 @@ static inline double rg_reference_value(const rg_kernel *k, int64_t lag, double 
     return wr[0] * column[0] + wr[1] * column[m] + wr[2] * column[2 * m] + wr[3] * column[3 * m];
 }
 
-/* The range taper at distance (m): 1, a raised cosine over the last `taper` m of the range, 0 beyond
- * (railgreen.kernel.range_taper). */
+/* The range taper at distance (m): 1, a quintic smoothstep over the last `taper` m of the range, 0 beyond
+ * (railgreen.kernel.range_taper, the same operations). */
 static inline double rg_range_taper(const rg_kernel *k, double distance)
 {
     double phase = (distance - (k->influence_range - k->taper)) / k->taper;
-    phase = phase > 0.0 ? (phase < 1.0 ? phase : 1.0) : 0.0;
-    return 0.5 + 0.5 * cos(3.14159265358979323846 * phase);
+    if (phase <= 0.0) {
+        return 1.0;
+    }
+    double s = phase < 1.0 ? phase : 1.0;
+    return 1.0 - s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
 }
 
 /* K_lag(x, xi), m/N: support part from stencils + reference part, tapered to zero at the influence range.

@@ -227,11 +227,14 @@ typedef struct {
     double weights[4];
 } receiver;
 
-/* A source's samples in consecutive ring slots (the lags l0.. in order): views into rg_stream. */
+/* A source's samples in consecutive ring slots (the lags l0.. in order): views into rg_stream, and the range
+ * taper of each sample at the receiver (0 beyond the range). */
+#define SEGMENT_LAGS 256
 typedef struct {
     const double *force, *position, *scaled;  /* scaled: [4][M] from the first sample */
     const int64_t *bay, *first;
     int64_t l0, count;                        /* kernel lag of the first sample, number of samples */
+    double taper[SEGMENT_LAGS];
 } segment;
 
 /* The tables of lags 0..stride-1: the kernel's full ones, or the compact near ones (lags < L). */
@@ -240,11 +243,11 @@ typedef struct {
     int64_t stride;
 } lag_table;
 
-/* F g_ref(|x - xi|, lag) of the segment's sample i (zero beyond the influence range). */
+/* F g_ref(|x - xi|, lag) (tapered) of the segment's sample i. */
 static double reference_one(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g, int64_t i)
 {
     double distance = fabs(r->x - g->position[i]);
-    if (!(distance <= k->influence_range && distance <= (double)(k->ref_nodes - 1) * k->reference_step)) {
+    if (!(g->taper[i] > 0.0 && distance <= (double)(k->ref_nodes - 1) * k->reference_step)) {
         return 0.0;
     }
     int64_t r0;
@@ -253,27 +256,27 @@ static double reference_one(const rg_kernel *k, const lag_table *t, const receiv
     const double *column = t->reference + r0 * t->stride + g->l0 + i;
     double value = wr[0] * column[0] + wr[1] * column[t->stride] + wr[2] * column[2 * t->stride] +
                    wr[3] * column[3 * t->stride];
-    return g->force[i] * value * rg_range_taper(k, distance);
+    return g->force[i] * g->taper[i] * value;
 }
 
-/* sum over the segment of F g_ref(|x - xi|, lag), two lags at a time where they share a stencil. */
+/* sum over the segment of F g_ref(|x - xi|, lag) (tapered), two lags at a time where they share a stencil. */
 static double reference_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
 {
     int64_t m = t->stride, last = k->ref_nodes - 1, i = 0;
-    double step = k->reference_step, table = (double)last * step, total = 0.0;
-    double untapered = k->influence_range - k->taper, limit = table < untapered ? table : untapered;
+    double step = k->reference_step, limit = (double)last * step, total = 0.0;
     v2d paired = {0.0, 0.0};
     for (; i + 2 <= g->count; i += 2) {
         double d0 = fabs(r->x - g->position[i]), d1 = fabs(r->x - g->position[i + 1]);
-        if (d0 <= limit && d1 <= limit) {
+        if (d0 <= limit && d1 <= limit && g->taper[i] > 0.0 && g->taper[i + 1] > 0.0) {
             v2d u = (v2d){d0, d1} / (v2d){step, step};
             int64_t f = rg_stencil_first(u[0], last);
             if (f == rg_stencil_first(u[1], last)) {
                 v2d s = u - (v2d){(double)f, (double)f}, w[4];
                 LAGRANGE_WEIGHTS(s, w);
                 const double *column = t->reference + f * m + g->l0 + i;
-                paired += load2(g->force + i) * (w[0] * load2(column) + w[1] * load2(column + m) +
-                                                 w[2] * load2(column + 2 * m) + w[3] * load2(column + 3 * m));
+                paired += load2(g->force + i) * load2(g->taper + i) *
+                          (w[0] * load2(column) + w[1] * load2(column + m) + w[2] * load2(column + 2 * m) +
+                           w[3] * load2(column + 3 * m));
                 continue;
             }
         }
@@ -286,9 +289,9 @@ static double reference_sum(const rg_kernel *k, const lag_table *t, const receiv
 }
 
 /* Support part of `len` lags on one source stencil from `block` (the table at its first node pair and
- * first lag): sum_l sum_a (F wp_a)(l) sum_b wy_b T[a][b][l]. */
+ * first lag): sum_l taper(l) sum_a (F wp_a)(l) sum_b wy_b T[a][b][l]. */
 static double run_support(const rg_kernel *k, const lag_table *t, const double *block, const double *scaled,
-                          int64_t len, const double wy[4])
+                          const double *taper, int64_t len, const double wy[4])
 {
     int64_t m = t->stride, nn = k->nodes, ring = k->n_lags; /* table rows m apart, scaled rows a ring apart */
     v2d w0 = {wy[0], wy[0]}, w1 = {wy[1], wy[1]}, w2 = {wy[2], wy[2]}, w3 = {wy[3], wy[3]}, paired = {0.0, 0.0};
@@ -297,29 +300,27 @@ static double run_support(const rg_kernel *k, const lag_table *t, const double *
         const double *r0 = block + a * nn * m, *r1 = r0 + m, *r2 = r1 + m, *r3 = r2 + m, *f = scaled + a * ring;
         int64_t i = 0;
         for (; i + 2 <= len; i += 2) {
-            paired += load2(f + i) * (w0 * load2(r0 + i) + w1 * load2(r1 + i) + w2 * load2(r2 + i) +
-                                      w3 * load2(r3 + i));
+            paired += load2(f + i) * load2(taper + i) *
+                      (w0 * load2(r0 + i) + w1 * load2(r1 + i) + w2 * load2(r2 + i) + w3 * load2(r3 + i));
         }
         for (; i < len; i++) {
-            tail += f[i] * (wy[0] * r0[i] + wy[1] * r1[i] + wy[2] * r2[i] + wy[3] * r3[i]);
+            tail += f[i] * taper[i] * (wy[0] * r0[i] + wy[1] * r1[i] + wy[2] * r2[i] + wy[3] * r3[i]);
         }
     }
     return paired[0] + paired[1] + tail;
 }
 
-/* sum over the segment of the support part, in runs of lags whose source stays on one stencil. */
+/* sum over the segment of the support part, in runs of lags whose source stays on one stencil in range. */
 static double support_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
 {
-    double total = 0.0, untapered = k->influence_range - k->taper;
+    double total = 0.0;
     for (int64_t i = 0; i < g->count;) {
-        double distance = fabs(r->x - g->position[i]);
-        if (!(distance <= k->influence_range)) {
+        if (!(g->taper[i] > 0.0)) {
             i++;
             continue;
         }
-        int64_t end = i + 1;  /* a run: one stencil, untapered (a tapered sample is a run of its own) */
-        while (distance <= untapered && end < g->count && g->bay[end] == g->bay[i] && g->first[end] == g->first[i] &&
-               fabs(r->x - g->position[end]) <= untapered) {
+        int64_t end = i + 1;
+        while (end < g->count && g->bay[end] == g->bay[i] && g->first[end] == g->first[i] && g->taper[end] > 0.0) {
             end++;
         }
         int64_t offset = r->bay - g->bay[i];
@@ -327,8 +328,7 @@ static double support_sum(const rg_kernel *k, const lag_table *t, const receiver
             const double *block = t->support +
                                   (((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first) * t->stride +
                                   g->l0 + i;
-            double run = run_support(k, t, block, g->scaled + i, end - i, r->weights);
-            total += distance <= untapered ? run : run * rg_range_taper(k, distance);
+            total += run_support(k, t, block, g->scaled + i, g->taper + i, end - i, r->weights);
         }
         i = end;
     }
@@ -347,10 +347,21 @@ static double pair_sum(const rg_stream *s, int j, double x, int64_t lo, int64_t 
         t = (lag_table){k->near_support, k->near_reference, k->near_lags};
     }
     double total = 0.0;
-    for (int64_t lag = lo; lag < hi;) {  /* lags run through the ring in order; it wraps at most once */
+    segment g;
+    for (int64_t lag = lo; lag < hi;) {  /* lags run through the ring in order, in segments that do not wrap */
         int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag;
-        segment g = {s->force + j * m + slot, s->position + j * m + slot, s->scaled + 4 * j * m + slot,
-                     s->bay + j * m + slot, s->first + j * m + slot, lag + lead, count};
+        count = count < SEGMENT_LAGS ? count : SEGMENT_LAGS;
+        g.force = s->force + j * m + slot; /* (field by field: the taper buffer needs no clearing) */
+        g.position = s->position + j * m + slot;
+        g.scaled = s->scaled + 4 * j * m + slot;
+        g.bay = s->bay + j * m + slot;
+        g.first = s->first + j * m + slot;
+        g.l0 = lag + lead;
+        g.count = count;
+        for (int64_t i = 0; i < count; i++) {
+            double distance = fabs(x - g.position[i]);
+            g.taper[i] = distance <= k->influence_range ? rg_range_taper(k, distance) : 0.0;
+        }
         total += reference_sum(k, &t, &r, &g) + support_sum(k, &t, &r, &g);
         lag += count;
     }
