@@ -152,15 +152,14 @@ class FarField:
         far from them (a moving receiver leaves its old nodes: no more updates for them)."""
         slots = (keys % CACHE_SLOTS).astype(np.int64)
         for r, row in enumerate(rows):
-            held = self.keys[row]  # (S, slots)
+            held = self.keys[row]  # (S, slots), a view
             far = (held != EMPTY) & ((held < keys[r, 0] - HELD_BEHIND) | (held > keys[r, 0] + HELD_AHEAD))
-            held[far] = EMPTY
-            self.cache[row][far] = 0.0
-            for source in range(self.sources):
-                for key, slot in zip(keys[r], slots[r]):
-                    if held[source, slot] != key:
-                        held[source, slot] = key
-                        self.cache[row, source, slot] = self._node_value(source, int(key))
+            if far.any():
+                held[far] = EMPTY
+                self.cache[row][far] = 0.0
+            for source, a in zip(*np.nonzero(held[:, slots[r]] != keys[r])):
+                held[source, slots[r, a]] = keys[r, a]
+                self.cache[row, source, slots[r, a]] = self._node_value(source, int(keys[r, a]))
 
     def _node_value(self, source: int, key: int) -> np.ndarray:
         receiver_bay, node = divmod(key, self.nodes)

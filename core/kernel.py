@@ -118,11 +118,12 @@ def _stencil(u: np.ndarray, last: int) -> tuple[np.ndarray, np.ndarray]:
     """First node index (0..last-3) and 4 cubic Lagrange weights for coordinate u in node units."""
     first = np.minimum(np.maximum(np.floor(u).astype(np.int64) - 1, 0), last - 3)
     s = u - first
+    s1, s2, s3 = s - 1, s - 2, s - 3
     weights = np.empty(np.shape(s) + (4,))
-    weights[..., 0] = -(s - 1) * (s - 2) * (s - 3) / 6
-    weights[..., 1] = s * (s - 2) * (s - 3) / 2
-    weights[..., 2] = -s * (s - 1) * (s - 3) / 2
-    weights[..., 3] = s * (s - 1) * (s - 2) / 6
+    weights[..., 0] = -s1 * s2 * s3 / 6  # the operations, in order, of rail_kernel.h's LAGRANGE_WEIGHTS
+    weights[..., 1] = s * s2 * s3 / 2
+    weights[..., 2] = -s * s1 * s3 / 2
+    weights[..., 3] = s * s1 * s2 / 6
     return first, weights
 
 

@@ -83,7 +83,7 @@ class RailTrackModel:
         self.values[attribute][index] = float(value)
         self._outputs = self._coupling = None
         if self.initialized and attribute in ("F", "x"):
-            self.stream.set_inputs(self.values["F"], self.values["x"])
+            self.stream.set_input(0 if attribute == "F" else 1, index, float(value))
 
     def set_flag(self, attribute: str, value: bool) -> None:
         """Set one of :data:`FLAGS` (fixed parameters); Refused after initialization."""

@@ -120,6 +120,13 @@ class RailStream:
         self.inputs = self._checked(forces, positions)
         self._cache, self._stale = None, True
 
+    def set_input(self, quantity: int, contact: int, value: float) -> None:
+        """One input at the current time: quantity 0 the force (N), 1 the position (m) of a contact."""
+        if not math.isfinite(value):
+            raise ValueError(f"forces and positions must be finite, got {value}")
+        self.inputs[quantity, contact] = value
+        self._cache, self._stale = None, True
+
     def advance(self, n_samples: float) -> None:
         """Commit the live interval and move time on by n_samples * dt (a whole number >= 1, any size, as
         :func:`step_samples` gives it; inputs held until set again)."""
