@@ -9,7 +9,7 @@ method). Masters: a loop in C linked with the FMU's sources/ (benchmarks/native_
 cost), and fmpy's FMU2Slave (Python, ctypes), beside a trivial pythonfmu FMU (fmpy's own cost). The peer
 is a Newmark step of the time-domain FE model of the same track (benchmarks/fe_newmark.py, ~30 000 DOFs,
 banded Cholesky). Everything is built and timed in this one run: read the ratios, absolute times drift
-with the machine's load. --no-long skips the 1 s memory builds (a few minutes of kernel build the first
+with the machine's load (the fast method's C-loop times are the least of three runs). --no-long skips the 1 s memory builds (a few minutes of kernel build the first
 time, 1.5 GB for the exact method's table).
 """
 
@@ -72,8 +72,8 @@ def fmpy_us_per_step(fmu: Path, n: int | None, warmup: int, steps: int) -> float
     return elapsed / steps * 1e6
 
 
-def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int) -> float:
-    """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone)."""
+def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1) -> float:
+    """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone): the least of `repeats` runs."""
     folder = tmp / (fmu.stem + "_src")
     with zipfile.ZipFile(fmu) as archive:
         archive.extractall(folder)
@@ -81,9 +81,10 @@ def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int) -> float:
     sources = [str(ROOT / "benchmarks" / "native_step.c"), *map(str, sorted((folder / "sources").glob("*.c")))]
     subprocess.run(["cc", *(f for f in CFLAGS if f != "-fPIC"), f"-I{fmi_headers()}", f"-I{folder / 'sources'}",
                     *sources, "-o", str(program), "-lm", "-lpthread"], check=True)
-    out = subprocess.run([str(program), str(folder / "resources"), repr(DT), str(warmup), str(steps), repr(SPEED),
-                          repr(SPACING), repr(FREQUENCY)], check=True, capture_output=True, text=True).stdout
-    return float(out.split()[0])
+    command = [str(program), str(folder / "resources"), repr(DT), str(warmup), str(steps), repr(SPEED), repr(SPACING),
+               repr(FREQUENCY)]
+    return min(float(subprocess.run(command, check=True, capture_output=True, text=True).stdout.split()[0])
+               for _ in range(repeats))
 
 
 class Bench:
@@ -100,8 +101,10 @@ class Bench:
         return out
 
     def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
+        """The C loop; the fast method's few microseconds are the least of 3 runs (the exact one's: one run)."""
         warmup = int(round(memory / DT))
-        return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, self.steps)
+        return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, self.steps,
+                             repeats=3 if method == "fast" else 1)
 
     def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
         steps = self.steps if runtime == "native" else self.python_steps
