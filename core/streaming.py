@@ -191,18 +191,23 @@ class RailStream:
         """First stream lag held by the far field: L, or the live interval if longer (at most M)."""
         return min(max(self.kernel.near_lags, self.interval), self.kernel.n_lags)
 
-    def _pole_weights(self, lags: np.ndarray, shift: float, span: float) -> np.ndarray:
-        """(n, Q) pole weights of ring samples at stream lags, seen `shift` samples later: lambda^(lag + shift - L),
-        and for the oldest ring sample (lag M - 1) of a live interval of `span` > M samples the sum over the
-        kernel lags it stands for, up to span - 1 + shift (span inf: for ever)."""
+    def _pole_weights(self, lags: np.ndarray, counts: np.ndarray, shift: float) -> np.ndarray:
+        """(n, Q) pole weights, seen `shift` samples later, of ring samples that each stand for `counts` equal
+        samples from their stream lag on: sum_{j < count} lambda^(lag + j + shift - L) (count inf: for ever)."""
         poles, near = self.kernel.poles, self.kernel.near_lags
         weights = poles[None, :] ** (lags + shift - near)[:, None]
-        oldest = lags == self.kernel.n_lags - 1
-        if np.any(oldest) and span > self.kernel.n_lags:
-            covered = span - (self.kernel.n_lags - 1)  # samples the oldest one stands for
-            rest = 0.0 if math.isinf(covered) else poles ** covered
-            weights[oldest] *= (1.0 - rest) / (1.0 - poles)
+        runs = counts > 1  # (a single sample keeps its plain power: lambda^0 stays exactly 1)
+        if np.any(runs):
+            endless = np.isinf(counts[runs])[:, None]
+            rest = np.where(endless, 0.0, poles[None, :] ** np.where(endless, 0.0, counts[runs][:, None]))
+            weights[runs] *= (1.0 - rest) / (1.0 - poles)
         return weights
+
+    def _counts(self, lags: np.ndarray, span: float) -> np.ndarray:
+        """Samples each ring sample stands for: 1, and for the oldest (lag M - 1) of a live interval of `span`
+        > M samples, all of it from there on (span inf: for ever)."""
+        last = self.kernel.n_lags - 1
+        return np.where((lags == last) & (span > last + 1), span - last, 1.0)
 
     def _sample(self, lag: int) -> tuple[np.ndarray, np.ndarray]:
         """(positions, forces) of the contacts' sample at a stream lag."""
@@ -210,16 +215,21 @@ class RailStream:
         return self.position[:, slot], self.force[:, slot]
 
     def _absorb(self, lags: np.ndarray, shift: float, span: float) -> None:
-        """Hand the committed samples at these stream lags (ascending) to the far field, oldest first, with
-        the weights of `shift` samples later (:meth:`_pole_weights`, the live interval having been `span`)."""
+        """Hand the committed samples at these stream lags (ascending) to the far field, oldest first, with the
+        weights of `shift` samples later (the live interval having been `span`): a run of equal samples of a
+        contact (a standing load, the static start) goes in as one sample with the run's summed weight."""
         if lags.size == 0:
             return
-        lags = lags[::-1]
-        weights = self._pole_weights(lags, shift, span)
         slots = self._slots(lags)
-        sources = np.repeat(np.arange(self.n_contacts), lags.size)
-        self.far.absorb(sources, self.position[:, slots].ravel(), self.force[:, slots].ravel(),
-                        np.tile(weights, (self.n_contacts, 1)))
+        counts = self._counts(lags, span)
+        for contact in range(self.n_contacts):
+            position, force = self.position[contact, slots], self.force[contact, slots]
+            changes = (position[1:] != position[:-1]) | (force[1:] != force[:-1])
+            firsts = np.flatnonzero(np.concatenate([[True], changes]))  # the newest sample of each run
+            run_counts = np.add.reduceat(counts, firsts)
+            order = slice(None, None, -1)  # oldest first
+            weights = self._pole_weights(lags[firsts], run_counts, shift)[order]
+            self.far.absorb(np.full(firsts.size, contact), position[firsts][order], force[firsts][order], weights)
 
     def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
         """Contact positions `samples` dt after the current time, linear from lag known_lag (speed or last two)."""
@@ -275,7 +285,7 @@ class RailStream:
         poles = lags[~near]
         if poles.size:
             slots = self._slots(poles)
-            weights = self._pole_weights(poles, lead, self.interval)
+            weights = self._pole_weights(poles, self._counts(poles, self.interval), lead)
             far = far + self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
         return self._evaluate_at(receivers, lags[near], lead, far=far)
 

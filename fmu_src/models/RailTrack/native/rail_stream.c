@@ -90,20 +90,19 @@ static int64_t near_end(const rg_stream *s)
     return end < m ? end : m;
 }
 
-/* Pole weights weight[Q][2] of the ring sample at a stream lag seen `shift` samples later: lambda^(lag + shift
- * - L); the oldest ring sample (lag M - 1) of a live interval of `span` > M samples stands for the kernel lags
- * up to span - 1 + shift (span infinite: for ever): times (1 - lambda^(span - M + 1)) / (1 - lambda). */
-static void pole_weights(const rg_stream *s, int64_t lag, double shift, double span, double *weight)
+/* Pole weights weight[Q][2], seen `shift` samples later, of a ring sample that stands for `count` equal samples
+ * from its stream lag on: sum_{j < count} lambda^(lag + j + shift - L) (count infinite: for ever); a single
+ * sample keeps its plain power (lambda^0 stays exactly 1). As streaming.py's _pole_weights. */
+static void pole_weights(const rg_stream *s, int64_t lag, double count, double shift, double *weight)
 {
     const rg_kernel *k = s->kernel;
-    int64_t m = k->n_lags;
     for (int64_t q = 0; q < k->n_poles; q++) {
         const double *pole = k->poles + 2 * q;
         rg_pole_power(pole, (double)lag + shift - (double)k->near_lags, weight + 2 * q);
-        if (lag == m - 1 && span > (double)m) {
+        if (count > 1.0) {
             double rest[2] = {0.0, 0.0}, one_minus[2] = {1.0 - pole[0], -pole[1]};
-            if (isfinite(span)) {
-                rg_pole_power(pole, span - (double)(m - 1), rest);
+            if (isfinite(count)) {
+                rg_pole_power(pole, count, rest);
             }
             double factor[2] = {1.0 - rest[0], -rest[1]}, d = one_minus[0] * one_minus[0] + one_minus[1] * one_minus[1];
             double ratio[2] = {(factor[0] * one_minus[0] + factor[1] * one_minus[1]) / d,
@@ -116,17 +115,35 @@ static void pole_weights(const rg_stream *s, int64_t lag, double shift, double s
     }
 }
 
+/* Samples a ring sample stands for: 1, and for the oldest (lag M - 1) of a live interval of `span` > M samples,
+ * all of it from there on (span infinite: for ever). */
+static double sample_count(const rg_stream *s, int64_t lag, double span)
+{
+    int64_t last = s->kernel->n_lags - 1;
+    return lag == last && span > (double)(last + 1) ? span - (double)last : 1.0;
+}
+
 /* Hand the committed samples at stream lags lo..hi-1 to the far field, oldest first, contact by contact,
- * with their weights `shift` samples later (the live interval having been `span`, see pole_weights). */
+ * with their weights `shift` samples later (the live interval having been `span`): a run of equal samples
+ * (a standing load, the static start) goes in as one sample with the run's summed weight. */
 static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, double span)
 {
     int64_t m = s->kernel->n_lags;
     double weight[2 * 1024];
     for (int j = 0; j < s->n; j++) {
+        double count = 0.0;
         for (int64_t lag = hi - 1; lag >= lo; lag--) {
-            pole_weights(s, lag, shift, span, weight);
-            int64_t slot = slot_of(s, lag);
-            rg_far_absorb(&s->far, j, s->position[j * m + slot], s->force[j * m + slot], weight);
+            int64_t at = j * m + slot_of(s, lag);
+            count += sample_count(s, lag, span);
+            if (lag > lo) {
+                int64_t newer = j * m + slot_of(s, lag - 1);
+                if (s->position[newer] == s->position[at] && s->force[newer] == s->force[at]) {
+                    continue; /* the run goes on */
+                }
+            }
+            pole_weights(s, lag, count, shift, weight);
+            rg_far_absorb(&s->far, j, s->position[at], s->force[at], weight);
+            count = 0.0;
         }
     }
 }
@@ -396,7 +413,7 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
             if (s->cross_coupling || r >= s->n || r == j) {
                 double total = pair_sum(s, j, receivers[r], lo, table_hi, lead) + (s->fast ? far[j] : 0.0);
                 for (int64_t lag = pole_lo; lag < hi; lag++) {
-                    pole_weights(s, lag, (double)lead, (double)s->interval, weight);
+                    pole_weights(s, lag, sample_count(s, lag, (double)s->interval), (double)lead, weight);
                     int64_t at = j * m + slot_of(s, lag);
                     total += rg_far_direct(&s->far, receivers[r], s->position[at], s->force[at], weight);
                 }
