@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernel import GreenKernel
+from .kernel import GreenKernel, complex_pairs, from_pairs
 
 CACHE_SLOTS = 8  # receiver nodes whose E is kept per (receiver, source): a stencil now and one sample ahead
 HELD_BEHIND, HELD_AHEAD = 2, 5  # keys kept around a stencil's first key k0: k0 - 2 .. k0 + 5 (others dropped)
@@ -171,7 +171,8 @@ class FarField:
     # ---- state ------------------------------------------------------------------------------------
     def arrays(self) -> list[np.ndarray]:
         """The state as float64 arrays in the serialised order (complex as re, im pairs)."""
-        return [self.tags, _pairs(self.state), _pairs(self.scale), self.keys, _pairs(self.cache)]
+        return [self.tags, complex_pairs(self.state), complex_pairs(self.scale), self.keys,
+                complex_pairs(self.cache)]
 
     def load(self, values: np.ndarray) -> None:
         """Take the state from the concatenated :meth:`arrays` (the layout of :meth:`size`)."""
@@ -180,16 +181,8 @@ class FarField:
             parts.append(values[start: start + template.size].reshape(template.shape))
             start += template.size
         self.tags, state, scale, self.keys, cache = (p.copy() for p in parts)
-        self.state, self.scale, self.cache = _complex(state), _complex(scale), _complex(cache)
+        self.state, self.scale, self.cache = from_pairs(state), from_pairs(scale), from_pairs(cache)
 
     def size(self) -> int:
         """float64 values in :meth:`arrays`."""
         return sum(a.size for a in self.arrays())
-
-
-def _pairs(values: np.ndarray) -> np.ndarray:
-    return np.stack([values.real, values.imag], axis=-1)
-
-
-def _complex(pairs: np.ndarray) -> np.ndarray:
-    return pairs[..., 0] + 1j * pairs[..., 1]

@@ -104,6 +104,16 @@ class KernelSettings:
         return hashlib.sha256(payload.encode()).hexdigest()
 
 
+def complex_pairs(values: np.ndarray) -> np.ndarray:
+    """Complex values as float (re, im) pairs along a new last axis: how files and states store them."""
+    return np.stack([values.real, values.imag], axis=-1)
+
+
+def from_pairs(pairs: np.ndarray) -> np.ndarray:
+    """The complex values of :func:`complex_pairs` output."""
+    return pairs[..., 0] + 1j * pairs[..., 1]
+
+
 def range_taper(distance: np.ndarray, influence_range: float, taper: float) -> np.ndarray:
     """1 up to influence_range - taper, then 1 - s^3 (10 - 15 s + 6 s^2) (smoothstep, s the fraction of the
     taper passed: zero slope and curvature at both ends) down to 0 at influence_range, 0 beyond (m)."""
@@ -230,10 +240,10 @@ class GreenKernel:
         kernel_hash = str(self.metadata["kernel_hash"]).encode()
         if len(kernel_hash) != 64:
             raise ValueError(f"kernel hash {kernel_hash!r} is not 64 hex digits")
-        residues = np.stack([self.residues.real, self.residues.imag], axis=-1)
+        residues = complex_pairs(self.residues)
         payload = np.concatenate([np.ascontiguousarray(compressed[name], "<f4").ravel() for name in STORED]
                                  + [np.ascontiguousarray(residues, "<f4").ravel()])
-        poles = np.ascontiguousarray(np.stack([self.poles.real, self.poles.imag], axis=-1), "<f8")
+        poles = np.ascontiguousarray(complex_pairs(self.poles), "<f8")
         meta = json.dumps(dict(self.metadata, format_version=FORMAT_VERSION)).encode()
         meta += b" " * (-len(meta) % 4)
         body = payload.tobytes() + poles.tobytes() + meta
@@ -287,8 +297,8 @@ class GreenKernel:
         residues = arrays["residues"].astype(float)
         poles = np.frombuffer(body, dtype="<f8", count=2 * n_poles, offset=4 * bounds[-1]).reshape(-1, 2)
         return cls(spacing=meta["spacing"], dt=meta["dt"], support=support, reference=reference,
-                   reference_step=meta["reference_step"], metadata=meta, poles=poles[:, 0] + 1j * poles[:, 1],
-                   residues=residues[..., 0] + 1j * residues[..., 1], near_lags=int(near), n_lags=int(m))
+                   reference_step=meta["reference_step"], metadata=meta, poles=from_pairs(poles),
+                   residues=from_pairs(residues), near_lags=int(near), n_lags=int(m))
 
 
 def file_checksum(body: bytes) -> int:

@@ -105,7 +105,7 @@ void rg_pole_power(const double *pole, double samples, double *power)
 void rg_far_decay(rg_far *far, double samples)
 {
     int64_t q_count = far->poles;
-    double factor[2 * 1024], scale[2 * 1024];
+    double factor[2 * RG_MAX_POLES], scale[2 * RG_MAX_POLES];
     int keep = 1;
     for (int64_t q = 0; q < q_count; q++) {
         rg_pole_power(far->kernel->poles + 2 * q, samples, factor + 2 * q);
@@ -127,7 +127,7 @@ void rg_far_decay(rg_far *far, double samples)
         memcpy(far->scale, scale, (size_t)(2 * q_count) * sizeof(double));
         return;
     }
-    double rescale[2 * 1024];
+    double rescale[2 * RG_MAX_POLES];
     for (int64_t q = 0; q < q_count; q++) {
         cdiv(factor + 2 * q, far->scale + 2 * q, rescale + 2 * q);
     }
@@ -179,7 +179,7 @@ void rg_far_absorb(rg_far *far, int source, double position, double force, const
         *tag = (double)bay;
         memset(state_at(far, source, slot, 0), 0, (size_t)(nn * q_count * 2) * sizeof(double));
     }
-    double amounts[4], scaled_weight[2 * 1024];
+    double amounts[4], scaled_weight[2 * RG_MAX_POLES];
     int unit = 1; /* weight 1 for every pole: a sample entering at lag L, the common case */
     for (int64_t q = 0; q < q_count; q++) {
         cmul(weight + 2 * q, far->scale + 2 * q, scaled_weight + 2 * q);
@@ -203,7 +203,7 @@ void rg_far_absorb(rg_far *far, int source, double position, double force, const
                 continue;
             }
             int64_t node = node_key - receiver_bay * nn;
-            double *cache = cache_at(far, row, source, s), sum[2 * 1024];
+            double *cache = cache_at(far, row, source, s), sum[2 * RG_MAX_POLES];
             const double *r0 = residues_at(far, offset, first, node), *r1 = residues_at(far, offset, first + 1, node);
             const double *r2 = residues_at(far, offset, first + 2, node), *r3 = residues_at(far, offset, first + 3, node);
             for (int64_t q = 0; q < 2 * q_count; q++) {
@@ -326,7 +326,7 @@ void rg_far_values(rg_far *far, int row, double position, int shift, const doubl
                 *stored = (double)key;
                 node_value(far, source, key, cache);
             }
-            double share[2 * 1024];
+            double share[2 * RG_MAX_POLES];
             if (shift == -1) {
                 moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
             }

@@ -130,7 +130,7 @@ static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint32_t *meta_b
     int sane = s->n_lags >= 2 && s->rank >= 1 && s->offsets >= 1 && s->offsets % 2 == 1 && s->nodes >= 4 &&
                s->half >= 1 && s->half <= s->nodes && 2 * s->half >= s->nodes && s->ref_rank >= 1 &&
                s->ref_nodes >= 4 && k->spacing > 0 && k->dt > 0 && k->reference_step > 0 && k->influence_range > 0 &&
-               k->taper > 0 && k->taper < k->influence_range && s->poles >= 1 && s->poles <= 1024 &&
+               k->taper > 0 && k->taper < k->influence_range && s->poles >= 1 && s->poles <= RG_MAX_POLES &&
                s->near_lags >= 1 && s->near_lags < s->n_lags &&
                s->n_lags < 100000000 && s->rank < 100000 && s->offsets < 100000 && s->nodes < 10000 &&
                s->ref_nodes < 10000000 && s->ref_rank < 100000 && *meta_bytes % 4 == 0 && *meta_bytes < (1u << 24);

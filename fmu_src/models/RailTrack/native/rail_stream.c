@@ -129,7 +129,7 @@ static double sample_count(const rg_stream *s, int64_t lag, double span)
 static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, double span)
 {
     int64_t m = s->kernel->n_lags;
-    double weight[2 * 1024];
+    double weight[2 * RG_MAX_POLES];
     for (int j = 0; j < s->n; j++) {
         double count = 0.0;
         for (int64_t lag = hi - 1; lag >= lo; lag--) {
@@ -403,7 +403,7 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
         table_hi = hi < split ? hi : split;
         pole_lo = lo > split ? lo : split;
     }
-    double weight[2 * 1024];
+    double weight[2 * RG_MAX_POLES];
     for (int r = 0; r < n_receivers; r++) {
         if (s->fast) {
             rg_far_values(&s->far, r, receivers[r], shift, moving_position, moving_force, far);
