@@ -186,6 +186,16 @@ class RailStream:
         return (self.kernel.evaluate(ahead, ahead, np.zeros(self.n_contacts, int)),
                 self.kernel.evaluate(ahead, now, np.ones(self.n_contacts, int)))
 
+    def compliance_matrices(self, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(C0, C1), (n, n) m/N: the kernel weights of contact j's force at lags 0 and 1 at contact i one sample
+        ahead (diagonals: :meth:`compliances`; off-diagonals zero without cross coupling). With them the
+        displacement one sample ahead is complete: w(t + dt) = predicted + C1 F(t) + C0 F(t + dt)."""
+        ahead, now = self._extrapolated(1, 0, velocity), self._extrapolated(0, 0, velocity)
+        shape = (self.n_contacts, self.n_contacts)
+        matrices = (self.kernel.evaluate(ahead[:, None], ahead[None, :], np.zeros(shape, int)),
+                    self.kernel.evaluate(ahead[:, None], now[None, :], np.ones(shape, int)))
+        return matrices if self.cross_coupling else tuple(m * np.eye(self.n_contacts) for m in matrices)
+
     # ---- internals --------------------------------------------------------------------------------
     def _near_end(self) -> int:
         """First stream lag held by the far field: L, or the live interval if longer (at most M)."""

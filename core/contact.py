@@ -1,0 +1,296 @@
+"""A rail that carries the wheel contact: per contact the Hertz spring and, by contract, the unsprung mass and
+the primary suspension, solved implicitly with the rail at every kernel sample (numpy only, free of FMI).
+
+Contracts (:data:`CONTRACTS`; what the vehicle model keeps, what it exchanges per contact i):
+
+* ``suspension``: rail side = unsprung mass + primary spring and damper + Hertz contact. In: the vehicle's
+  attachment point above the wheel ``za``, ``vza`` (m, m/s), the contact's ``x``, ``v``. Out: ``S``, ``S_mean``
+  (N, the suspension force pushing the vehicle up; its mean over the last communication step), ``z``, ``vz``,
+  ``F``, ``w``. The vehicle is then its sprung part only.
+* ``wheel``: rail side = unsprung mass + Hertz contact. In: ``S`` (N, the suspension force on the wheel,
+  positive down), ``x``, ``v``. Out: ``z``, ``vz``, ``F``, ``F_mean``, ``w``.
+* ``hertz``: rail side = the Hertz contact only. In: the wheel's ``z``, ``vz``, ``x``, ``v``. Out: ``F``,
+  ``F_mean`` (N, what a vehicle with a coarse step should apply), ``w``.
+
+Every contract also takes ``r_wheel`` (m, wheel-fixed roughness, held over a step); the rail-fixed roughness
+(a table and a sine, :class:`Roughness`) is evaluated at each contact's position at every sample.
+
+Coordinates: ``z``, ``za`` are displacements from the static equilibrium of the start, positive down (a vehicle
+at rest in equilibrium sends zeros); ``w`` (m) and ``F`` (N) are absolute. Per contact and kernel sample dt:
+
+    m z'' = S + m g - F,    S = S0 + k (za - z) + c (vza - vz)    (``wheel``: S is the input)
+    F = C_H max(d, 0)^1.5,  d = z + z_eq - w + r,    w = w_known + C0 F    (RailStream.predicted, compliance_matrices)
+
+Newmark's average acceleration makes z linear in F, so F is the root of one monotone scalar equation
+(:func:`~railgreen.wheel.hertz_root`): the stiff contact never sees a delayed rail. Within a communication
+step the inputs are extrapolated linearly to each sample (x with v, za with vza, z with vz), S is held. For
+``hertz`` the wheel's motion within a step is predicted by an interface model: a proxy of the wheel's mass,
+started from the vehicle's z, vz, driven by the non-contact force the vehicle's last step implies
+(Q = F_mean + m dvz / h, held) and by the contact force solved with it; ``mass = 0`` gives plain linear
+extrapolation. The start is the static equilibrium under F0 = S0 + m g (``wheel``: the S it is started with),
+the loads having moved at their speeds for ever (:meth:`RailStream.start`).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from .kernel import GreenKernel
+from .streaming import RailStream
+from .wheel import _hertz_root as hertz_root  # (made public with the Wheel's timing work)
+
+CONTRACTS = ("suspension", "wheel", "hertz")
+#: the inputs of each contract (per contact), in the order of the model's variable list
+CONTRACT_INPUTS = {"suspension": ("za", "vza", "x", "v", "r_wheel"), "wheel": ("S", "x", "v", "r_wheel"),
+                   "hertz": ("z", "vz", "x", "v", "r_wheel")}
+CONTRACT_OUTPUTS = {"suspension": ("S", "S_mean", "z", "vz", "F", "w"), "wheel": ("z", "vz", "F", "F_mean", "w"),
+                    "hertz": ("F", "F_mean", "w")}
+
+
+@dataclass(frozen=True)
+class ContactParameters:
+    """Shared by all contacts. SI: mass kg (``hertz``: the interface model's), static_load N (S0: the static
+    suspension force; ``wheel``: the start value of S), hertz_constant N/m^1.5, suspension stiffness N/m and
+    damping N s/m (``suspension`` only), gravity m/s^2 (on the unsprung mass)."""
+
+    mass: float = 600.0
+    static_load: float = 60000.0
+    hertz_constant: float = 9.4e10
+    suspension_stiffness: float = 1.2e6
+    suspension_damping: float = 1e4
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{f.name} must be a finite number >= 0, got {value!r}")
+        if self.hertz_constant <= 0:
+            raise ValueError(f"hertz_constant must be > 0, got {self.hertz_constant!r}")
+
+    @property
+    def static_force(self) -> float:
+        """F0 = S0 + m g, N: the contact force of the static equilibrium."""
+        return self.static_load + self.mass * self.gravity
+
+
+class RoughnessFileError(ValueError):
+    """A roughness file that cannot be used (the message names the file, the line and what is wrong)."""
+
+
+@dataclass(frozen=True)
+class Roughness:
+    """Rail-fixed roughness r(x), m (positive: a bump toward the wheel): a table (linear between its points,
+    zero outside) plus a sine a sin(2 pi x / wavelength)."""
+
+    x: tuple[float, ...] = ()
+    r: tuple[float, ...] = ()
+    amplitude: float = 0.0
+    wavelength: float = 1.0
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        value = self.amplitude * np.sin(2 * np.pi * x / self.wavelength)
+        if self.x:
+            value = value + np.interp(x, self.x, self.r, left=0.0, right=0.0)
+        return value
+
+    def slope(self, x: np.ndarray) -> np.ndarray:
+        """dr/dx at x (the table's slope of the segment x lies in, zero outside)."""
+        x = np.asarray(x, dtype=float)
+        k = 2 * np.pi / self.wavelength
+        value = self.amplitude * k * np.cos(k * x)
+        if self.x:
+            table_x, table_r = np.asarray(self.x), np.asarray(self.r)
+            segment = np.clip(np.searchsorted(table_x, x, side="right") - 1, 0, table_x.size - 2)
+            slopes = np.diff(table_r) / np.diff(table_x)
+            inside = (x >= table_x[0]) & (x < table_x[-1])
+            value = value + np.where(inside, slopes[segment], 0.0)
+        return value
+
+
+def read_roughness(path: Path) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(x, r) of a roughness CSV: header ``x,r`` (metres), at least two rows, finite, x strictly increasing."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as stream:
+            rows = list(csv.reader(stream))
+    except OSError as err:
+        raise RoughnessFileError(f"roughness file {path}: cannot be read ({err.strerror})") from None
+    if not rows or [cell.strip() for cell in rows[0]] != ["x", "r"]:
+        raise RoughnessFileError(f"roughness file {path}: the first line must be the header 'x,r' (metres)")
+    values = []
+    for line, row in enumerate(rows[1:], start=2):
+        try:
+            x, r = (float(cell) for cell in row)
+        except ValueError:
+            raise RoughnessFileError(f"roughness file {path}, line {line}: expected two numbers x,r, got {row}") from None
+        if not (math.isfinite(x) and math.isfinite(r)):
+            raise RoughnessFileError(f"roughness file {path}, line {line}: values must be finite, got {row}")
+        if values and not x > values[-1][0]:
+            raise RoughnessFileError(f"roughness file {path}, line {line}: x must increase strictly ({x} after "
+                                     f"{values[-1][0]})")
+        values.append((x, r))
+    if len(values) < 2:
+        raise RoughnessFileError(f"roughness file {path}: needs at least two rows, has {len(values)}")
+    x, r = zip(*values)
+    return tuple(x), tuple(r)
+
+
+def contact_forces(base: np.ndarray, slopes: np.ndarray, hertz_constant: float, guess: np.ndarray) -> np.ndarray:
+    """F (N) with F_i = C_H max(base_i - sum_j slopes_ij F_j, 0)^1.5 (base m, slopes m/N): Gauss-Seidel over the
+    contacts, each a scalar Hertz root, to 1e-13 of the force (the off-diagonal slopes, through the rail or a
+    vehicle frame, are small beside the diagonal ones)."""
+    force = np.array(guess, dtype=float)
+    for _ in range(100):
+        previous = force.copy()
+        for i in range(force.size):
+            others = slopes[i] @ force - slopes[i, i] * force[i]
+            force[i] = hertz_root(base[i] - others, slopes[i, i], hertz_constant)
+        if np.max(np.abs(force - previous)) <= 1e-13 * max(np.max(np.abs(force)), 1.0):
+            return force
+    raise ArithmeticError("the contact forces did not converge (off-diagonal compliances too large)")
+
+
+@dataclass
+class Unsprung:
+    """The per-contact state at the last sample: z (m, from the start's equilibrium), vz (m/s), az (m/s^2),
+    contact force F (N) and suspension force S (N), and the impulses of the current step (N s)."""
+
+    z: np.ndarray
+    vz: np.ndarray
+    az: np.ndarray
+    force: np.ndarray
+    suspension: np.ndarray
+
+    def copy(self) -> Unsprung:
+        return Unsprung(*(np.array(getattr(self, f.name)) for f in fields(self)))
+
+
+class ContactRail:
+    """N contacts of one contract on a rail kernel: start, sub-step at the kernel dt, outputs (no FMI)."""
+
+    def __init__(self, kernel: GreenKernel, contract: str, contacts: int, parameters: ContactParameters,
+                 roughness: Roughness = Roughness(), cross_coupling: bool = True, method: str = "fast") -> None:
+        if contract not in CONTRACTS:
+            raise ValueError(f"contract must be one of {CONTRACTS}, got {contract!r}")
+        self.kernel, self.contract, self.contacts = kernel, contract, int(contacts)
+        self.parameters, self.roughness = parameters, roughness
+        self.stream = RailStream(kernel, self.contacts, cross_coupling=cross_coupling, method=method)
+        self.state: Unsprung | None = None
+        self.offset = np.zeros(self.contacts)  # z_eq, m: absolute wheel position of z = 0
+        self.means = np.zeros(self.contacts)  # F_mean or S_mean of the last step, N
+        self.proxy_load = np.zeros(self.contacts)  # hertz: the interface model's non-contact force Q, N
+        self.vz_before = np.zeros(self.contacts)  # hertz: the vehicle's vz at the last communication point, m/s
+        self.last_span = 0.0  # hertz: length of the last communication step, s
+        self.w = np.zeros(self.contacts)  # rail displacement at the contacts now, m
+        self.time = 0.0  # s since the start
+
+    # ---- start --------------------------------------------------------------------------------------
+    def start(self, inputs: dict[str, np.ndarray]) -> None:
+        """Static equilibrium at the inputs' positions, the loads having moved at their speeds for ever."""
+        p, x, v = self.parameters, inputs["x"], inputs["v"]
+        load = inputs["S"] + p.mass * p.gravity if self.contract == "wheel" else np.full(self.contacts, p.static_force)
+        self.stream.start(load, x, static=True, speeds=v)
+        w0 = self.stream.displacements()[: self.contacts]
+        r0 = self.roughness(x) + inputs["r_wheel"]
+        vz0 = -v * self.roughness.slope(x)  # the wheel already follows the rail's roughness: no start impact
+        vehicle_z = {"suspension": "za", "hertz": "z"}.get(self.contract)  # the vehicle's z of the wheel at the start
+        z0 = np.array(inputs[vehicle_z], float) if vehicle_z else np.zeros(self.contacts)
+        self.offset = w0 + (load / p.hertz_constant) ** (2 / 3) - r0 - z0
+        if self.contract == "hertz":
+            vz0 = inputs["vz"]
+        suspension = self._suspension_force(inputs, 0.0, z0, vz0) if self.contract == "suspension" else load - p.mass * p.gravity
+        az = (suspension + p.mass * p.gravity - load) / p.mass if p.mass > 0 else np.zeros(self.contacts)
+        self.state = Unsprung(z=np.array(z0, float), vz=np.array(vz0, float), az=az, force=load.copy(),
+                              suspension=np.array(suspension, float))
+        self.means = (self.state.suspension if self.contract == "suspension" else self.state.force).copy()
+        self.proxy_load, self.vz_before, self.last_span = load.copy(), np.array(vz0, float), 0.0
+        self.w = w0
+        self.time = 0.0
+
+    # ---- stepping -----------------------------------------------------------------------------------
+    def step(self, inputs: dict[str, np.ndarray], samples: int) -> None:
+        """Advance `samples` kernel samples from the current communication point, whose inputs these are."""
+        dt, state = self.kernel.dt, self.state
+        if self.contract == "hertz":
+            self._start_proxy(inputs, samples * dt)
+        impulse = np.zeros(self.contacts)
+        for k in range(1, samples + 1):
+            before = state.suspension if self.contract == "suspension" else state.force
+            self._advance_sample(inputs, k * dt)
+            after = state.suspension if self.contract == "suspension" else state.force
+            impulse += 0.5 * (before + after)
+        self.means = impulse / samples
+        self.time += samples * dt
+
+    def _start_proxy(self, inputs: dict[str, np.ndarray], span: float) -> None:
+        """hertz: the interface model starts at the vehicle's z, vz; its load Q from the vehicle's last step."""
+        state, p = self.state, self.parameters
+        if self.last_span > 0:
+            self.proxy_load = self.means + p.mass * (inputs["vz"] - self.vz_before) / self.last_span
+        state.z, state.vz = np.array(inputs["z"], float), np.array(inputs["vz"], float)
+        state.az = (self.proxy_load - state.force) / p.mass if p.mass > 0 else np.zeros(self.contacts)
+        self.vz_before, self.last_span = np.array(inputs["vz"], float), span
+
+    def _advance_sample(self, inputs: dict[str, np.ndarray], tau: float) -> None:
+        """One kernel sample, tau s after the communication point: solve each contact with the rail, then commit."""
+        p, state, dt = self.parameters, self.state, self.kernel.dt
+        x = inputs["x"] + inputs["v"] * tau
+        c0, c1 = self.stream.compliance_matrices(inputs["v"])
+        w_known = self.stream.predicted(0, inputs["v"]) + c1 @ state.force
+        roughness = self.roughness(x) + inputs["r_wheel"]
+        if self.contract == "hertz" and p.mass == 0:
+            z, vz = inputs["z"] + inputs["vz"] * tau, np.array(inputs["vz"], float)
+            force = contact_forces(z + self.offset - w_known + roughness, c0, p.hertz_constant, state.force)
+            state.z, state.vz = z, vz
+        else:
+            force = self._implicit_wheel(inputs, tau, w_known, c0, roughness)
+        state.force = force
+        self.w = w_known + c0 @ force
+        self.stream.advance(1)
+        self.stream.set_inputs(force, x)
+
+    def _implicit_wheel(self, inputs: dict[str, np.ndarray], tau: float, w_known: np.ndarray, c0: np.ndarray,
+                        roughness: np.ndarray) -> np.ndarray:
+        """The unsprung mass over one sample (Newmark average acceleration) solved with the contact: with R the
+        non-contact forces at the new time were a_new = 0, (m + k dt^2/4 + c dt/2) a_new = R - F. Returns F (N)
+        and updates the state."""
+        p, state, dt = self.parameters, self.state, self.kernel.dt
+        k, c = (p.suspension_stiffness, p.suspension_damping) if self.contract == "suspension" else (0.0, 0.0)
+        z_free = state.z + dt * state.vz + dt * dt / 4 * state.az
+        v_free = state.vz + dt / 2 * state.az
+        applied = {"suspension": lambda: self._suspension_force(inputs, tau, z_free, v_free),
+                   "wheel": lambda: np.asarray(inputs["S"], float),
+                   "hertz": lambda: self.proxy_load - p.mass * p.gravity}[self.contract]()
+        effective_mass = p.mass + k * dt * dt / 4 + c * dt / 2
+        load = applied + p.mass * p.gravity  # R: non-contact forces at the new time if a_new = 0
+        compliance = dt * dt / (4 * effective_mass)
+        base = z_free + compliance * load + self.offset - w_known + roughness
+        force = contact_forces(base, c0 + compliance * np.eye(self.contacts), p.hertz_constant, state.force)
+        az = (load - force) / effective_mass
+        state.z = z_free + dt * dt / 4 * az
+        state.vz = v_free + dt / 2 * az
+        state.az = az
+        if self.contract == "suspension":
+            state.suspension = self._suspension_force(inputs, tau, state.z, state.vz)
+        return force
+
+    def _suspension_force(self, inputs: dict[str, np.ndarray], tau: float, z: np.ndarray, vz: np.ndarray) -> np.ndarray:
+        """S = S0 + k (za - z) + c (vza - vz) with the attachment extrapolated tau s past the communication point."""
+        p = self.parameters
+        za = inputs["za"] + inputs["vza"] * tau
+        return p.static_load + p.suspension_stiffness * (za - z) + p.suspension_damping * (inputs["vza"] - vz)
+
+    # ---- outputs ------------------------------------------------------------------------------------
+    def outputs(self) -> dict[str, np.ndarray]:
+        """Every output of the contract at the current time (S_mean / F_mean: over the last step)."""
+        state = self.state
+        values = {"F": state.force, "w": self.w, "z": state.z, "vz": state.vz, "S": state.suspension,
+                  "S_mean": self.means, "F_mean": self.means}
+        return {name: np.array(values[name], float) for name in CONTRACT_OUTPUTS[self.contract]}
