@@ -32,6 +32,8 @@ from .fmus.fmi.model_description import fmi3_groups, model_description, model_de
 from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c_string, compile_library,
                               config_header, model_sources, platform_of)
 from .fmus.fmi.variables import Variable
+from .contact import CONTRACTS, read_roughness
+from .fmus.models.RailContact import variables as railcontact
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
 from .far_field import FarField
@@ -50,6 +52,7 @@ RUNTIMES = ("python", "native")
 DEFAULT_CACHE = Path(".cache") / "kernels"  # below the folder the build runs in
 RAILTRACK_RUNTIME = ("kernel.py", "far_field.py", "streaming.py", "railtrack.py")  # railgreen modules the Python runtime vendors
 WHEEL_RUNTIME = ("wheel.py",)  # the wheel needs no rail runtime
+CONTACT_RUNTIME = (*RAILTRACK_RUNTIME, "wheel.py", "contact.py", "contact_model.py")
 
 
 @dataclass(frozen=True)
@@ -178,6 +181,47 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
             "kernel_bytes": kernel.metadata["stored_bytes"], "kernel_build_seconds": kernel.metadata.get("build_seconds"),
             "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
             "problems": problems}
+
+
+def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(), contacts: int = 1,
+                      out: Path = Path("dist") / "RailContact.fmu", settings: KernelSettings = KernelSettings(),
+                      cache_dir: Path = DEFAULT_CACHE, initial_positions: tuple[float, ...] | None = None,
+                      roughness: Path | None = None, progress: bool = True, runtime: str | None = "python",
+                      method: str = "fast") -> dict:
+    """Build and validate a RailContact FMU: the rail carrying the contacts of one contract (suspension, wheel,
+    hertz; see railgreen.contact), optionally with a rail-fixed roughness table (CSV x,r in m, checked here).
+    The Python runtime only, for now."""
+    if contract not in CONTRACTS:
+        raise ValueError(f"--contact must be one of {', '.join(CONTRACTS)}, got {contract!r}")
+    if contacts < 1:
+        raise ValueError(f"--contacts must be >= 1, got {contacts}")
+    if runtime not in (None, "python"):
+        raise ValueError(f"--contact {contract} has the Python runtime only so far (its native twin is not written "
+                         f"yet): use --runtime python")
+    if method not in METHODS:
+        raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    table = read_roughness(roughness) if roughness is not None else None  # a bad file fails before the kernel build
+    started = time.perf_counter()
+    track = TrackParameters.from_toml(track_file)
+    kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
+    positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))
+    if len(positions) != contacts:
+        raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
+    config = {"contract": contract, "contacts": contacts, "initial_positions": list(positions), "method": method,
+              "kernel_hash": kernel.metadata["kernel_hash"], "roughness_table": table is not None}
+    resources = {railcontact.KERNEL_FILE: kernel_file}
+    if roughness is not None:
+        resources[railcontact.ROUGHNESS_FILE] = Path(roughness)
+    spec = FmuSpec(name="RailContact", variables=railcontact.contact_variables(contract, contacts, positions),
+                   description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}) carrying {contacts} "
+                                f"contact(s), contract {contract}; kernel dt {settings.dt} s, {method} method"
+                                + (f", roughness table of {len(table[0])} points" if table else "")),
+                   step=settings.dt, runtime_modules=CONTACT_RUNTIME, resources=resources, config=config,
+                   config_file=railcontact.CONFIG_FILE)
+    model_identifier, problems = pack_python(spec=spec, tag=build_tag(spec, "python"), out=Path(out))
+    return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
+            "runtime": "python", "contract": contract, "kernel_file": str(kernel_file),
+            "seconds": time.perf_counter() - started, "problems": problems}
 
 
 def build_wheel_fmu(*, out: Path = Path("dist") / "Wheel.fmu", step: float = KernelSettings().dt) -> dict:
@@ -408,6 +452,6 @@ def write_ssp(*, system: str, out: Path, fmus: dict[str, Path], fields: dict[str
     return out
 
 
-__all__ = ["FmuSpec", "RUNTIMES", "SYSTEMS", "build_coupled_system", "build_railtrack_fmu", "build_wheel_fmu",
+__all__ = ["FmuSpec", "RUNTIMES", "SYSTEMS", "build_contact_fmu", "build_coupled_system", "build_railtrack_fmu", "build_wheel_fmu",
            "check_value_references", "default_runtime", "pack_native", "pack_python", "railtrack_config",
            "write_ssp"]

@@ -20,10 +20,11 @@ HERE = Path(__file__).resolve().parent
 EXAMPLES = HERE.parent / "examples"
 
 
-def run(function: str, timeout: float = 600, **kwargs) -> dict:
-    """Run fmu_runner.<function>(**kwargs) in a subprocess; return its JSON result (errors re-raised)."""
-    code = (f"import json, sys; import fmu_runner; "  # run in tests/: fmu_runner imports from there
-            f"print('RESULT' + json.dumps(fmu_runner.{function}(**json.loads(sys.stdin.read()))), flush=True)")
+def run(function: str, timeout: float = 600, module: str = "fmu_runner", **kwargs) -> dict:
+    """Run <module>.<function>(**kwargs) (a module in tests/) in a subprocess; return its JSON result (errors
+    re-raised)."""
+    code = (f"import json, sys; import {module}; "  # run in tests/: the module imports from there
+            f"print('RESULT' + json.dumps({module}.{function}(**json.loads(sys.stdin.read()))), flush=True)")
     proc = subprocess.run([sys.executable, "-c", code], input=json.dumps(kwargs), capture_output=True, text=True,
                           timeout=timeout, cwd=HERE)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT")]

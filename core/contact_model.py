@@ -1,0 +1,211 @@
+"""The RailContact model: what a contact-carrying rail FMU does, for either contract (numpy only, free of FMI).
+
+Variables are addressed by attribute and index (parameters: index -1): the shared parameters of
+:class:`~railgreen.contact.ContactParameters`, ``roughness_amplitude`` and ``roughness_wavelength`` (m) and the
+flag ``cross_coupling`` (fixed parameters); the contract's inputs and outputs per contact
+(:data:`~railgreen.contact.CONTRACT_INPUTS`, ``CONTRACT_OUTPUTS``). The rules are the RailTrack model's:
+
+* in initialization mode the outputs show the start (static equilibrium) under the current values; the model
+  starts when initialization ends, and again at the first step if the inputs changed in between (a master
+  that passes connected values only before the first step, as libcosim and Ecos do, starts from those);
+* fixed parameters can be set only before initialization ends; invalid ones are refused when it ends;
+* an input that is not finite or beyond its limit (:data:`~railgreen.railtrack.LIMITS`) is refused with a
+  message, the last valid value kept, and the next step is refused;
+* a step is a positive integer multiple of the kernel dt, sub-stepped at dt (inputs extrapolated linearly);
+* a state is the bytes of :meth:`to_bytes`.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import asdict, fields
+
+import numpy as np
+
+from .contact import CONTRACT_INPUTS, CONTRACTS, ContactParameters, ContactRail, Roughness, Unsprung
+from .kernel import GreenKernel
+from .railtrack import Refused, ValueKept
+from .streaming import StepRefused, format_real, step_samples
+
+LIMITS = {"F": 1e12, "S": 1e12, "x": 1e9, "v": 1e6, "z": 1.0, "za": 1.0, "vz": 1e3, "vza": 1e3, "r_wheel": 0.1}
+PARAMETERS = (*(f.name for f in fields(ContactParameters)), "roughness_amplitude", "roughness_wavelength")
+STATE_MAGIC = b"RGCONTC\0"
+STATE_VERSION = 1
+#: magic, version, contract, contacts, n_lags, head, interval, steps_done, cross_coupling, kernel hash
+STATE_HEADER = struct.Struct("<8s4I3qi64s")
+
+
+class ContactRailModel:
+    """A RailContact FMU's behaviour: N contacts of one contract on one kernel."""
+
+    def __init__(self, kernel: GreenKernel, contract: str, contacts: int, initial_positions: tuple[float, ...],
+                 table: tuple[tuple[float, ...], tuple[float, ...]] = ((), ()), method: str = "fast") -> None:
+        if contract not in CONTRACTS:
+            raise ValueError(f"contract must be one of {CONTRACTS}, got {contract!r}")
+        if len(initial_positions) != contacts:
+            raise ValueError(f"{len(initial_positions)} initial positions for {contacts} contacts")
+        self.kernel, self.contract, self.contacts, self.method = kernel, contract, int(contacts), method
+        self.start_positions, self.table = tuple(float(x) for x in initial_positions), table
+        self.reset()
+
+    def reset(self) -> None:
+        """Start values of all variables, not initialized: as a new instance."""
+        defaults = ContactParameters()
+        self.parameters = {**asdict(defaults), "roughness_amplitude": 0.0, "roughness_wavelength": 1.0}
+        self.cross_coupling = True
+        self.inputs = {name: np.zeros(self.contacts) for name in CONTRACT_INPUTS[self.contract]}
+        self.inputs["x"] = np.array(self.start_positions)
+        if "S" in self.inputs:
+            self.inputs["S"][:] = defaults.static_load
+        self.rail: ContactRail | None = None
+        self.initialized, self.steps_done, self.problem = False, 0, ""
+        self.started_with: np.ndarray | None = None
+
+    # ---- variables ----------------------------------------------------------------------------------
+    def set_real(self, attribute: str, index: int, value: float) -> None:
+        """Set a parameter (index -1) or an input element; Refused if not accepted."""
+        if attribute in PARAMETERS:
+            self._fixed(attribute)
+            self.parameters[attribute] = float(value)
+            self.rail = None
+            return
+        name, limit = f"{attribute}[{index + 1}]", LIMITS[attribute]
+        if not abs(value) <= limit:
+            why = "is not finite" if not math.isfinite(value) else f"is beyond +-{format_real(limit)}"
+            self.problem = f"{name} = {format_real(value)} {why}; the last valid value is kept"
+            raise ValueKept(self.problem)
+        self.inputs[attribute][index] = float(value)
+        if not self.initialized:
+            self.rail = None
+
+    def set_flag(self, attribute: str, value: bool) -> None:
+        """cross_coupling (a fixed parameter)."""
+        self._fixed(attribute)
+        self.cross_coupling, self.rail = bool(value), None
+
+    def get_real(self, attribute: str, index: int) -> float:
+        """A parameter (index -1), an input or an output element at the current time."""
+        if attribute in PARAMETERS:
+            return self.parameters[attribute]
+        if attribute in self.inputs:
+            return float(self.inputs[attribute][index])
+        self._ensure_started()
+        return float(self.rail.outputs()[attribute][index])
+
+    def _fixed(self, attribute: str) -> None:
+        if self.initialized:
+            raise Refused(f"{attribute} is a fixed parameter: it can be set only before initialization ends")
+
+    # ---- life cycle ---------------------------------------------------------------------------------
+    def exit_initialization(self) -> None:
+        """Check the parameters and start; Refused (with the reason) for invalid ones."""
+        self._start()
+        self.initialized = True
+
+    def step(self, current_time: float, step_size: float) -> None:
+        """Advance by step_size s from current_time s; Refused (model unchanged) if the step cannot be taken."""
+        if self.problem:
+            problem, self.problem = self.problem, ""
+            raise Refused(f"step at t = {format_real(current_time)} refused: {problem}")
+        try:
+            samples = step_samples(step_size, self.kernel.dt)
+        except StepRefused as refusal:
+            raise Refused(str(refusal)) from None
+        if samples > 2**31:
+            raise Refused(f"communication step {format_real(step_size)} s refused: this model sub-steps every kernel "
+                          f"time step and takes at most 2^31 of them per step")
+        if not self.initialized:
+            self.exit_initialization()
+        if self.steps_done == 0 and not np.array_equal(self._current(), self.started_with):
+            self._start()  # the master passed its values after initialization: start from those
+        self.rail.step(self.inputs, int(samples))
+        self.steps_done += 1
+
+    def _ensure_started(self) -> None:
+        if self.rail is None:
+            self._start()
+
+    def _start(self) -> None:
+        values = self.parameters
+        try:
+            parameters = ContactParameters(**{name: values[name] for name in asdict(ContactParameters())})
+            roughness = Roughness(*self.table, amplitude=values["roughness_amplitude"],
+                                  wavelength=values["roughness_wavelength"])
+            if not (math.isfinite(roughness.amplitude) and roughness.wavelength > 0 and math.isfinite(roughness.wavelength)):
+                raise ValueError(f"roughness_wavelength must be finite and > 0 and roughness_amplitude finite, got "
+                                 f"{format_real(roughness.wavelength)} and {format_real(roughness.amplitude)}")
+            if self.contract != "hertz" and parameters.mass <= 0:
+                raise ValueError(f"mass must be > 0 for the {self.contract} contract (the rail carries the wheel)")
+        except ValueError as err:
+            raise Refused(f"invalid parameters: {err}") from None
+        self.rail = ContactRail(self.kernel, self.contract, self.contacts, parameters, roughness,
+                                cross_coupling=self.cross_coupling, method=self.method)
+        self.rail.start(self.inputs)
+        self.started_with = self._current()
+
+    def _current(self) -> np.ndarray:
+        return np.concatenate([self.inputs[name] for name in CONTRACT_INPUTS[self.contract]])
+
+    # ---- state --------------------------------------------------------------------------------------
+    def to_bytes(self) -> bytes:
+        """The whole state: header (:data:`STATE_HEADER`) then float64 values (:meth:`_values`)."""
+        if not self.initialized:
+            self.exit_initialization()
+        stream = self.rail.stream
+        header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, CONTRACTS.index(self.contract), self.contacts,
+                                   self.kernel.n_lags, stream.head, stream.interval, self.steps_done,
+                                   int(self.cross_coupling), self._kernel_hash())
+        return header + self._values().astype("<f8").tobytes()
+
+    def _values(self) -> np.ndarray:
+        rail, stream = self.rail, self.rail.stream
+        snapshot = stream.snapshot()
+        unsprung = [getattr(rail.state, f.name) for f in fields(Unsprung)]
+        return np.concatenate([[self.parameters[name] for name in PARAMETERS], self._current(), self.started_with,
+                               *unsprung, rail.offset, rail.means, rail.proxy_load, rail.vz_before, rail.w,
+                               [rail.last_span, rail.time], snapshot["force"].ravel(), snapshot["position"].ravel(),
+                               snapshot["inputs"].ravel(), snapshot["anchor"].ravel(),
+                               [] if snapshot["far"] is None else snapshot["far"]])
+
+    def restore(self, data: bytes) -> None:
+        """Continue from :meth:`to_bytes` output; Refused (model unchanged) for anything else."""
+        expected = len(self.to_bytes()) if self.initialized else None
+        if expected is None:
+            self.exit_initialization()
+            expected = len(self.to_bytes())
+        if len(data) != expected:
+            raise Refused(f"FMU state rejected: {len(data)} bytes, expected {expected}")
+        magic, version, contract, contacts, n_lags, head, interval, steps_done, cross, kernel = \
+            STATE_HEADER.unpack(data[: STATE_HEADER.size])
+        values = np.frombuffer(data, dtype="<f8", offset=STATE_HEADER.size)
+        if magic != STATE_MAGIC or version != STATE_VERSION:
+            raise Refused("FMU state rejected: not a RailContact state of this version")
+        if (contract, contacts, n_lags, kernel) != (CONTRACTS.index(self.contract), self.contacts, self.kernel.n_lags,
+                                                    self._kernel_hash()):
+            raise Refused("FMU state rejected: it belongs to another contract, kernel or number of contacts")
+        if not (np.all(np.isfinite(values)) and 0 <= head < n_lags and interval >= 1 and steps_done >= 0):
+            raise Refused("FMU state rejected: non-finite values or counters out of range (corrupt state)")
+        self._unpack(values, head, interval, steps_done, bool(cross))
+
+    def _unpack(self, values: np.ndarray, head: int, interval: int, steps_done: int, cross: bool) -> None:
+        n, m, names = self.contacts, self.kernel.n_lags, CONTRACT_INPUTS[self.contract]
+        parts = iter(np.split(values, np.cumsum([len(PARAMETERS), len(names) * n, len(names) * n, *[n] * 10, 2,
+                                                 n * m, n * m, 2 * n, 2 * n])))
+        self.parameters = dict(zip(PARAMETERS, next(parts).tolist()))
+        self.inputs = dict(zip(names, next(parts).reshape(len(names), n).copy()))
+        started_with = next(parts).copy()
+        self.cross_coupling = cross
+        self._start()
+        rail = self.rail
+        rail.state = Unsprung(*(next(parts).copy() for _ in fields(Unsprung)))
+        rail.offset, rail.means, rail.proxy_load, rail.vz_before, rail.w = (next(parts).copy() for _ in range(5))
+        rail.last_span, rail.time = next(parts).tolist()
+        force, position, inputs, anchor, far = (next(parts) for _ in range(5))
+        rail.stream.restore({"force": force.reshape(n, m), "position": position.reshape(n, m),
+                             "inputs": inputs.reshape(2, n), "anchor": anchor.reshape(2, n), "head": head,
+                             "interval": interval, "far": far if far.size else None})
+        self.started_with, self.steps_done, self.problem = started_with, steps_done, ""
+
+    def _kernel_hash(self) -> bytes:
+        return str(self.kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]

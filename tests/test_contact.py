@@ -1,0 +1,120 @@
+"""The contact-carrying rail (railgreen.contact): roughness input, the contracts' equations against an
+independent wheel-rail solution, the static start, and the RailContact FMU's rules."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmu_runner import run
+
+from railgreen.build import build_contact_fmu
+from railgreen.contact import CONTRACTS, ContactParameters, ContactRail, Roughness, RoughnessFileError, read_roughness
+from railgreen.coupled import simulate_monolithic
+from railgreen.kernel import KernelSettings
+from railgreen.kernel_build import cached_kernel
+from railgreen.wheel import WheelParameters
+
+ROOT = Path(__file__).resolve().parents[1]
+SETTINGS = KernelSettings()
+
+
+@pytest.fixture(scope="module")
+def kernel(track):
+    return cached_kernel(track, SETTINGS, ROOT / ".cache" / "kernels", progress=False)[0]
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    folder = tmp_path_factory.mktemp("contact")
+    built = {c: build_contact_fmu(contract=c, contacts=2, out=folder / f"{c}.fmu", settings=SETTINGS, progress=False)
+             for c in CONTRACTS}
+    assert all(not b["problems"] for b in built.values()), {c: b["problems"] for c, b in built.items()}
+    return {c: b["fmu"] for c, b in built.items()}
+
+
+@pytest.mark.parametrize("text, message", [("a,b\n0,0\n1,0\n", "header"), ("x,r\n0,0\n", "at least two"),
+                                           ("x,r\n0,0\n0,1\n", "increase"), ("x,r\n0,0\n1,nan\n", "finite"),
+                                           ("x,r\n0,0\n1\n", "two numbers")])
+def test_bad_roughness_files_are_refused_with_the_reason(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "r.csv"
+    path.write_text(text)
+    with pytest.raises(RoughnessFileError, match=message):
+        read_roughness(path)
+    with pytest.raises(RoughnessFileError, match="cannot be read"):
+        read_roughness(tmp_path / "missing.csv")
+
+
+def test_roughness_table_interpolates_linearly_and_is_zero_outside(tmp_path: Path) -> None:
+    path = tmp_path / "dip.csv"
+    path.write_text("x,r\n1.0,0.0\n1.2,-6e-4\n1.4,0.0\n")
+    table = Roughness(*read_roughness(path), amplitude=1e-5, wavelength=0.1)
+    x = np.array([0.5, 1.1, 1.3, 2.0])
+    sine = 1e-5 * np.sin(2 * np.pi * x / 0.1)
+    np.testing.assert_allclose(table(x) - sine, [0.0, -3e-4, -3e-4, 0.0], atol=1e-15)
+    slope = table.slope(x) - 1e-5 * 2 * np.pi / 0.1 * np.cos(2 * np.pi * x / 0.1)
+    np.testing.assert_allclose(slope, [0.0, -3e-3, 3e-3, 0.0], atol=1e-12)
+
+
+def test_wheel_contract_is_the_reference_wheel_on_the_rail(kernel) -> None:
+    """With S held at P0 and no gravity the wheel contract solves the reference Wheel's equations
+    (railgreen.wheel, M z'' = P0 - F, solved by simulate_monolithic: another code path). The two starts differ
+    slightly (the reference places the wheel on the rail's w one sample ahead), a free vibration of 8e-4 of
+    the dynamic force that decays; after 5 ms the two agree to 7.7e-5 (measured), asserted < 2e-4."""
+    v, wavelength, amplitude, n = 40.0, 40.0 / 772.0, 2e-6, 400
+    wheel = WheelParameters(speed=v, roughness_amplitude=amplitude, roughness_wavelength=wavelength)
+    reference = simulate_monolithic(kernel, [wheel], n * kernel.dt)["F"][:n, 0]
+    rail = ContactRail(kernel, "wheel", 1, ContactParameters(gravity=0.0), Roughness(amplitude=amplitude,
+                                                                                         wavelength=wavelength))
+    inputs = {"S": np.array([wheel.static_load]), "x": np.array([-v * kernel.dt]), "v": np.array([v]),
+              "r_wheel": np.zeros(1)}
+    rail.start(inputs)  # the reference's first sample (t = 0) is ours at dt: start one sample earlier
+    force = []
+    for k in range(n):
+        inputs["x"] = np.array([v * (k - 1) * kernel.dt])
+        rail.step(inputs, 1)
+        force.append(rail.outputs()["F"][0])
+    error = np.abs(np.array(force) - reference) / np.max(np.abs(reference - wheel.static_load))
+    assert error.max() < 2e-3 and error[200:].max() < 2e-4, (error.max(), error[200:].max())
+
+
+@pytest.mark.parametrize("contract", CONTRACTS)
+def test_a_standing_vehicle_stays_in_static_equilibrium(kernel, contract: str) -> None:
+    """No motion, no roughness: F stays S0 + m g, S stays S0, the wheel stays at z = 0 (one 2.5 ms step)."""
+    p = ContactParameters()
+    rail = ContactRail(kernel, contract, 2, p)
+    inputs = {"x": np.array([0.3, -2.2]), "v": np.zeros(2), "r_wheel": np.zeros(2), "S": np.full(2, p.static_load),
+              "za": np.zeros(2), "vza": np.zeros(2), "z": np.zeros(2), "vz": np.zeros(2)}
+    rail.start(inputs)
+    rail.step(inputs, 100)
+    out = rail.outputs()
+    np.testing.assert_allclose(out["F"], p.static_force, rtol=1e-9)
+    for name in ("z", "vz"):
+        if name in out:
+            np.testing.assert_allclose(out[name], 0.0, atol=1e-12)
+    if "S" in out:
+        np.testing.assert_allclose(out["S_mean"], p.static_load, rtol=1e-9)
+
+
+@pytest.mark.parametrize("contract", CONTRACTS)
+def test_contact_fmu_rules(fmus: dict[str, str], contract: str) -> None:
+    """Outputs in initialization are the static start; a NaN input is a warning (value kept) and refuses the next
+    step; fixed parameters after initialization and fractional steps are errors; a state restores exactly."""
+    outputs = ["F[1]", "F[2]", "w[1]"]
+    result = run("rules", module="contact_runner", fmu=fmus[contract], h=1e-3, contacts=2, outputs=outputs)
+    p = ContactParameters()
+    np.testing.assert_allclose(result["start"][:2], p.static_force, rtol=1e-12)
+    assert 2e-4 < result["start"][2] < 1e-3  # the rail's static deflection under 66 kN
+    assert result["status"] == {"nan_input": "ok", "step_after_nan": "FMICallException",
+                                "parameter_after_init": "FMICallException", "fraction_of_dt": "FMICallException"}
+    assert result["first"] == result["again"] and result["state_bytes"] > 0
+
+
+def test_contact_fmu_starts_from_values_set_after_initialization(fmus: dict[str, str]) -> None:
+    """libcosim and Ecos pass connected values only before the first step: the start uses them then."""
+    inputs = {"S[1]": 50000.0, "S[2]": 70000.0}
+    result = run("late_inputs", module="contact_runner", fmu=fmus["wheel"], h=1e-3, contacts=2, inputs=inputs,
+                 outputs=["F[1]", "F[2]", "z[1]"])
+    assert result["late"] == result["early"]
+    assert abs(result["late"][0] - result["late"][1]) > 1e4  # the start really is under those loads
