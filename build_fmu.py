@@ -4,11 +4,14 @@
                         [--dt S] [--memory S] [--range M] [--grid-step M] [--cache-dir DIR]
                         [--runtime native|python] [--platforms linux64[,win64]] [--fmi 2|3]
                         [--system rail|one_wheel|bogie] [--model railtrack|wheel]
+                        [--contact suspension|wheel|hertz] [--roughness FILE.csv]
 
 Defaults: the paper's track, one contact, no observer, dist/RailTrack.fmu, dt = 1/40000 s,
 memory 0.1 s, influence range 6 m, the native runtime (the Python one where no C compiler exists) for
 linux64 (--platforms linux64,win64 adds binaries/win64/<id>.dll, cross-compiled with mingw-w64).
-The run prints what it built and the kernel's measured accuracy. A thin command line over
+--contact builds the RailContact FMU instead: the rail carrying the wheel contacts (and, by contract, the
+unsprung masses and primary suspensions) for vehicle models that exchange kinematics and forces
+(dist/RailContact.fmu; Python runtime). The run prints what it built and the kernel's measured accuracy. A thin command line over
 railgreen.build, whose functions take the same settings as keyword arguments.
 """
 
@@ -18,7 +21,9 @@ import argparse
 from pathlib import Path
 
 from railgreen import default_track_path
-from railgreen.build import RUNTIMES, SYSTEMS, build_coupled_system, build_railtrack_fmu, build_wheel_fmu, write_ssp
+from railgreen.build import (RUNTIMES, SYSTEMS, build_contact_fmu, build_coupled_system, build_railtrack_fmu,
+                             build_wheel_fmu, write_ssp)
+from railgreen.contact import CONTRACTS
 from railgreen.fmus.models.Wheel.variables import WHEEL_PARAMETERS
 from railgreen.kernel import KernelSettings
 from railgreen.streaming import METHODS
@@ -59,12 +64,25 @@ def main(argv: list[str] | None = None) -> int:
                              "with --memory) or exact (all lags of the table: the reference); default fast")
     parser.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                         help="FMI version of the RailTrack FMU (3: native runtime, arrays; default 2)")
+    parser.add_argument("--contact", choices=CONTRACTS, default=None,
+                        help="build the RailContact FMU of this contract: suspension (rail side carries wheels and "
+                             "primary suspension), wheel (wheels and Hertz contact) or hertz (the contact alone)")
+    parser.add_argument("--roughness", type=Path, default=None,
+                        help="--contact: rail-fixed roughness table, CSV with header x,r (m; linear between points, "
+                             "zero outside; r > 0 a bump toward the wheel)")
     for name, unit, default, text in WHEEL_PARAMETERS:
         parser.add_argument(f"--{name.replace('_', '-')}", type=float, default=default, help=f"wheel {text}, {unit}")
     args = parser.parse_args(argv)
     settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
     if args.platforms is not None and (args.model == "wheel" or args.system in ("one_wheel", "bogie")):
         parser.error("--platforms applies to the RailTrack FMU alone (--model railtrack, --system rail or none)")
+    if args.roughness is not None and args.contact is None:
+        parser.error("--roughness applies to the RailContact FMU (--contact suspension|wheel|hertz)")
+    if args.contact is not None:
+        try:
+            return _contact(args, settings)
+        except ValueError as err:  # bad settings or a bad roughness file: the reason, without a traceback
+            parser.exit(2, f"{parser.prog}: error: {err}\n")
     if args.model == "wheel":
         out = args.out if args.out.name != "RailTrack.fmu" else args.out.with_name("Wheel.fmu")
         summary = build_wheel_fmu(out=out, step=args.dt)
@@ -96,6 +114,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {summary['seconds']:.1f} s in all; fmpy validate: {'no problems' if not summary['problems'] else ''}")
     for problem in summary["problems"]:
         print(f"  PROBLEM: {problem}")
+    return 1 if summary["problems"] else 0
+
+
+def _contact(args: argparse.Namespace, settings: KernelSettings) -> int:
+    out = args.out if args.out.name != "RailTrack.fmu" else args.out.with_name("RailContact.fmu")
+    summary = build_contact_fmu(contract=args.contact, track_file=args.track, contacts=args.contacts, out=out,
+                                settings=settings, cache_dir=args.cache_dir, initial_positions=args.positions,
+                                roughness=args.roughness, runtime=args.runtime or "python", method=args.method)
+    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, contract {args.contact}, {summary['runtime']} "
+          f"runtime, model identifier {summary['model_identifier']}) in {summary['seconds']:.1f} s")
+    print(f"  fmpy validate: {'no problems' if not summary['problems'] else summary['problems']}")
     return 1 if summary["problems"] else 0
 
 
