@@ -4,13 +4,13 @@ the primary suspension, solved implicitly with the rail at every kernel sample (
 Contracts (:data:`CONTRACTS`; what the vehicle model keeps, what it exchanges per contact i):
 
 * ``suspension``: rail side = unsprung mass + primary spring and damper + Hertz contact. In: the vehicle's
-  attachment point above the wheel ``za``, ``vza`` (m, m/s), the contact's ``x``, ``v``. Out: ``S``, ``S_mean``
-  (N, the suspension force pushing the vehicle up; its mean over the last communication step), ``z``, ``vz``,
-  ``F``, ``w``. The vehicle is then its sprung part only.
+  attachment point above the wheel ``za``, ``vza`` (m, m/s), the contact's ``x``, ``v``. Out: ``S`` (N, the
+  suspension force pushing the vehicle up), ``S_mean`` (its mean over the last step), ``S_apply`` (what to
+  apply over the next step), ``z``, ``vz``, ``F``, ``w``. The vehicle is then its sprung part only.
 * ``wheel``: rail side = unsprung mass + Hertz contact. In: ``S`` (N, the suspension force on the wheel,
   positive down), ``x``, ``v``. Out: ``z``, ``vz``, ``F``, ``F_mean``, ``w``.
 * ``hertz``: rail side = the Hertz contact only. In: the wheel's ``z``, ``vz``, ``x``, ``v``. Out: ``F``,
-  ``F_mean`` (N, what a vehicle with a coarse step should apply), ``w``.
+  ``F_mean``, ``F_apply``, ``w``.
 
 Every contract also takes ``r_wheel`` (m, wheel-fixed roughness, held over a step); the rail-fixed roughness
 (a table and a sine, :class:`Roughness`) is evaluated at each contact's position at every sample.
@@ -21,14 +21,17 @@ at rest in equilibrium sends zeros); ``w`` (m) and ``F`` (N) are absolute. Per c
     m z'' = S + m g - F,    S = S0 + k (za - z) + c (vza - vz)    (``wheel``: S is the input)
     F = C_H max(d, 0)^1.5,  d = z + z_eq - w + r,    w = w_known + C0 F    (RailStream.predicted, compliance_matrices)
 
-Newmark's average acceleration makes z linear in F, so F is the root of one monotone scalar equation
-(:func:`~railgreen.wheel.hertz_root`): the stiff contact never sees a delayed rail. Within a communication
-step the inputs are extrapolated linearly to each sample (x with v, za with vza, z with vz), S is held. For
-``hertz`` the wheel's motion within a step is predicted by an interface model: a proxy of the wheel's mass,
-started from the vehicle's z, vz, driven by the non-contact force the vehicle's last step implies
-(Q = F_mean + m dvz / h, held) and by the contact force solved with it; ``mass = 0`` gives plain linear
-extrapolation. The start is the static equilibrium under F0 = S0 + m g (``wheel``: the S it is started with),
-the loads having moved at their speeds for ever (:meth:`RailStream.start`).
+Newmark's average acceleration makes z linear in F, so the forces are the root of one monotone scalar equation
+per contact (:func:`contact_forces`): the stiff contact never sees a delayed rail. Within a communication
+step the inputs are extrapolated linearly to each sample: x with v, za with vza, z with vz, S from the last two
+points. For ``hertz`` the wheel's motion within a step is predicted by an interface model: a proxy of the
+wheel's mass, started from the vehicle's z, vz, driven by the contact force solved with it and by the
+non-contact force the vehicle's last step implies (Q = F applied + m dvz / h, held); ``mass = 0`` gives plain
+linear extrapolation. What a vehicle applies over a step (``S_apply``, ``F_apply``, for a master that steps all
+FMUs from the same exchanged values, as libcosim, Ecos and fmpy scripts do) is the last step's mean
+extrapolated by one step and corrected by the impulse the vehicle has received beyond the rail's: over time the
+two exchange the same impulse. The start is the static equilibrium under F0 = S0 + m g (``wheel``: the S it is
+started with), the loads having moved at their speeds for ever (:meth:`RailStream.start`).
 """
 
 from __future__ import annotations
@@ -48,8 +51,8 @@ CONTRACTS = ("suspension", "wheel", "hertz")
 #: the inputs of each contract (per contact), in the order of the model's variable list
 CONTRACT_INPUTS = {"suspension": ("za", "vza", "x", "v", "r_wheel"), "wheel": ("S", "x", "v", "r_wheel"),
                    "hertz": ("z", "vz", "x", "v", "r_wheel")}
-CONTRACT_OUTPUTS = {"suspension": ("S", "S_mean", "z", "vz", "F", "w"), "wheel": ("z", "vz", "F", "F_mean", "w"),
-                    "hertz": ("F", "F_mean", "w")}
+CONTRACT_OUTPUTS = {"suspension": ("S", "S_mean", "S_apply", "z", "vz", "F", "w"), "wheel": ("z", "vz", "F", "F_mean", "w"),
+                    "hertz": ("F", "F_mean", "F_apply", "w")}
 
 
 @dataclass(frozen=True)
@@ -160,7 +163,7 @@ def contact_forces(base: np.ndarray, slopes: np.ndarray, hertz_constant: float, 
 @dataclass
 class Unsprung:
     """The per-contact state at the last sample: z (m, from the start's equilibrium), vz (m/s), az (m/s^2),
-    contact force F (N) and suspension force S (N), and the impulses of the current step (N s)."""
+    contact force F (N) and suspension force S (N)."""
 
     z: np.ndarray
     vz: np.ndarray
@@ -168,8 +171,32 @@ class Unsprung:
     force: np.ndarray
     suspension: np.ndarray
 
-    def copy(self) -> Unsprung:
-        return Unsprung(*(np.array(getattr(self, f.name)) for f in fields(self)))
+
+@dataclass
+class Exchange:
+    """Per contact, what the communication points carry (N, or m/s for ``before`` of hertz): the mean of the
+    exchanged force (S or F) over the last step and the one before, the force a Jacobi master's vehicle applies
+    over the next step (``applied``) and applied over the last (``given``), the impulse it has received beyond
+    the rail's (``debt``, N s), the interface model's load Q (hertz), the vehicle input of the last point that
+    is extrapolated from it (S for wheel, vz for hertz); ``span``: the last step, s."""
+
+    mean: np.ndarray
+    previous_mean: np.ndarray
+    applied: np.ndarray
+    given: np.ndarray
+    debt: np.ndarray
+    proxy_load: np.ndarray
+    before: np.ndarray
+    span: float = 0.0
+
+    @classmethod
+    def at_rest(cls, force: np.ndarray, before: np.ndarray) -> Exchange:
+        """The exchange of a static start: every mean and applied force the static one, no debt."""
+        return cls(*(np.array(force, float) for _ in range(4)), np.zeros_like(force, dtype=float),
+                   np.array(force, float), np.array(before, float))
+
+    def arrays(self) -> list[np.ndarray]:
+        return [getattr(self, f.name) for f in fields(self) if f.name != "span"]
 
 
 class ContactRail:
@@ -183,11 +210,8 @@ class ContactRail:
         self.parameters, self.roughness = parameters, roughness
         self.stream = RailStream(kernel, self.contacts, cross_coupling=cross_coupling, method=method)
         self.state: Unsprung | None = None
+        self.exchange: Exchange | None = None
         self.offset = np.zeros(self.contacts)  # z_eq, m: absolute wheel position of z = 0
-        self.means = np.zeros(self.contacts)  # F_mean or S_mean of the last step, N
-        self.proxy_load = np.zeros(self.contacts)  # hertz: the interface model's non-contact force Q, N
-        self.vz_before = np.zeros(self.contacts)  # hertz: the vehicle's vz at the last communication point, m/s
-        self.last_span = 0.0  # hertz: length of the last communication step, s
         self.w = np.zeros(self.contacts)  # rail displacement at the contacts now, m
         self.time = 0.0  # s since the start
 
@@ -209,34 +233,50 @@ class ContactRail:
         az = (suspension + p.mass * p.gravity - load) / p.mass if p.mass > 0 else np.zeros(self.contacts)
         self.state = Unsprung(z=np.array(z0, float), vz=np.array(vz0, float), az=az, force=load.copy(),
                               suspension=np.array(suspension, float))
-        self.means = (self.state.suspension if self.contract == "suspension" else self.state.force).copy()
-        self.proxy_load, self.vz_before, self.last_span = load.copy(), np.array(vz0, float), 0.0
+        exchanged = self.state.suspension if self.contract == "suspension" else self.state.force
+        self.exchange = Exchange.at_rest(exchanged, vz0 if self.contract == "hertz" else inputs.get("S", load))
+        self.exchange.proxy_load = load.copy()
         self.w = w0
         self.time = 0.0
 
     # ---- stepping -----------------------------------------------------------------------------------
     def step(self, inputs: dict[str, np.ndarray], samples: int) -> None:
         """Advance `samples` kernel samples from the current communication point, whose inputs these are."""
-        dt, state = self.kernel.dt, self.state
+        dt, state, exchange = self.kernel.dt, self.state, self.exchange
+        span = samples * dt
         if self.contract == "hertz":
-            self._start_proxy(inputs, samples * dt)
+            self._start_proxy(inputs)
+        if self.contract == "wheel":  # S linear from the last two points (held at the first step)
+            slope = (inputs["S"] - exchange.before) / exchange.span if exchange.span > 0 else np.zeros(self.contacts)
+            inputs = {**inputs, "S_slope": slope}
         impulse = np.zeros(self.contacts)
         for k in range(1, samples + 1):
             before = state.suspension if self.contract == "suspension" else state.force
             self._advance_sample(inputs, k * dt)
             after = state.suspension if self.contract == "suspension" else state.force
             impulse += 0.5 * (before + after)
-        self.means = impulse / samples
-        self.time += samples * dt
+        self._exchange(impulse / samples, span, inputs)
+        self.time += span
 
-    def _start_proxy(self, inputs: dict[str, np.ndarray], span: float) -> None:
-        """hertz: the interface model starts at the vehicle's z, vz; its load Q from the vehicle's last step."""
-        state, p = self.state, self.parameters
-        if self.last_span > 0:
-            self.proxy_load = self.means + p.mass * (inputs["vz"] - self.vz_before) / self.last_span
+    def _exchange(self, mean: np.ndarray, span: float, inputs: dict[str, np.ndarray]) -> None:
+        """After a step: its mean force, and the force to apply over the next one (a Jacobi master): the mean
+        extrapolated by one step, less the impulse the vehicle has received beyond the rail's, spread over it."""
+        e = self.exchange
+        e.given = e.applied
+        e.debt = e.debt + span * (e.given - mean)
+        e.previous_mean, e.mean = e.mean, mean
+        e.applied = 2 * mean - e.previous_mean - e.debt / span
+        e.before = np.array(inputs["vz"] if self.contract == "hertz" else inputs.get("S", e.before), float)
+        e.span = span
+
+    def _start_proxy(self, inputs: dict[str, np.ndarray]) -> None:
+        """hertz: the interface model starts at the vehicle's z, vz, with the load Q the vehicle's last step
+        implies (a Jacobi master's vehicle applied the F_apply of the point before: Q = that + m dvz / h)."""
+        state, p, e = self.state, self.parameters, self.exchange
+        if e.span > 0:
+            e.proxy_load = e.given + p.mass * (inputs["vz"] - e.before) / e.span
         state.z, state.vz = np.array(inputs["z"], float), np.array(inputs["vz"], float)
-        state.az = (self.proxy_load - state.force) / p.mass if p.mass > 0 else np.zeros(self.contacts)
-        self.vz_before, self.last_span = np.array(inputs["vz"], float), span
+        state.az = (e.proxy_load - state.force) / p.mass if p.mass > 0 else np.zeros(self.contacts)
 
     def _advance_sample(self, inputs: dict[str, np.ndarray], tau: float) -> None:
         """One kernel sample, tau s after the communication point: solve each contact with the rail, then commit."""
@@ -266,8 +306,8 @@ class ContactRail:
         z_free = state.z + dt * state.vz + dt * dt / 4 * state.az
         v_free = state.vz + dt / 2 * state.az
         applied = {"suspension": lambda: self._suspension_force(inputs, tau, z_free, v_free),
-                   "wheel": lambda: np.asarray(inputs["S"], float),
-                   "hertz": lambda: self.proxy_load - p.mass * p.gravity}[self.contract]()
+                   "wheel": lambda: inputs["S"] + inputs["S_slope"] * tau,
+                   "hertz": lambda: self.exchange.proxy_load - p.mass * p.gravity}[self.contract]()
         effective_mass = p.mass + k * dt * dt / 4 + c * dt / 2
         load = applied + p.mass * p.gravity  # R: non-contact forces at the new time if a_new = 0
         compliance = dt * dt / (4 * effective_mass)
@@ -289,8 +329,9 @@ class ContactRail:
 
     # ---- outputs ------------------------------------------------------------------------------------
     def outputs(self) -> dict[str, np.ndarray]:
-        """Every output of the contract at the current time (S_mean / F_mean: over the last step)."""
-        state = self.state
+        """Every output of the contract at the current time (S_mean / F_mean: over the last step; S_apply /
+        F_apply: to apply over the next step)."""
+        state, e = self.state, self.exchange
         values = {"F": state.force, "w": self.w, "z": state.z, "vz": state.vz, "S": state.suspension,
-                  "S_mean": self.means, "F_mean": self.means}
+                  "S_mean": e.mean, "F_mean": e.mean, "S_apply": e.applied, "F_apply": e.applied}
         return {name: np.array(values[name], float) for name in CONTRACT_OUTPUTS[self.contract]}

@@ -23,7 +23,7 @@ from dataclasses import asdict, fields
 
 import numpy as np
 
-from .contact import CONTRACT_INPUTS, CONTRACTS, ContactParameters, ContactRail, Roughness, Unsprung
+from .contact import CONTRACT_INPUTS, CONTRACTS, ContactParameters, ContactRail, Exchange, Roughness, Unsprung
 from .kernel import GreenKernel
 from .railtrack import Refused, ValueKept
 from .streaming import StepRefused, format_real, step_samples
@@ -163,8 +163,8 @@ class ContactRailModel:
         snapshot = stream.snapshot()
         unsprung = [getattr(rail.state, f.name) for f in fields(Unsprung)]
         return np.concatenate([[self.parameters[name] for name in PARAMETERS], self._current(), self.started_with,
-                               *unsprung, rail.offset, rail.means, rail.proxy_load, rail.vz_before, rail.w,
-                               [rail.last_span, rail.time], snapshot["force"].ravel(), snapshot["position"].ravel(),
+                               *unsprung, *rail.exchange.arrays(), rail.offset, rail.w,
+                               [rail.exchange.span, rail.time], snapshot["force"].ravel(), snapshot["position"].ravel(),
                                snapshot["inputs"].ravel(), snapshot["anchor"].ravel(),
                                [] if snapshot["far"] is None else snapshot["far"]])
 
@@ -190,8 +190,9 @@ class ContactRailModel:
 
     def _unpack(self, values: np.ndarray, head: int, interval: int, steps_done: int, cross: bool) -> None:
         n, m, names = self.contacts, self.kernel.n_lags, CONTRACT_INPUTS[self.contract]
-        parts = iter(np.split(values, np.cumsum([len(PARAMETERS), len(names) * n, len(names) * n, *[n] * 10, 2,
-                                                 n * m, n * m, 2 * n, 2 * n])))
+        per_contact = len(fields(Unsprung)) + len(fields(Exchange)) - 1 + 2
+        parts = iter(np.split(values, np.cumsum([len(PARAMETERS), len(names) * n, len(names) * n, *[n] * per_contact,
+                                                 2, n * m, n * m, 2 * n, 2 * n])))
         self.parameters = dict(zip(PARAMETERS, next(parts).tolist()))
         self.inputs = dict(zip(names, next(parts).reshape(len(names), n).copy()))
         started_with = next(parts).copy()
@@ -199,8 +200,9 @@ class ContactRailModel:
         self._start()
         rail = self.rail
         rail.state = Unsprung(*(next(parts).copy() for _ in fields(Unsprung)))
-        rail.offset, rail.means, rail.proxy_load, rail.vz_before, rail.w = (next(parts).copy() for _ in range(5))
-        rail.last_span, rail.time = next(parts).tolist()
+        rail.exchange = Exchange(*(next(parts).copy() for _ in range(len(fields(Exchange)) - 1)))
+        rail.offset, rail.w = next(parts).copy(), next(parts).copy()
+        rail.exchange.span, rail.time = next(parts).tolist()
         force, position, inputs, anchor, far = (next(parts) for _ in range(5))
         rail.stream.restore({"force": force.reshape(n, m), "position": position.reshape(n, m),
                              "inputs": inputs.reshape(2, n), "anchor": anchor.reshape(2, n), "head": head,

@@ -35,20 +35,27 @@ _SIGNALS = {  # unit, description of contact i (from the wheel's static equilibr
     "vza": ("m/s", "velocity of the attachment point above wheel {i}, positive down"),
     "S": ("N", "primary-suspension force on the vehicle above wheel {i}, positive pushing the vehicle up "
                "(= the spring's force down on the wheel), at the communication point"),
-    "S_mean": ("N", "mean of S[{i}] over the last communication step (apply it over the next step)"),
+    "S_mean": ("N", "mean of S[{i}] over the last communication step"),
+    "S_apply": ("N", "suspension force for the vehicle to apply over the next communication step: the last step's "
+                     "mean extrapolated one step, corrected so that vehicle and rail exchange the same impulse "
+                     "(connect it with a master that steps all FMUs from the same exchanged values)"),
     "z": ("m", "wheel {i} vertical displacement from its static equilibrium at the start, positive down"),
     "vz": ("m/s", "wheel {i} vertical velocity, positive down"),
     "F": ("N", "contact force between wheel {i} and the rail, positive pressing the rail down"),
     "F_mean": ("N", "mean of F[{i}] over the last communication step (impulse / step)"),
+    "F_apply": ("N", "contact force for the vehicle to apply to wheel {i} over the next communication step: the last "
+                     "step's mean extrapolated one step, corrected so that vehicle and rail exchange the same impulse "
+                     "(connect it with a master that steps all FMUs from the same exchanged values)"),
     "w": ("m", "rail vertical displacement at contact {i}, positive down"),
     "x": ("m", "position of contact {i} along the rail (sleepers at (k + 1/2) d); extrapolated with v within a step"),
     "v": ("m/s", "speed of contact {i} along the rail"),
     "r_wheel": ("m", "wheel-fixed roughness at contact {i}, positive a bump toward the rail (held over a step)"),
 }
-_WHEEL_INPUT = {"S": "suspension force of the vehicle on wheel {i}, positive pushing the wheel down (held over a step)",
+_WHEEL_INPUT = {"S": "suspension force of the vehicle on wheel {i}, positive pushing the wheel down (extrapolated "
+                     "linearly from the last two communication points within a step)",
                 "z": "vehicle's wheel {i} displacement from its static equilibrium at the start, positive down "
                      "(the wheel's start position is taken as that equilibrium)"}
-ARRAYS = ("za", "vza", "S", "S_mean", "z", "vz", "F", "F_mean", "w", "x", "v", "r_wheel")  # per-contact attributes
+ARRAYS = ("za", "vza", "S", "S_mean", "S_apply", "z", "vz", "F", "F_mean", "F_apply", "w", "x", "v", "r_wheel")  # per-contact attributes
 
 
 def contact_variables(contract: str, n_contacts: int, initial_positions: tuple[float, ...]) -> list[Variable]:
