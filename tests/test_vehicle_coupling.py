@@ -1,0 +1,73 @@
+"""Vehicle models on the contact-carrying rail: the example vehicles (examples/vehicles) coupled to RailContact
+FMUs in a fixed-step (Jacobi) fmpy master, against the monolithic solution of the same equations and kernel
+(railgreen.coupled.simulate_vehicle_monolithic). The error is the largest contact-force difference over the run,
+of the dynamic force amplitude (max |F - F0|). Its bounds are the goals of the contracts (issue #10): they are
+the requirement; the coupling error itself is what the test measures and prints."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmu_runner import run
+
+from railgreen.build import build_contact_fmu
+from railgreen.contact import ContactParameters, Roughness, read_roughness
+from railgreen.coupled import HalfBogie, simulate_vehicle_monolithic
+from railgreen.kernel import KernelSettings
+from railgreen.kernel_build import cached_kernel
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "examples" / "vehicles"))
+from build_vehicles import build_vehicle_fmus  # noqa: E402
+
+SETTINGS = KernelSettings()
+VEHICLES = {"suspension": "HalfBogieFrame", "wheel": "SprungHalfBogie", "hertz": "HalfBogieWithWheels"}
+DURATION = 0.03  # s: the leading wheel crosses the dip (7.5-15 ms) and rings out
+# (contract, communication step in kernel samples, goal of the dynamic force amplitude)
+GOALS = [("suspension", 1, 3e-3), ("suspension", 40, 5e-3), ("wheel", 1, 3e-3), ("wheel", 4, 1e-2),
+         ("hertz", 1, 1e-2)]
+
+
+def dip_table(depth: float = 6e-4, start: float = 0.3, length: float = 0.3, points: int = 61) -> np.ndarray:
+    """A cosine dip (m): r = -depth/2 (1 - cos(2 pi (x - start) / length)) over [start, start + length]."""
+    x = np.linspace(start, start + length, points)
+    return np.column_stack([x, -depth / 2 * (1 - np.cos(2 * np.pi * (x - start) / length))])
+
+
+@pytest.fixture(scope="module")
+def kernel(track):
+    return cached_kernel(track, SETTINGS, ROOT / ".cache" / "kernels", progress=False)[0]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    folder = tmp_path_factory.mktemp("vehicle_coupling")
+    dip = folder / "dip.csv"
+    np.savetxt(dip, dip_table(), delimiter=",", header="x,r", comments="")
+    rails = {c: build_contact_fmu(contract=c, contacts=2, out=folder / f"rail_{c}.fmu", settings=SETTINGS,
+                                  roughness=dip, progress=False)["fmu"] for c in VEHICLES}
+    return {"rails": rails, "vehicles": {k: str(v) for k, v in build_vehicle_fmus(folder).items()}, "dip": dip}
+
+
+@pytest.fixture(scope="module")
+def monolithic(kernel, setup: dict) -> dict:
+    return simulate_vehicle_monolithic(kernel, HalfBogie(), DURATION, Roughness(*read_roughness(setup["dip"])))
+
+
+@pytest.mark.parametrize("contract, samples, goal", GOALS)
+def test_vehicle_on_contact_rail_matches_the_monolithic_solution(kernel, setup: dict, monolithic: dict,
+                                                                 contract: str, samples: int, goal: float) -> None:
+    h = samples * kernel.dt
+    steps = int(round(DURATION / h))
+    result = run("vehicle_cosim", module="contact_runner", rail=setup["rails"][contract],
+                 vehicle=setup["vehicles"][VEHICLES[contract]], contract=contract, h=h, steps=steps)
+    force = np.array(result["F"])
+    reference = monolithic["F"][samples::samples][:steps]
+    dynamic = np.max(np.abs(monolithic["F"] - ContactParameters().static_force))
+    assert dynamic > 5e4  # the dip really is an impact (the force nearly drops to zero)
+    error = np.max(np.abs(force - reference)) / dynamic
+    print(f"{contract} at {h * 1e6:.0f} us: {error:.2e} of the dynamic force")
+    assert error < goal, f"{contract} at {h * 1e6:.0f} us: {error:.2e} of the dynamic force, goal {goal:.0e}"
