@@ -28,7 +28,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from . import __version__, fmus
-from .fmus.fmi.model_description import fmi3_groups, model_description, model_description3
+from .fmus.fmi.model_description import can_interpolate_inputs, fmi3_groups, model_description, model_description3
 from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c_string, compile_library,
                               config_header, model_sources, platform_of)
 from .fmus.fmi.variables import Variable
@@ -408,7 +408,8 @@ def _compile_shim(spec: FmuSpec, tmp: Path, guid: str, *, inner: str, module: st
                    *((spec.folder / "native" / f"{check_file}.c", spec.folder / "native" / f"{check_file}.h")
                      if check_file else ())):
         shutil.copy2(source, sources / source.name)
-    header = _write_config_header(spec, sources, guid, {"slave_module": module},
+    header = _write_config_header(spec, sources, guid, {"slave_module": module,
+                                                        "can_interpolate_inputs": can_interpolate_inputs(spec.name)},
                                   macros={"RG_STATE_CHECK(bytes, size, why, why_size)": check} if check else None,
                                   includes=(f"{check_file}.h",) if check_file else ())
     shim = tmp / "shim.so"

@@ -14,7 +14,18 @@ contacts, then the observers, m) and :meth:`coupling` ((w_pred, C0, C1) per cont
 * a step is a positive integer multiple of dt (:func:`~railgreen.streaming.step_samples`); with
   ``delayed_inputs`` exactly dt, the inputs at a communication point being the previous point's
   (a master that sets them after initialization restarts the stream from them);
-* a state is the bytes of :meth:`to_bytes`, one layout for both runtimes (:data:`STATE_HEADER`).
+* within a step the inputs are extrapolated (not in the delayed mode): after ``step(t, h)`` contact i
+  stands at x_i + v_i h, or x_i + (dx_i/dt) h if the master gave that derivative at t
+  (:meth:`set_derivative`, FMI 2.0's fmi2SetRealInputDerivatives, order 1); F is held, or F + (dF/dt) h;
+  v is held, or v + (dv/dt) h. v = 0 is a standing load (no extrapolation). The samples of the step
+  ramp linearly to those values (the stream's first-order hold), which become the current inputs (F,
+  x, v read them back): the outputs after the step are those of t + h. Inputs set at t + h replace them
+  (the step's samples are re-shaped as before). Derivatives are set "with respect to the beginning of a
+  communication step" (FMI 2.0, 4.2.1): they hold for the one step from the point they were set at
+  (a setReal at that point keeps them), not in the delayed mode. A step whose extrapolated inputs are
+  not finite or beyond their limits is refused;
+* a state is the bytes of :meth:`to_bytes`, one layout for both runtimes (:data:`STATE_HEADER`); it
+  carries the derivatives given for the coming step.
 
 A refused call raises :class:`Refused` (a value not taken :class:`ValueKept`); the model is then unchanged.
 """
@@ -31,8 +42,10 @@ from .streaming import LONGEST_RAMP, RailStream, StepRefused, format_real, step_
 #: |value| limit of each real variable, in its unit (N, m, m/s, m): beyond it positions lose their meaning
 LIMITS = {"F": 1e12, "x": 1e9, "v": 1e6, "x_obs": 1e9}
 FLAGS = ("start_static", "cross_coupling", "delayed_inputs")
+#: the inputs, in the order of their derivatives (set_derivative) and of their extrapolation checks
+INPUTS = ("F", "x", "v")
 STATE_MAGIC = b"RGSTATE\0"
-STATE_VERSION = 4
+STATE_VERSION = 5
 #: magic, version, contacts, observers, fast method (0/1), n_lags, head, interval, steps_done, the three flags, pad,
 #: kernel hash
 STATE_HEADER = struct.Struct("<8s4I4q4i64s")
@@ -67,7 +80,14 @@ class RailTrackModel:
                        "x_obs": list(self.start_observers)}
         self.initialized, self.steps_done, self.problem = False, 0, ""
         self.started_with = np.zeros(3 * n)
+        self._clear_derivatives()
         self._outputs = self._coupling = None
+
+    def _clear_derivatives(self) -> None:
+        """No input derivative given for the coming step (F, v held; x moves at v)."""
+        n = self.contacts
+        self.derivatives = {name: [0.0] * n for name in INPUTS}  # d/dt of each input, per unit (N/s, m/s, m/s2)
+        self.given = {name: [False] * n for name in INPUTS}
 
     # ---- variables ----------------------------------------------------------------------------------
     def set_real(self, attribute: str, index: int, value: float) -> None:
@@ -84,6 +104,27 @@ class RailTrackModel:
         self._outputs = self._coupling = None
         if self.initialized and attribute in ("F", "x"):
             self.stream.set_input(0 if attribute == "F" else 1, index, float(value))
+
+    def set_derivative(self, attribute: str, index: int, order: int, value: float, name: str | None = None) -> None:
+        """The order-th time derivative of input attribute[index] at the current communication point, for the
+        coming step (FMI 2.0 fmi2SetRealInputDerivatives); name: the variable's name for the messages.
+        Refused: another order than 1, a variable that is not one of :data:`INPUTS`, the delayed mode; a
+        value that is not finite is not taken (:class:`ValueKept`: the next step is refused)."""
+        name = name or f"{attribute}[{index + 1}]"
+        if attribute not in INPUTS:
+            raise Refused(f"the derivative of {name} is refused: input derivatives are taken for the inputs F, x "
+                          f"and v only")
+        if order != 1:
+            raise Refused(f"the derivative of {name} of order {order} is refused: this FMU takes first derivatives "
+                          f"(order 1) only")
+        if self.flags["delayed_inputs"]:
+            raise Refused(f"the derivative of {name} is refused: with delayed_inputs the inputs are the previous "
+                          f"point's, they are not extrapolated")
+        if not np.isfinite(value):
+            self.problem = f"d{name}/dt = {format_real(value)} is not finite; the last valid value is kept"
+            raise ValueKept(self.problem)
+        self.derivatives[attribute][index] = float(value)
+        self.given[attribute][index] = True
 
     def set_flag(self, attribute: str, value: bool) -> None:
         """Set one of :data:`FLAGS` (fixed parameters); Refused after initialization."""
@@ -125,9 +166,11 @@ class RailTrackModel:
             samples = step_samples(step_size, self.kernel.dt)
         except StepRefused as refusal:
             raise Refused(str(refusal)) from None
+        delayed = self.flags["delayed_inputs"]
+        ahead = None if delayed else self._extrapolated(current_time, step_size)
         if not self.initialized:
             self.exit_initialization()
-        if self.flags["delayed_inputs"]:
+        if delayed:
             if samples != 1:
                 raise Refused(f"step at t = {format_real(current_time)} refused: with delayed_inputs the "
                               f"communication step must be exactly the kernel time step {format_real(self.kernel.dt)} s")
@@ -135,8 +178,30 @@ class RailTrackModel:
                 self._start_stream()  # the master set the inputs after initialization: start from those
             self.stream.set_inputs(self.values["F"], self.values["x"])
         self.stream.advance(samples)
+        if ahead is not None:  # the inputs at the end of the step: the samples of the step ramp to them
+            self.values.update(ahead)
+            self.stream.set_inputs(self.values["F"], self.values["x"])
+        self._clear_derivatives()
         self.steps_done += 1
         self._outputs = self._coupling = None
+
+    def _extrapolated(self, current_time: float, step_size: float) -> dict[str, list[float]]:
+        """F, x, v at the end of a step of step_size s: each held, or moved by its given derivative times the
+        step; x without a derivative moves at v (v = 0: not at all). Refused if one is not finite or beyond
+        its limit."""
+        ahead = {}
+        for name in INPUTS:
+            ahead[name] = list(self.values[name])
+            for i in range(self.contacts):
+                rate = self.derivatives[name][i] if self.given[name][i] else (self.values["v"][i] if name == "x" else 0.0)
+                if rate != 0.0:
+                    ahead[name][i] = self.values[name][i] + rate * step_size
+                if not abs(ahead[name][i]) <= LIMITS[name]:
+                    value = ahead[name][i]
+                    why = "is not finite" if not np.isfinite(value) else f"is beyond +-{format_real(LIMITS[name])}"
+                    raise Refused(f"step at t = {format_real(current_time)} refused: extrapolated over the step, "
+                                  f"{name}[{i + 1}] = {format_real(value)} {why}")
+        return ahead
 
     def _current(self) -> np.ndarray:
         return np.array(self.values["F"] + self.values["x"] + self.values["v"])
@@ -157,12 +222,13 @@ class RailTrackModel:
     def _layout(self) -> tuple[int, int]:
         """(header bytes, float64 values) of a state of this model."""
         n, m = self.contacts, self.kernel.n_lags
-        far = 0 if self.stream.far is None else self.stream.far.size()
-        return STATE_HEADER.size, 2 * n * m + 4 * n + 3 * n + len(self.start_observers) + 3 * n + far
+        far = self._far_size()
+        return STATE_HEADER.size, 2 * n * m + 4 * n + 3 * n + len(self.start_observers) + 3 * n + 6 * n + far
 
     def to_bytes(self) -> bytes:
         """The whole state: header (:data:`STATE_HEADER`) then float64 rings, inputs, anchor, F, x, v, x_obs,
-        and the values the stream started from."""
+        the values the stream started from, the input derivatives given for the coming step (dF/dt, dx/dt,
+        dv/dt) and whether each was given (1.0 or 0.0), then the far field."""
         if not self.initialized:
             self.exit_initialization()
         s = self.stream
@@ -171,7 +237,9 @@ class RailTrackModel:
                                    *(int(self.flags[f]) for f in FLAGS), 0, self._kernel_hash())
         far = [] if s.far is None else [a.ravel() for a in s.far.arrays()]
         values = np.concatenate([s.force.ravel(), s.position.ravel(), s.inputs.ravel(), s.anchor.ravel(),
-                                 self._current(), self.values["x_obs"], self.started_with, *far])
+                                 self._current(), self.values["x_obs"], self.started_with,
+                                 *(self.derivatives[name] for name in INPUTS), *(self.given[name] for name in INPUTS),
+                                 *far])
         return header + values.astype("<f8").tobytes()
 
     def restore(self, data: bytes) -> None:
@@ -186,6 +254,9 @@ class RailTrackModel:
         values = np.frombuffer(data, dtype="<f8", offset=header_size)
         if problem is None and not np.all(np.isfinite(values)):
             problem = "non-finite values (corrupt state)"
+        given = values[count - self._far_size() - 3 * self.contacts: count - self._far_size()]
+        if problem is None and not np.all((given == 0.0) | (given == 1.0)):
+            problem = "input-derivative flags other than 0 and 1 (corrupt state)"
         if problem is not None:
             raise Refused(f"FMU state rejected: {problem}")
         self._unpack(fields, values)
@@ -211,14 +282,20 @@ class RailTrackModel:
         self.values = {"F": current[:n].tolist(), "x": current[n: 2 * n].tolist(), "v": current[2 * n:].tolist(),
                        "x_obs": rest[7 * n: 7 * n + k].tolist()}
         self.started_with = rest[7 * n + k: 10 * n + k].copy()
+        rates, given = rest[10 * n + k: 13 * n + k].reshape(3, n), rest[13 * n + k: 16 * n + k].reshape(3, n)
+        self.derivatives = {name: rates[q].tolist() for q, name in enumerate(INPUTS)}
+        self.given = {name: (given[q] == 1.0).tolist() for q, name in enumerate(INPUTS)}
         self.flags = dict(zip(FLAGS, (bool(start_static), bool(cross_coupling), bool(delayed_inputs))))
         self.steps_done, self.problem = int(steps_done), ""
         self.stream.observers = np.array(self.values["x_obs"])
         self.stream.cross_coupling = self.flags["cross_coupling"]
         self.stream.restore({"force": ring[0], "position": ring[1], "inputs": inputs.reshape(2, n),
                              "anchor": anchor.reshape(2, n), "head": int(head), "interval": int(interval),
-                             "far": rest[10 * n + k:]})
+                             "far": rest[16 * n + k:]})
         self._outputs = self._coupling = None
+
+    def _far_size(self) -> int:
+        return 0 if self.stream.far is None else self.stream.far.size()
 
     def _fast(self) -> int:
         return int(self.stream.method == "fast")

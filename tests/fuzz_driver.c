@@ -6,14 +6,16 @@
  *
  * A deterministic PRNG seeded by SEED picks CALLS random FMI calls on up to two instances: instantiate
  * (also with a wrong GUID, the wrong FMU type or a bad resource URI) and free, the life-cycle calls in
- * any order, Real/Boolean access with valid and unknown value references and extreme values, steps of
- * every kind, FMU states (get/set/free, serialize, deserialize of intact, truncated, extended,
- * bit-flipped and random bytes), reset and terminate. Every call prints one line
+ * any order, Real/Boolean access with valid and unknown value references and extreme values, input
+ * derivatives (any variable, order and value), steps of every kind, FMU states (get/set/free, serialize,
+ * deserialize of intact, truncated, extended, bit-flipped and random bytes), reset and terminate. Every call prints one line
  * "call <instance>.<name> status <s> [values...]" (reals with %.17g). Checked on every call:
  *
  *   - the status is fmi2OK, fmi2Warning or fmi2Error, and the one the FMU's documented behaviour implies
- *     where that is known (bad step, pending non-finite input, delayed-mode step, unknown or output value
- *     reference, wrong GUID, damaged state bytes);
+ *     where that is known (bad step, pending non-finite input or derivative, delayed-mode step, unknown or
+ *     output value reference, a derivative of another order than 1 or of a non-input, wrong GUID, damaged
+ *     state bytes; a step whose extrapolated inputs may leave their limits, after a derivative beyond 1e6
+ *     or over 1e300 s, may be refused);
  *   - every value fmi2GetReal returns with fmi2OK is finite;
  *   - a refused fmi2DoStep leaves all outputs unchanged (bit for bit);
  *   - a restored (or deserialized and restored) state gives the outputs it was saved with (bit for bit).
@@ -59,12 +61,14 @@ typedef struct {
     int outputs_known;         /* the state was saved (or deserialized from intact bytes) by this driver */
     double outputs[MAX_OUT];   /* the outputs right after it was saved */
     int delayed;               /* its delayed_inputs flag (or UNKNOWN) */
+    int wild;                  /* as Slot.wild */
 } Held;
 
 typedef struct {
     fmi2Component c;
     int pending;  /* a non-finite input was refused: the next step must be refused (or UNKNOWN) */
     int delayed;  /* delayed_inputs as set (or UNKNOWN) */
+    int wild;     /* a derivative beyond 1e6 is pending: the next step's extrapolation may leave the limits */
     Held held[STATES];
 } Slot;
 
@@ -74,6 +78,7 @@ typedef struct {
     int outputs_known;  /* as for the state it was serialized from */
     double outputs[MAX_OUT];
     int delayed;
+    int wild;
 } Blob;
 
 static Slot slots[SLOTS];
@@ -203,6 +208,7 @@ static void reset_model(Slot *s)
 {
     s->pending = 0;
     s->delayed = 0;
+    s->wild = 0;
 }
 
 static void call_instantiate(int i)
@@ -327,6 +333,61 @@ static void call_set_real(int i)
               touched ? fmi2Warning : fmi2OK);
 }
 
+/* fmi2SetRealInputDerivatives of random variables, orders and values. The FMU applies the entries before the
+ * first refused one: an unknown or non-Real reference, a variable other than F, x, v, an order other than 1, the
+ * delayed mode (fmi2Error); a value that is not finite is kept (fmi2Warning, the next step refused). */
+static void call_derivatives(int i)
+{
+    Slot *s = &slots[i];
+    static const fmi2Integer orders[] = {0, 2, -1, 2147483647};
+    size_t n = 1 + below(2);
+    fmi2ValueReference vr[MAX_VRS];
+    fmi2Integer order[MAX_VRS];
+    double value[MAX_VRS], shown[2 * MAX_VRS];
+    int refused = 0, kept = 0, wild = 0, unknown = 0;
+    for (size_t k = 0; k < n; k++) {
+        int bad = 0;
+        if (below(4)) { /* mostly an input (F, x or v) */
+            do {
+                vr[k] = below(RG_N_VARIABLES);
+            } while (RG_VARIABLES[vr[k]].causality != RG_INPUT);
+        } else {
+            vr[k] = random_vr(RG_REAL, &bad);
+        }
+        order[k] = below(5) ? 1 : orders[below(4)];
+        value[k] = random_value(vr[k]);
+        shown[2 * k] = order[k];
+        shown[2 * k + 1] = value[k];
+        if (refused) {
+            continue; /* not reached */
+        }
+        int attribute = bad ? -1 : RG_VARIABLES[vr[k]].attribute;
+        if (bad || (attribute != RG_ATTR_F && attribute != RG_ATTR_X && attribute != RG_ATTR_V) || order[k] != 1 ||
+            s->delayed == 1) {
+            refused = 1;
+        } else if (s->delayed == UNKNOWN) {
+            unknown = 1;
+        } else if (!isfinite(value[k])) {
+            kept = 1;
+        } else {
+            wild |= fabs(value[k]) > 1e6;
+        }
+    }
+    char name[96];
+    call_name(name, sizeof name, "setRealInputDerivatives", vr, n);
+    fmi2Status status = report(i, name, fmi2SetRealInputDerivatives(s->c, vr, n, order, value), shown, 2 * n);
+    if (unknown) {  /* the delayed mode is not known: the entries may all have been refused, or taken */
+        s->pending = UNKNOWN;
+        s->wild = 1;
+        return;
+    }
+    expect_status("fmi2SetRealInputDerivatives", status, refused ? fmi2Error : kept ? fmi2Warning : fmi2OK);
+    if (kept) {
+        s->pending = 1;
+    }
+    s->wild |= wild;
+}
+
 static void call_get_real(int i)
 {
     Slot *s = &slots[i];
@@ -415,10 +476,15 @@ static void call_do_step(int i)
     if (s->pending == 1 || samples == 0.0 || (s->delayed == 1 && samples != 1)) {
         expected = fmi2Error;
     }
-    if (s->pending != UNKNOWN && (s->delayed != UNKNOWN || s->pending || samples == 0.0)) {
+    /* a valid step may be refused when its extrapolated inputs would leave their limits (1e300 s at v != 0) */
+    int extrapolation_may_fail = expected == fmi2OK && s->delayed != 1 && (kind == 1 || s->wild);
+    if (s->pending != UNKNOWN && (s->delayed != UNKNOWN || s->pending || samples == 0.0) && !extrapolation_may_fail) {
         expect_status("fmi2DoStep", status, expected);
     }
     s->pending = 0;
+    if (is_ok(status)) {
+        s->wild = 0; /* the derivatives held for that step only */
+    }
     if (!is_ok(status) && got_before == fmi2OK && got_after == fmi2OK) {
         compare_outputs("outputs after a refused fmi2DoStep", before, after);
     }
@@ -433,6 +499,7 @@ static void call_get_state(int i)
     if (is_ok(status) && read_outputs(s, h->outputs) == fmi2OK) {
         h->outputs_known = 1;
         h->delayed = s->delayed;
+        h->wild = s->wild;
     }
     report(i, "getFMUstate", status, h->outputs, is_ok(status) ? n_outputs : 0);
     expect_status("fmi2GetFMUstate", status, fmi2OK);
@@ -450,6 +517,7 @@ static void call_set_state(int i)
     if (is_ok(status)) {
         s->pending = 0;
         s->delayed = h->outputs_known ? h->delayed : UNKNOWN;
+        s->wild = h->outputs_known ? h->wild : 1;
         if (have && h->outputs_known) {
             compare_outputs("outputs after fmi2SetFMUstate", h->outputs, out);
         }
@@ -498,6 +566,7 @@ static void call_serialize(int i)
     blob.size = size;
     blob.outputs_known = h->outputs_known;
     blob.delayed = h->outputs_known ? h->delayed : UNKNOWN;
+    blob.wild = h->outputs_known ? h->wild : 1;
     memcpy(blob.outputs, h->outputs, sizeof blob.outputs);
 }
 
@@ -551,6 +620,7 @@ static void call_deserialize(int i)
     h->state = state;
     h->outputs_known = kind == 0 && blob.outputs_known;
     h->delayed = kind == 0 ? blob.delayed : UNKNOWN;
+    h->wild = kind == 0 ? blob.wild : 1;
     memcpy(h->outputs, blob.outputs, sizeof h->outputs);
 }
 
@@ -607,6 +677,8 @@ static void random_call(void)
         call_get_real(i);
     } else if (r < 44) {
         call_boolean(i);
+    } else if (r < 48) {
+        call_derivatives(i);
     } else if (r < 70) {
         call_do_step(i);
     } else if (r < 77) {

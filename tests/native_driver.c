@@ -1,7 +1,7 @@
 /*
  * A plain-C master for the native RailTrack FMU, compiled together with the FMU's own sources/ (and,
  * in the sanitizer test, with AddressSanitizer + UBSan): a test simulation through the FMI 2.0 API
- * with states, reset, the delayed-input mode and bad inputs.
+ * with states, reset, the delayed-input mode, bad inputs and input derivatives.
  *
  *     native_driver RESOURCE_FOLDER DT STEPS
  *
@@ -158,6 +158,32 @@ static void check_bad_inputs(fmi2Component c, double dt)
     expect(fmi2CancelStep(c) == fmi2Error, "cancel step refused");
 }
 
+/* fmi2SetRealInputDerivatives: x and F move by theirs over the next step (x not at v), then x at v again; the
+ * refusals; fmi2GetRealOutputDerivatives stays refused. */
+static void check_derivatives(fmi2Component c, double dt)
+{
+    fmi2ValueReference x = vr_of("x[1]"), w = vr_of("w[1]"), past_end = RG_N_VARIABLES;
+    fmi2ValueReference both[2] = {x, vr_of("F[1]")};
+    fmi2Integer first[2] = {1, 1}, second = 2;
+    double rates[2] = {10.0, 2e6}, nan = NAN, value = 0.0;
+    double x0 = get_real(c, "x[1]"), f0 = get_real(c, "F[1]"), v = get_real(c, "v[1]"), h = 4 * dt;
+    expect(v != 0.0, "the contact moves");
+    expect(fmi2SetRealInputDerivatives(c, both, 2, first, rates) == fmi2OK, "input derivatives taken");
+    expect(fmi2DoStep(c, 0.0, h, fmi2True) == fmi2OK, "step with input derivatives");
+    double x1 = get_real(c, "x[1]");
+    expect(x1 == x0 + 10.0 * h, "x moved by its derivative (not at v)");
+    expect(get_real(c, "F[1]") == f0 + 2e6 * h, "F moved by its derivative");
+    expect(isfinite(get_real(c, "w[1]")), "w after a step with derivatives");
+    expect(fmi2DoStep(c, h, dt, fmi2True) == fmi2OK, "step without derivatives");
+    expect(get_real(c, "x[1]") == x1 + v * dt && get_real(c, "F[1]") == f0 + 2e6 * h, "then x at v, F held");
+    expect(fmi2SetRealInputDerivatives(c, &x, 1, &second, rates) == fmi2Error, "second derivative refused");
+    expect(fmi2SetRealInputDerivatives(c, &w, 1, first, rates) == fmi2Error, "derivative of an output refused");
+    expect(fmi2SetRealInputDerivatives(c, &past_end, 1, first, rates) == fmi2Error, "unknown reference refused");
+    expect(fmi2SetRealInputDerivatives(c, &x, 1, first, &nan) == fmi2Warning, "NaN derivative kept with a warning");
+    expect(fmi2DoStep(c, 0.0, dt, fmi2True) == fmi2Error, "step after a NaN derivative refused");
+    expect(fmi2GetRealOutputDerivatives(c, &w, 1, first, &value) == fmi2Error, "output derivatives refused");
+}
+
 int main(int argc, char **argv)
 {
     if (argc != 4) {
@@ -177,6 +203,7 @@ int main(int argc, char **argv)
     run_steps(c, dt, 0, steps, 1);
     check_states(c, uri, dt, steps);
     check_bad_inputs(c, dt);
+    check_derivatives(c, dt);
     expect(fmi2Reset(c) == fmi2OK, "reset");
     expect(fmi2EnterInitializationMode(c) == fmi2OK, "enter init after reset");
     set_boolean(c, "delayed_inputs", 1);
@@ -184,6 +211,10 @@ int main(int argc, char **argv)
     expect(fmi2ExitInitializationMode(c) == fmi2OK, "exit init after reset");
     run_steps(c, dt, 0, steps, 1);  /* delayed mode: one kernel step per communication step */
     expect(fmi2DoStep(c, steps * dt, 2 * dt, fmi2True) == fmi2Error, "delayed mode refuses 2 dt");
+    fmi2ValueReference x = vr_of("x[1]");
+    fmi2Integer first = 1;
+    double rate = 1.0;
+    expect(fmi2SetRealInputDerivatives(c, &x, 1, &first, &rate) == fmi2Error, "delayed mode refuses derivatives");
     expect(fmi2Terminate(c) == fmi2OK, "terminate");
     fmi2FreeInstance(c);
     printf("%s: %d failure(s)\n", failures ? "FAILED" : "OK", failures);

@@ -61,7 +61,8 @@ def test_build_is_valid_small_and_documented(single: dict) -> None:
         files = z.namelist()
     cs = md.find("CoSimulation").attrib
     assert cs["canGetAndSetFMUstate"] == cs["canSerializeFMUstate"] == "true"
-    assert cs["canInterpolateInputs"] == "false"  # not implemented, so not claimed
+    assert cs["canInterpolateInputs"] == "true"  # fmi2SetRealInputDerivatives (tests/test_input_extrapolation.py)
+    assert cs.get("maxOutputDerivativeOrder", "0") == "0"  # output derivatives are not provided
     variables = md.find("ModelVariables").findall("ScalarVariable")
     units = {u.get("name") for u in md.find("UnitDefinitions").findall("Unit")}
     for var in variables:

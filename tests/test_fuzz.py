@@ -3,8 +3,8 @@
 (a) tests/fuzz_driver.c, compiled with the native FMU's sources/ under AddressSanitizer + UBSan, makes
     random FMI calls on one or two instances and checks its invariants (status values, finite outputs,
     refused steps change nothing, restored states reproduce their outputs); see its header.
-(b) The same random sequence of FMI calls (inputs, steps including refused ones, outputs, states,
-    serialized and damaged state bytes, reset) is replayed through fmpy on a Python-runtime and a
+(b) The same random sequence of FMI calls (inputs, input derivatives, steps including refused ones, outputs,
+    states, serialized and damaged state bytes, reset) is replayed through fmpy on a Python-runtime and a
     native FMU of one configuration: the statuses must be equal call by call and the outputs equal to
     the documented cross-runtime bound (EQUAL of the largest |output| in the run).
 
@@ -112,14 +112,16 @@ def test_fuzz_trace_is_deterministic(fuzz_drivers: dict[int, tuple[Path, Path]])
 
 # ---- (b) both runtimes, the same random sequence --------------------------------------------------
 def random_sequence(seed: int, calls: int, contacts: int, dt: float, bad_references: bool = False,
-                    damaged_states: bool = False) -> list[list]:
+                    damaged_states: bool = False, derivatives: bool = False) -> list[list]:
     """A random sequence of FMI operations for ``replay`` (JSON-able lists; see there).
 
     Inputs are physical values or non-finite ones (refused: logged, value kept, next step refused); the
     finite extremes of the native fuzzer (1e300 m, DBL_MAX) are left out, as they would set the scale of the
     comparison. Flags are set only between reset and exitInitializationMode (they are fixed parameters).
     With bad_references, outputs are also set and unknown value references read; with damaged_states,
-    deserialization also gets truncated, extended, bad-magic, random and empty bytes."""
+    deserialization also gets truncated, extended, bad-magic, random and empty bytes; with derivatives, input
+    derivatives are set too (mostly order 1 of F, x, v; also other orders, outputs, parameters, unknown value
+    references and non-finite values)."""
     rng = random.Random(seed)
 
     def value(name: str) -> float:
@@ -139,8 +141,20 @@ def random_sequence(seed: int, calls: int, contacts: int, dt: float, bad_referen
                 "negative": -rng.randint(1, 3) * dt, "NaN": math.nan, "1.5*dt": 1.5 * dt, "tiny": 5e-324,
                 "dt(1+1e-12)": dt * (1 + 1e-12), "+Inf": math.inf}[kind]
 
+    def derivative() -> list:
+        if rng.random() < 0.1:
+            return [rng.choice(["w[1]", "x_obs[1]", "w_pred[2]", 10_000]), 1, 1.0]
+        name = f"{rng.choice(INPUTS)}[{rng.randint(1, contacts)}]"
+        order = 1 if rng.random() < 0.85 else rng.choice([0, 2, -1])
+        rate = (rng.choice([math.nan, math.inf]) if rng.random() < 0.05
+                else {"F": rng.uniform(-1e7, 1e7), "x": rng.uniform(-60.0, 60.0), "v": rng.uniform(-100.0, 100.0)}[name[0]])
+        return [name, order, rate]
+
     ops: list[list] = []
     while len(ops) < calls:
+        if derivatives and rng.random() < 0.12:
+            ops.append(["derivatives", [derivative() for _ in range(rng.randint(1, 3))]])
+            continue
         r, slot = rng.random(), rng.randint(0, 2)
         if r < 0.25:
             ops.append(["set", inputs()])
@@ -190,8 +204,11 @@ def _damaged(blob: bytes, damage: str, param: int) -> bytes:
 def replay(fmu: str, ops: list[list], contacts: int) -> list[list]:
     """Run ``ops`` on one instance of ``fmu`` through fmpy; per op [statuses, outputs]: the op's status (-1: not
     run, no state to use), for ops followed by a read of all outputs also that read's status and the outputs. Ops: ["set", [[name, value], ...]], ["set_output", name, value],
+    ["derivatives", [[name or value reference, order, value], ...]] (fmi2SetRealInputDerivatives),
     ["get_unknown", vr], ["step", h], ["get"], ["save"|"restore"|"free"|"serialize", slot],
     ["deserialize", slot, damage, param] (of the last serialized bytes), ["reset", flags, inputs]."""
+    from ctypes import c_double, c_int, c_uint
+
     from fmpy.fmi1 import FMICallException
     from fmu_runner import Slave
 
@@ -220,6 +237,12 @@ def replay(fmu: str, ops: list[list], contacts: int) -> list[list]:
             record.append([[call(slave.fmu.setReal, [slave.vr[op[1]]], [op[2]])[0]], []])
         elif kind == "get_unknown":
             record.append([[call(slave.fmu.getReal, [op[1]])[0]], []])
+        elif kind == "derivatives":
+            refs = [slave.vr[name] if isinstance(name, str) else name for name, _, _ in op[1]]
+            n = len(refs)
+            status = call(slave.fmu.fmi2SetRealInputDerivatives, slave.fmu.component, (c_uint * n)(*refs), n,
+                          (c_int * n)(*(order for _, order, _ in op[1])), (c_double * n)(*(v for _, _, v in op[1])))
+            record.append([[status[0] or int(status[1])], []])  # fmpy raises from fmi2Discard on, returns a warning
         elif kind == "step":
             record.append(with_outputs(call(slave.fmu.doStep, 0.0, op[1])[0]))
         elif kind == "get":
@@ -303,6 +326,11 @@ def test_runtimes_agree_call_by_call(replay_pair: dict[str, str]) -> None:
 def test_runtimes_refuse_bad_value_references_alike(replay_pair: dict[str, str]) -> None:
     """As above, with outputs set and unknown value references read (fmi2Error, the instance carries on)."""
     _compare(replay_pair, bad_references=True)
+
+
+def test_runtimes_take_input_derivatives_alike(replay_pair: dict[str, str]) -> None:
+    """As the first, with input derivatives among the calls (also refused and non-finite ones)."""
+    _compare(replay_pair, derivatives=True)
 
 
 def test_runtimes_refuse_damaged_state_bytes_alike(replay_pair: dict[str, str]) -> None:

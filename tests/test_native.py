@@ -51,12 +51,12 @@ def default(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     return {runtime: _build(tmp, KernelSettings(), runtime) for runtime in ("python", "native")}
 
 
-def _inputs(n: int, h: float, delayed: bool = False) -> dict[str, list[float]]:
-    """Front contact: 1 N + 1 N at 772 Hz from -3 d at 40 m/s; rear 2.5 m behind with 0.5 N."""
+def _inputs(n: int, h: float, speeds: bool = False) -> dict[str, list[float]]:
+    """Front contact: 1 N + 1 N at 772 Hz from -3 d at 40 m/s; rear 2.5 m behind with 0.5 N; with speeds, v too."""
     t = h * np.arange(n)
     front = -1.8 + 40.0 * t
     inputs = {"F[1]": 1 + np.sin(2 * np.pi * 772 * t), "x[1]": front, "F[2]": np.full(n, 0.5), "x[2]": front - 2.5}
-    if delayed:
+    if speeds:
         inputs.update({"v[1]": np.full(n, 40.0), "v[2]": np.full(n, 40.0)})
     return {name: values.tolist() for name, values in inputs.items()}
 
@@ -82,6 +82,14 @@ def test_native_equals_python_runtime(coarse: dict[str, str], case: str) -> None
     steps, samples, start = CASES[case]
     h = samples * COARSE.dt
     difference = _relative_difference(coarse, inputs=_inputs(steps, h, "delayed_inputs" in start), h=h, start=start)
+    assert np.all(difference <= EQUAL), dict(zip(OUTPUTS, difference))
+
+
+def test_native_equals_python_runtime_extrapolating_over_the_step(coarse: dict[str, str]) -> None:
+    """Speeds given, 10 dt steps, outputs read right after each step (before the new inputs are set): the
+    positions the model extrapolated with v (tests/test_input_extrapolation.py: with derivatives too)."""
+    h = 10 * COARSE.dt
+    difference = _relative_difference(coarse, inputs=_inputs(60, h, speeds=True), h=h, order="get_then_set")
     assert np.all(difference <= EQUAL), dict(zip(OUTPUTS, difference))
 
 
@@ -123,7 +131,8 @@ def test_native_fmu_has_the_python_fmus_interface(coarse: dict[str, str]) -> Non
                      for v in md.modelVariables]
         structure = [(u.variable.name, tuple(d.name for d in u.dependencies)) for u in md.outputs + md.initialUnknowns]
         described[runtime] = (variables, structure, md.defaultExperiment.stepSize,
-                              md.coSimulation.canGetAndSetFMUstate, md.coSimulation.canSerializeFMUstate)
+                              md.coSimulation.canGetAndSetFMUstate, md.coSimulation.canSerializeFMUstate,
+                              md.coSimulation.canInterpolateInputs, md.coSimulation.maxOutputDerivativeOrder)
     assert described["native"] == described["python"]
 
 

@@ -87,9 +87,13 @@ def test_state_bytes_round_trip_and_refusals(kernel) -> None:
     other.restore(blob)
     assert _moving(other, 5, 7) == first
     far_values = FarField(kernel, 2, 3).size()  # the fast method's pole states: 2 sources, 2 contacts + 1 observer
-    assert len(blob) == STATE_HEADER.size + 8 * (2 * 2 * kernel.n_lags + 10 * 2 + 1 + far_values)
+    # rings, inputs, anchor, (F, x, v), x_obs, started_with, 3 derivatives and 3 flags per contact, far field
+    assert len(blob) == STATE_HEADER.size + 8 * (2 * 2 * kernel.n_lags + 16 * 2 + 1 + far_values)
+    flags_at = len(blob) - 8 * (far_values + 3 * 2)  # the first input-derivative flag (dF[1]/dt given)
     damaged = {"magic": b"x" + blob[1:], "bytes, expected": blob[:-8],
-               "non-finite": blob[:-8] + np.array([np.nan]).tobytes()}
+               "non-finite": blob[:-8] + np.array([np.nan]).tobytes(),
+               "input-derivative flags other than 0 and 1": blob[:flags_at] + np.array([0.5]).tobytes()
+               + blob[flags_at + 8:]}
     for message, data in damaged.items():
         with pytest.raises(Refused, match=message):
             other.restore(data)
@@ -115,3 +119,107 @@ def test_delayed_mode_restarts_from_inputs_set_after_initialization(kernel) -> N
     for model in (late, early):
         model.step(0.0, kernel.dt)
     np.testing.assert_array_equal(late.outputs(), early.outputs())
+
+
+# ---- extrapolation over a step, input derivatives -----------------------------------------------------
+def _after_step(model: RailTrackModel, h: float) -> np.ndarray:
+    model.step(0.0, h)
+    return model.outputs()
+
+
+def test_a_step_extrapolates_x_with_v_and_holds_f(kernel) -> None:
+    """After step(t, h): x + v h, F held; the outputs equal those of a master that sets those values at t + h;
+    v = 0 is a standing load: the old hold, and the outputs of an unchanged x."""
+    h = 5 * kernel.dt
+    moving, told, standing = (RailTrackModel(kernel, 1, observers=(0.2,)) for _ in range(3))
+    for model in (moving, told, standing):
+        model.set_real("F", 0, 3.0)
+        model.exit_initialization()
+    moving.set_real("v", 0, 40.0)
+    w = _after_step(moving, h)
+    assert moving.values["x"] == [40.0 * h] and moving.values["F"] == [3.0] and moving.values["v"] == [40.0]
+    told.step(0.0, h)
+    told.set_real("x", 0, 40.0 * h)  # the master's own value at t + h: the same samples
+    np.testing.assert_array_equal(w, told.outputs())
+    assert standing.values["x"] == [0.0]
+    assert not np.array_equal(_after_step(standing, h), w)
+    moving.set_real("x", 0, 0.1)  # the master's value at t + h replaces the extrapolated one
+    told.set_real("x", 0, 0.1)
+    np.testing.assert_array_equal(moving.outputs(), told.outputs())
+
+
+def test_derivatives_hold_for_one_step_override_v_and_survive_a_set_at_the_same_point(kernel) -> None:
+    h = 4 * kernel.dt
+    model, told = (RailTrackModel(kernel, 2, initial_positions=(0.0, -2.5)) for _ in range(2))
+    for m in (model, told):
+        m.set_real("v", 1, 30.0)
+        m.exit_initialization()
+    model.set_derivative("x", 0, 1, 10.0)
+    model.set_derivative("F", 1, 1, 2e3)
+    model.set_derivative("v", 1, 1, -50.0)
+    model.set_derivative("x", 1, 1, 20.0)  # overrides v[2] = 30 m/s for this step
+    model.set_real("x", 0, 0.5)  # a value at the same point: the derivative still holds
+    told.set_real("x", 0, 0.5)
+    w = _after_step(model, h)
+    assert model.values["x"] == [0.5 + 10.0 * h, -2.5 + 20.0 * h]
+    assert model.values["F"] == [0.0, 2e3 * h] and model.values["v"] == [0.0, 30.0 - 50.0 * h]
+    told.step(0.0, h)
+    for name, values in model.values.items():
+        for i, value in enumerate(values if name != "x_obs" else []):
+            told.set_real(name, i, value)
+    np.testing.assert_array_equal(w, told.outputs())
+    model.step(h, h)  # no derivatives given at t + h: F and v held, x moves at v
+    assert model.values["x"] == [0.5 + 10.0 * h, -2.5 + 20.0 * h + (30.0 - 50.0 * h) * h]
+    assert model.values["F"] == [0.0, 2e3 * h]
+
+
+def test_derivative_refusals(kernel) -> None:
+    model = RailTrackModel(kernel, 1, observers=(0.0,))
+    for args, message in [(("x", 0, 2, 1.0), r"the derivative of x\[1\] of order 2 is refused"),
+                          (("x", 0, 0, 1.0), "of order 0 is refused"),
+                          (("w", 1, 1, 1.0, "w_obs[1]"), r"the derivative of w_obs\[1\] is refused: input derivatives"),
+                          (("x_obs", 0, 1, 1.0), "are taken for the inputs F, x and v only")]:
+        with pytest.raises(Refused, match=message):
+            model.set_derivative(*args)
+    assert not any(any(given) for given in model.given.values())
+    with pytest.raises(ValueKept, match=r"dF\[1\]/dt = inf is not finite"):
+        model.set_derivative("F", 0, 1, np.inf)
+    with pytest.raises(Refused, match=r"step at t = 0 refused: dF\[1\]/dt = inf"):
+        model.step(0.0, kernel.dt)
+    model.set_flag("delayed_inputs", True)
+    with pytest.raises(Refused, match="with delayed_inputs the inputs are the previous point's"):
+        model.set_derivative("x", 0, 1, 1.0)
+
+
+def test_a_step_that_would_carry_an_input_beyond_its_limit_is_refused(kernel) -> None:
+    model = RailTrackModel(kernel, 1)
+    model.set_real("v", 0, 40.0)
+    model.exit_initialization()
+    before = model.to_bytes()
+    with pytest.raises(Refused, match=r"extrapolated over the step, x\[1\] = 4e\+301 is beyond \+-1e\+09"):
+        model.step(0.0, 1e300)
+    assert model.to_bytes() == before  # unchanged
+    model.set_real("v", 0, 0.0)
+    model.step(0.0, 1e300)  # a standing load may take any step
+    assert np.all(np.isfinite(model.outputs()))
+
+
+def test_the_delayed_mode_is_not_extrapolated(kernel) -> None:
+    model = RailTrackModel(kernel, 1)
+    model.set_flag("delayed_inputs", True)
+    model.set_real("v", 0, 40.0)
+    model.exit_initialization()
+    model.step(0.0, kernel.dt)
+    assert model.values["x"] == [0.0]
+
+
+def test_state_carries_the_derivatives_given_for_the_coming_step(kernel) -> None:
+    model = RailTrackModel(kernel, 1)
+    model.exit_initialization()
+    model.set_derivative("x", 0, 1, 25.0)
+    blob = model.to_bytes()
+    first = _after_step(model, 3 * kernel.dt)
+    other = RailTrackModel(kernel, 1)
+    other.restore(blob)
+    np.testing.assert_array_equal(_after_step(other, 3 * kernel.dt), first)
+    assert other.values["x"] == model.values["x"] == [25.0 * 3 * kernel.dt]

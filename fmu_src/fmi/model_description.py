@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import importlib
 import re
 from dataclasses import dataclass, replace
 from xml.dom.minidom import parseString
@@ -18,13 +19,28 @@ LOG_CATEGORIES = {"logStatusWarning": "warnings", "logStatusDiscard": "refused s
                   "logStatusFatal": "fatal errors", "logAll": "all messages"}
 
 
+def can_interpolate_inputs(model_name: str) -> bool:
+    """Whether a model takes input derivatives (FMI 2.0 canInterpolateInputs): its own declaration,
+    CAN_INTERPOLATE_INPUTS in fmus/models/<model_name>/variables.py; False where it declares none."""
+    try:
+        declared = importlib.import_module(f"..models.{model_name}.variables", __package__)
+    except ModuleNotFoundError:
+        return False
+    return bool(getattr(declared, "CAN_INTERPOLATE_INPUTS", False))
+
+
 def model_description(*, variables: list[Variable], model_name: str, model_identifier: str, guid: str, step: float,
-                      description: str, tool: str, source_files: tuple[str, ...] = ()) -> bytes:
+                      description: str, tool: str, source_files: tuple[str, ...] = (),
+                      interpolates_inputs: bool | None = None) -> bytes:
     """The FMI 2.0 modelDescription.xml, generated from the variable list (value reference = position).
 
     step: the default experiment's step, s; tool: what runs the model (e.g. "pythonfmu 0.7.0");
-    source_files: the C sources in sources/ of a native FMU (then no Python is needed to run it)."""
+    source_files: the C sources in sources/ of a native FMU (then no Python is needed to run it);
+    interpolates_inputs: canInterpolateInputs (None: the model's declaration, :func:`can_interpolate_inputs`).
+    maxOutputDerivativeOrder is left at its default, 0: no FMU here provides output derivatives."""
     native = bool(source_files)
+    if interpolates_inputs is None:
+        interpolates_inputs = can_interpolate_inputs(model_name)
     root = Element("fmiModelDescription", fmiVersion="2.0", modelName=model_name, guid=guid,
                    description=description, author="railgreen", version=__version__,
                    generationTool=f"railgreen {__version__} ({tool})",
@@ -32,7 +48,8 @@ def model_description(*, variables: list[Variable], model_name: str, model_ident
                    variableNamingConvention="structured", numberOfEventIndicators="0")
     cosim = SubElement(root, "CoSimulation", modelIdentifier=model_identifier,
                        needsExecutionTool="false" if native else "true",
-                       canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
+                       canHandleVariableCommunicationStepSize="true",
+                       canInterpolateInputs="true" if interpolates_inputs else "false",
                        canBeInstantiatedOnlyOncePerProcess="false", canNotUseMemoryManagementFunctions="true",
                        canGetAndSetFMUstate="true", canSerializeFMUstate="true", providesDirectionalDerivative="false")
     if native:

@@ -10,6 +10,11 @@
  *   step's fmi2Discard is fmi2Error;
  * - serialized states are checked (RG_STATE_CHECK, where the model defines one) before pythonfmu sees
  *   them; calls nobody supports are refused with the native runtime's reasons;
+ * - fmi2SetRealInputDerivatives, which pythonfmu 0.7.0 does not support (it logs "FMI function not
+ *   supported" and returns fmi2Error), reaches a model that takes input derivatives (RG_CAN_INTERPOLATE_INPUTS,
+ *   its canInterpolateInputs) through pythonfmu's fmi2SetReal: value references {RG_N_VARIABLES, vr}, values
+ *   {order, derivative}, a pair no variable uses, which the model's slave (slave.py, set_real) takes apart;
+ *   for any other model it is refused;
  * - pythonfmu 0.7.0's teardown is made safe (see the README, "Python runtime"): at process exit its
  *   static std::shared_ptr<PyState> is destroyed first and its library destructor then assigns to the
  *   freed object (a use-after-free that corrupts glibc's heap lists). This shim releases that state
@@ -32,6 +37,9 @@
 
 #ifndef INNER_LIBRARY
 #error "compile with -DINNER_LIBRARY=\"file name of the pythonfmu library\""
+#endif
+#ifndef RG_CAN_INTERPOLATE_INPUTS
+#define RG_CAN_INTERPOLATE_INPUTS 0 /* the model's configuration says whether it takes input derivatives */
 #endif
 
 typedef struct {
@@ -284,7 +292,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                                         noSetFMUStatePriorToCurrentCommunicationPoint));
 }
 
-/* ---- what no railgreen FMU supports ------------------------------------------------------------- */
+/* ---- what no railgreen FMU supports (input derivatives: what only some do) ------------------------- */
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference unknown[], size_t nUnknown,
                                         const fmi2ValueReference known[], size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
@@ -293,11 +301,28 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     return refuse(c, RG_NO_DIRECTIONAL);
 }
 
+/* Element by element as fmi2SetReal, each value reference checked first; the slave applies the model's rules. */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
+#if RG_CAN_INTERPOLATE_INPUTS
+    Shim *shim = c;
+    fmi2Status status = fmi2OK;
+    for (size_t i = 0; i < nvr && status != fmi2Error; i++) {
+        char why[RG_MESSAGE_SIZE];
+        if (rg_variable_of(RG_VARIABLES, RG_N_VARIABLES, vr[i], RG_REAL, 0, why) == NULL) {
+            return refuse(shim, why);
+        }
+        const fmi2ValueReference channel[2] = {RG_N_VARIABLES, vr[i]};
+        const fmi2Real values[2] = {(fmi2Real)order[i], value[i]};
+        fmi2Status one = FORWARD(shim, INNER(fmi2SetReal)(shim->inner, channel, 2, values));
+        status = one > status ? one : status;
+    }
+    return status;
+#else
     (void)vr, (void)nvr, (void)order, (void)value;
     return refuse(c, RG_NO_INPUT_DERIVATIVES);
+#endif
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

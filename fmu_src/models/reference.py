@@ -18,8 +18,9 @@ input signal, libcosim, Ecos):
   step are row k+1 (at t_{k+1}, before the inputs of t_{k+1} are set).
 
 So an output row k+1 has seen the inputs up to row k only. This matters for the RailTrack model, whose
-outputs have direct feedthrough from F and x (the newest sample has weight dt/2): reading after setting
-the inputs of t_{k+1} gives other values. fmpy's ``simulate_fmu`` interpolates a Real input signal
+outputs have direct feedthrough from F and x (the newest sample has weight dt/2): after the step its
+inputs are the extrapolated ones (x(t_k) + v h, F held), and reading after setting the inputs of t_{k+1}
+gives other values (here only through F: x(t_k) + v h is x(t_{k+1})). fmpy's ``simulate_fmu`` interpolates a Real input signal
 linearly between its samples, but it sets inputs only at the communication points, where it takes the
 sample itself (the CSV's time column is k h, the same doubles as fmpy's communication points), so an
 input CSV sampled at the communication points is what every master feeds.

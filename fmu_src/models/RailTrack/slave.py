@@ -6,6 +6,11 @@ fmi2Fatal in pythonfmu and leaves its instance unusable): the FMU's C shim (fmi/
 a call that logged an error into fmi2Error, a warning into fmi2Warning. The package this module sits
 in is vendored into each FMU under a unique name, so two RailTrack FMUs in one process never share
 modules (pythonfmu issue #228).
+
+Input derivatives: pythonfmu 0.7.0 has no fmi2SetRealInputDerivatives of its own (its C++ layer logs "FMI
+function not supported" and returns fmi2Error). The shim, which checks the value reference first, hands
+each derivative to this slave through pythonfmu's fmi2SetReal as a pair no variable of the list uses:
+value references [n, vr] with values [order, derivative], n the number of variables (:meth:`set_real`).
 """
 
 from __future__ import annotations
@@ -38,9 +43,19 @@ class RailTrack(Fmi2Slave):
                                   fast_only=bool(config["fast"]))
         self.model = RailTrackModel(kernel, config["contacts"], tuple(config["observers"]),
                                     tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact")
-        for var in railtrack_variables(config["contacts"], tuple(config["observers"]),
-                                       tuple(config["initial_positions"])):
+        self._variables = railtrack_variables(config["contacts"], tuple(config["observers"]),
+                                             tuple(config["initial_positions"]))
+        for var in self._variables:
             self.register_variable(self._fmi_variable(var))
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """pythonfmu's fmi2SetReal; [n, vr], [order, derivative] (n: the number of variables) is the shim's
+        fmi2SetRealInputDerivatives of variable vr (already checked to be a Real variable)."""
+        if len(vrs) == 2 and vrs[0] == len(self._variables):
+            var = self._variables[vrs[1]]
+            self._call(self.model.set_derivative, var.attribute, var.index, int(values[0]), values[1], var.name)
+        else:
+            super().set_real(vrs, values)
 
     def _fmi_variable(self, var: Variable):
         model = self.model

@@ -10,6 +10,14 @@ KERNEL_FILE = "kernel.bin"  # resources/: the kernel, read by both runtimes
 CONFIG_FILE = "railtrack.json"  # resources/ of the Python runtime: its configuration (the native one compiles it in)
 ATTRIBUTES = (*FLAGS, "x_obs", "F", "x", "v", "w", "coupling")  # the model fields the variables refer to
 ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"), "n_observers": ("x_obs", "w_obs")}  # FMI 3.0
+#: FMI 2.0 canInterpolateInputs: the inputs are extrapolated over a step and fmi2SetRealInputDerivatives is taken
+#: (first derivatives of F, x, v); read by the model description generator (fmi/model_description.py)
+CAN_INTERPOLATE_INPUTS = True
+#: how the inputs move within a communication step (railgreen.railtrack), part of their descriptions
+_OVER_A_STEP = ("; within a communication step (not with delayed_inputs) {what}, or it moves by its first "
+                "derivative times the step if the master gave one at the step's start (FMI 2.0 "
+                "fmi2SetRealInputDerivatives; for that step only): after doStep it reads its value at the step's end "
+                "until the master sets it")
 
 
 def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:
@@ -31,14 +39,18 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
                      limit=LIMITS["x_obs"])
             for k, x in enumerate(observers)]
     out += [Variable(f"F[{i + 1}]", "Real", "input", f"contact force of wheel {i + 1} on the rail, positive "
-                     "pressing the rail down", unit="N", start=0.0, attribute="F", index=i, limit=LIMITS["F"])
+                     "pressing the rail down" + _OVER_A_STEP.format(what="it is held"), unit="N", start=0.0,
+                     attribute="F", index=i, limit=LIMITS["F"])
             for i in range(n_contacts)]
     out += [Variable(f"x[{i + 1}]", "Real", "input", f"position of contact {i + 1} along the rail (origin midway "
-                     "between two sleepers, sleepers at (k + 1/2) d)", unit="m", start=float(initial_positions[i]),
-                     attribute="x", index=i, limit=LIMITS["x"]) for i in range(n_contacts)]
-    out += [Variable(f"v[{i + 1}]", "Real", "input", f"speed of contact {i + 1} along the rail; used with "
-                     "delayed_inputs to place the next contact solve and for the start (the forces have moved at "
-                     "this speed up to the initial positions)", unit="m/s",
+                     "between two sleepers, sleepers at (k + 1/2) d)"
+                     + _OVER_A_STEP.format(what=f"it moves at the speed v[{i + 1}] (v = 0: a standing load)"),
+                     unit="m", start=float(initial_positions[i]), attribute="x", index=i, limit=LIMITS["x"])
+            for i in range(n_contacts)]
+    out += [Variable(f"v[{i + 1}]", "Real", "input", f"speed of contact {i + 1} along the rail, at which x[{i + 1}] "
+                     "moves within a communication step (0: a standing load); with delayed_inputs it places the next "
+                     "contact solve and the start (the forces have moved at this speed up to the initial positions)"
+                     + _OVER_A_STEP.format(what="v itself is held"), unit="m/s",
                      start=0.0, attribute="v", index=i, limit=LIMITS["v"]) for i in range(n_contacts)]
     out += [Variable(f"w[{i + 1}]", "Real", "output", f"rail vertical displacement at contact {i + 1}, positive down",
                      unit="m", initial="calculated", attribute="w", index=i, depends=("F", "x")) for i in range(n_contacts)]

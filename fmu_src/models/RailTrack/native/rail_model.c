@@ -39,6 +39,13 @@ static double *real_field(rg_model *m, int attribute, int index)
     }
 }
 
+/* No input derivative given for the coming step (F, v held; x moves at v). */
+static void clear_derivatives(rg_model *m)
+{
+    memset(m->derivatives, 0, sizeof m->derivatives);
+    memset(m->given, 0, sizeof m->given);
+}
+
 void rg_model_reset(rg_model *m)
 {
     for (int vr = 0; vr < RG_N_VARIABLES; vr++) {
@@ -53,6 +60,7 @@ void rg_model_reset(rg_model *m)
     m->steps_done = 0;
     m->problem[0] = '\0';
     memset(m->started_with, 0, sizeof m->started_with);
+    clear_derivatives(m);
 }
 
 static void current(const rg_model *m, double out[3 * N])
@@ -113,6 +121,46 @@ rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, 
     return RG_DONE;
 }
 
+/* The row of an input's values in current() order (F, x, v: 0, 1, 2), -1 for any other variable. */
+static int input_row(int attribute)
+{
+    switch (attribute) {
+    case RG_ATTR_F: return 0;
+    case RG_ATTR_X: return 1;
+    case RG_ATTR_V: return 2;
+    default: return -1;
+    }
+}
+
+rg_verdict rg_model_set_derivative(rg_model *m, const rg_variable *var, int order, double value, char *why)
+{
+    int row = var->kind == RG_REAL ? input_row(var->attribute) : -1;
+    if (row < 0) {
+        snprintf(why, RG_WHY_SIZE, "the derivative of %s is refused: input derivatives are taken for the inputs F, x "
+                 "and v only", var->name);
+        return RG_REFUSED;
+    }
+    if (order != 1) {
+        snprintf(why, RG_WHY_SIZE, "the derivative of %s of order %d is refused: this FMU takes first derivatives "
+                 "(order 1) only", var->name, order);
+        return RG_REFUSED;
+    }
+    if (m->flags[RG_ATTR_DELAYED_INPUTS]) {
+        snprintf(why, RG_WHY_SIZE, "the derivative of %s is refused: with delayed_inputs the inputs are the previous "
+                 "point's, they are not extrapolated", var->name);
+        return RG_REFUSED;
+    }
+    if (!isfinite(value)) {
+        snprintf(m->problem, sizeof m->problem, "d%s/dt = %s is not finite; the last valid value is kept", var->name,
+                 rg_format_real(value).text);
+        snprintf(why, RG_WHY_SIZE, "%s", m->problem);
+        return RG_KEPT;
+    }
+    m->derivatives[row * N + var->index] = value;
+    m->given[row * N + var->index] = 1.0;
+    return RG_DONE;
+}
+
 rg_verdict rg_model_set_flag(rg_model *m, const rg_variable *var, int value, char *why)
 {
     if (m->initialized) {
@@ -170,6 +218,39 @@ double rg_model_get_real(rg_model *m, const rg_variable *var)
     }
 }
 
+/* F, x, v at the end of a step of step_size s into ahead[3n] (current() order): each held, or moved by its given
+ * derivative times the step; x without a derivative moves at v (v = 0: not at all). -1 (why says which) if one is
+ * not finite or beyond its limit. */
+static int extrapolated(const rg_model *m, double current_time, double step_size, double ahead[3 * N], char *why)
+{
+    static const char *const names[3] = {"F", "x", "v"};
+    static const int attributes[3] = {RG_ATTR_F, RG_ATTR_X, RG_ATTR_V};
+    double now[3 * N];
+    current(m, now);
+    for (int row = 0; row < 3; row++) {
+        double limit = 0.0;
+        for (int vr = 0; vr < RG_N_VARIABLES; vr++) {
+            if (RG_VARIABLES[vr].kind == RG_REAL && RG_VARIABLES[vr].attribute == attributes[row]) {
+                limit = RG_VARIABLES[vr].limit;
+            }
+        }
+        for (int i = 0; i < N; i++) {
+            int at = row * N + i;
+            double rate = m->given[at] == 1.0 ? m->derivatives[at] : (row == 1 ? m->v[i] : 0.0);
+            ahead[at] = rate != 0.0 ? now[at] + rate * step_size : now[at];
+            if (!(fabs(ahead[at]) <= limit)) {
+                char beyond[64];
+                snprintf(beyond, sizeof beyond, "is beyond +-%s", rg_format_real(limit).text);
+                snprintf(why, RG_WHY_SIZE, "step at t = %s refused: extrapolated over the step, %s[%d] = %s %s",
+                         rg_format_real(current_time).text, names[row], i + 1, rg_format_real(ahead[at]).text,
+                         isfinite(ahead[at]) ? beyond : "is not finite");
+                return -1;
+            }
+        }
+    }
+    return 0;
+}
+
 rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, char *why)
 {
     if (m->problem[0] != '\0') {
@@ -181,10 +262,15 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
     if (rg_step_samples(step_size, m->kernel->dt, &samples, why, RG_WHY_SIZE) != 0) {
         return RG_REFUSED;
     }
+    int delayed = m->flags[RG_ATTR_DELAYED_INPUTS];
+    double ahead[3 * N];
+    if (!delayed && extrapolated(m, current_time, step_size, ahead, why) != 0) {
+        return RG_REFUSED;
+    }
     if (!m->initialized) {
         rg_model_exit_initialization(m);
     }
-    if (m->flags[RG_ATTR_DELAYED_INPUTS]) {
+    if (delayed) {
         if (samples != 1) {
             snprintf(why, RG_WHY_SIZE, "step at t = %s refused: with delayed_inputs the communication step must be "
                      "exactly the kernel time step %s s", rg_format_real(current_time).text,
@@ -199,6 +285,13 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
         rg_stream_set_inputs(&m->stream, m->F, m->x);
     }
     rg_stream_advance(&m->stream, samples);
+    if (!delayed) { /* the inputs at the end of the step: the samples of the step ramp to them */
+        memcpy(m->F, ahead, sizeof m->F);
+        memcpy(m->x, ahead + N, sizeof m->x);
+        memcpy(m->v, ahead + 2 * N, sizeof m->v);
+        rg_stream_set_inputs(&m->stream, m->F, m->x);
+    }
+    clear_derivatives(m);
     m->steps_done++;
     m->outputs_valid = m->coupling_valid = 0;
     return RG_DONE;
@@ -210,17 +303,18 @@ size_t rg_model_state_size(const rg_model *m)
     return rg_state_size(N, N_OBS, m->kernel->n_lags, RG_FAR_VALUES);
 }
 
-#define STATE_FIELDS 10
+#define STATE_FIELDS 12
 
 /* The float64 fields of the state after its header, in order (rail_state.h): addresses and sizes. */
 static void state_fields(rg_model *m, double *fields[STATE_FIELDS], size_t sizes[STATE_FIELDS])
 {
     rg_stream *s = &m->stream;
     size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
-    double *at[] = {s->force, s->position, s->inputs,         s->anchor,        m->F,  m->x,
-                    m->v,     m->x_obs,    m->started_with, s->far.values};
+    double *at[] = {s->force, s->position, s->inputs,       s->anchor,         m->F,     m->x,
+                    m->v,     m->x_obs,    m->started_with, m->derivatives, m->given, s->far.values};
     size_t bytes[] = {ring, ring, 2 * N * sizeof(double), 2 * N * sizeof(double), sizeof m->F, sizeof m->x,
-                      sizeof m->v, N_OBS * sizeof(double), sizeof m->started_with, RG_FAR_VALUES * sizeof(double)};
+                      sizeof m->v, N_OBS * sizeof(double), sizeof m->started_with, sizeof m->derivatives,
+                      sizeof m->given, RG_FAR_VALUES * sizeof(double)};
     memcpy(fields, at, sizeof at);
     memcpy(sizes, bytes, sizeof bytes);
 }

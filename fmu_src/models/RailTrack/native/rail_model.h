@@ -2,8 +2,10 @@
  * railgreen native runtime: the RailTrack model, the C twin of core/railtrack.py (RailTrackModel) with
  * the same rules and messages: start-up in and after initialization, fixed parameters, refused inputs
  * (not finite or beyond their limit: kept, and the next step refused), steps that are integer multiples
- * of the kernel dt, the delayed-input coupling mode, outputs and coupling terms, the state bytes
- * (rail_state.h). No FMI in here: railtrack_fmi2.c maps the FMI calls onto these functions.
+ * of the kernel dt, the inputs extrapolated over a step (x at v or at its given derivative, F and v held or
+ * at theirs; not in the delayed mode), input derivatives for one step, the delayed-input coupling mode,
+ * outputs and coupling terms, the state bytes (rail_state.h). No FMI in here: railtrack_fmi2.c maps the FMI
+ * calls onto these functions.
  * Sizes come from the generated railtrack_config.h.
  */
 #ifndef RAIL_MODEL_H
@@ -26,6 +28,8 @@ typedef struct {
     double outputs[RG_CONTACTS + RG_OBSERVERS], coupling[3 * RG_CONTACTS];
     int64_t steps_done;
     double started_with[3 * RG_CONTACTS]; /* (F, x, v) the stream was started from */
+    double derivatives[3 * RG_CONTACTS];  /* (dF/dt, dx/dt, dv/dt) given for the coming step */
+    double given[3 * RG_CONTACTS];        /* 1.0 where that derivative was given, else 0.0 */
     char problem[256];                    /* why the last input was not taken (the next step is refused) */
 } rg_model;
 
@@ -40,6 +44,10 @@ rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, 
 rg_verdict rg_model_set_flag(rg_model *m, const rg_variable *var, int value, char *why);
 double rg_model_get_real(rg_model *m, const rg_variable *var);
 int rg_model_get_flag(const rg_model *m, const rg_variable *var);
+/* The order-th time derivative of an input (F, x, v) at the current communication point, for the coming step
+ * (FMI 2.0 fmi2SetRealInputDerivatives): refused for another order than 1, other variables and in the delayed
+ * mode; a value that is not finite is not taken (RG_KEPT: the next step is refused). */
+rg_verdict rg_model_set_derivative(rg_model *m, const rg_variable *var, int order, double value, char *why);
 
 void rg_model_exit_initialization(rg_model *m);
 /* Advance by step_size s from current_time s. */

@@ -10,7 +10,7 @@
 size_t rg_state_size(int n, int k, int64_t n_lags, size_t far_values)
 {
     size_t ring = (size_t)n * (size_t)n_lags;
-    return sizeof(rg_state_header) + sizeof(double) * (2 * ring + 10 * (size_t)n + (size_t)k + far_values);
+    return sizeof(rg_state_header) + sizeof(double) * (2 * ring + 16 * (size_t)n + (size_t)k + far_values);
 }
 
 static const char *header_problem(const unsigned char *bytes, size_t size, int n, int k, int64_t n_lags,
@@ -37,6 +37,14 @@ static const char *header_problem(const unsigned char *bytes, size_t size, int n
         memcpy(&value, bytes + at, sizeof value);
         if (!isfinite(value)) {
             return "non-finite values (corrupt state)";
+        }
+    }
+    size_t flags = size - sizeof(double) * (far_values + 3 * (size_t)n); /* the input-derivative flags [3][n] */
+    for (size_t at = flags; at < flags + sizeof(double) * 3 * (size_t)n; at += sizeof(double)) {
+        double value;
+        memcpy(&value, bytes + at, sizeof value);
+        if (value != 0.0 && value != 1.0) {
+            return "input-derivative flags other than 0 and 1 (corrupt state)";
         }
     }
     return NULL;

@@ -267,11 +267,21 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 }
 
 /* ---- co-simulation ------------------------------------------------------------------------------ */
+/* canInterpolateInputs: first derivatives of F, x, v at the current communication point, for the coming step
+ * (rail_model.c applies the rules); element by element as fmi2SetReal. */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    return refuse(c, "%s", RG_NO_INPUT_DERIVATIVES);
+    Instance *inst = c;
+    fmi2Status status = fmi2OK;
+    for (size_t i = 0; i < nvr && status != fmi2Error; i++) {
+        const rg_variable *var = variable(inst, vr[i], RG_REAL, 0);
+        char why[RG_WHY_SIZE];
+        status = var == NULL ? fmi2Error
+                             : worse(status, verdict(inst, rg_model_set_derivative(&inst->model, var, order[i],
+                                                                                    value[i], why), why));
+    }
+    return status;
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

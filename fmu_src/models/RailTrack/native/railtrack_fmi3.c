@@ -3,7 +3,10 @@
  * same model as the FMI 2.0 layer (rail_model.c): F, x, v, w, w_pred, C0, C1 (and x_obs, w_obs) are arrays
  * whose size is the structural parameter n_contacts (n_observers), compiled in. The FMI 3.0 variables are
  * groups of the FMI 2.0 rows (RG3_VARIABLES, generated from the same list as both model descriptions).
- * Refused calls return fmi3Error, a value not taken fmi3Warning, with the reason logged.
+ * Refused calls return fmi3Error, a value not taken fmi3Warning, with the reason logged. The inputs are
+ * extrapolated over a step by the model's rule (x at v, F and v held); FMI 3.0 has no input derivatives
+ * (fmi2SetRealInputDerivatives was replaced by the intermediate update mode, which this FMU does not provide:
+ * providesIntermediateUpdate="false"), so no derivative is ever given here.
  */
 #include <stdbool.h>
 #include <stdio.h>
