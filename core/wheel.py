@@ -9,6 +9,10 @@ displacement at the new time as the affine map the rail stream provides,
 w_n = w_pred + C1 F_{n-1} + C0 F_n (see RailStream.predicted). The contact force F_n is then the
 root of one monotone scalar equation, solved by safeguarded Newton: the stiff Hertz spring never
 sees a delayed rail, which is what makes 25 us steps stable and accurate.
+
+Times: a step takes the state of t_{n-1} to the state of t_n = t_{n-1} + dt (the roughness given is the one at
+x(t_n)); the Wheel FMU's doStep(t, h) is one step with t_n = t + h, and its outputs are those of t_n. The start
+(static_state) is the state of the start time, at the position of that time.
 """
 
 from __future__ import annotations
@@ -77,7 +81,8 @@ def static_state(wheel: WheelParameters, rail_displacement: float, x: float, r_e
 
 def implicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_known: float, c0: float,
                   roughness: float) -> WheelState:
-    """Advance one dt: Newmark average acceleration, with the rail at w = w_known + c0 F (F the new force)."""
+    """Advance one dt, from t to t + dt: Newmark average acceleration, with the rail at t + dt as w = w_known + c0 F
+    (F the new force, of t + dt; roughness at x(t + dt))."""
     m, p0, ch = wheel.mass, wheel.static_load, wheel.hertz_constant
     z_free = state.z + dt * state.velocity + dt * dt / 4 * (state.acceleration + p0 / m)
     slope = dt * dt / (4 * m) + c0  # d(compression)/dF < 0 by this much
@@ -91,7 +96,8 @@ def implicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_known:
 
 def explicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_rail: float,
                   roughness: float) -> WheelState:
-    """The naive alternative: explicit update of z, force from the rail displacement of the last exchange."""
+    """The naive alternative, from t to t + dt: explicit update of z, force at t + dt from the rail displacement of
+    the last exchange (roughness at x(t + dt))."""
     z = state.z + dt * state.velocity + dt * dt / 2 * state.acceleration
     force = wheel.hertz_constant * max(z - w_rail + roughness, 0.0) ** 1.5
     acceleration = (wheel.static_load - force) / wheel.mass

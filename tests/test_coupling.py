@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from unittest import mock
 
@@ -21,13 +22,30 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SETTINGS = KernelSettings()  # the paper's 25 us: what fixed-step masters use here
 STEPS = 400  # 10 ms of co-simulation per master: enough to see any drift, cheap in Python
+# Timing (FMI): the outputs a master reads after doStep(t, h) are the values at t + h. The Wheel starts in static
+# equilibrium at t = 0 (its start values), doStep(t, h) solves its contact at t + h, at x0 + v (t + h); the rail
+# (delayed_inputs) takes that force and position at the next communication point. The reference is the monolithic
+# solution with each sample at its own time t (the wheel at x0 + v t), from the same start (_StartsAtZero).
 # Error model of "co-simulation = monolithic solution": both solve the same equations on the same time points
-# (the master's own), so they differ only by the rail runtime's rounding. Its open-loop outputs differ from the
-# numpy stream's by at most CROSS_RUNTIME_BOUND of their peak (asserted in test_native.py; measured ~1e-14);
+# (the master's own t_k + h), so they differ only by the rail runtime's rounding. Its open-loop outputs differ from
+# the numpy stream's by at most CROSS_RUNTIME_BOUND of their peak (asserted in test_native.py; measured ~1e-14);
 # the closed loop turns a rail error into a force error with a gain measured below (perturbing the rail's
 # predicted w by that bound with random signs every step: ~15 here); SAFETY covers sign patterns worse than random.
 CROSS_RUNTIME_BOUND = 1e-12
 SAFETY = 10.0
+
+
+@dataclass(frozen=True)
+class _StartsAtZero(WheelParameters):
+    """The co-simulated wheel as simulate_monolithic's wheel: its static start at t = 0, x0.
+
+    simulate_monolithic places the standing start one kernel step before t = 0 (at position(-dt)), the sample
+    before its default time points k dt. Given the co-simulation's time points t_k + h (h, 2h, ...) the sample
+    before the first is t = 0, where the Wheel FMU starts: x(t < 0) = x0 puts it there. Every sample is then at
+    its own time, x0 + v t."""
+
+    def position(self, t: float) -> float:
+        return super().position(max(t, 0.0))
 
 
 def test_contact_step_static_and_loss_of_contact() -> None:
@@ -56,16 +74,17 @@ def _wheel_start(amplitude: float, frequency: float) -> dict:
     return {"roughness_amplitude": amplitude, "roughness_wavelength": 40.0 / frequency}
 
 
-_REFERENCES: dict[tuple, tuple[np.ndarray, float]] = {}  # (wheel, steps, time points) -> (force, gain)
+_REFERENCES: dict[tuple, tuple[dict, dict]] = {}  # (wheel, time points) -> (monolithic solution, gains)
 
 
-def _monolithic_reference(kernel, wheel: WheelParameters, steps: int, times: list[float] | None,
-                          relative: float = CROSS_RUNTIME_BOUND) -> tuple[np.ndarray, float]:
-    """The monolithic contact force (N) over `steps` on the master's time points, and the error model's gain:
-    max |F_perturbed - F| / max |F| / relative, where the rail's predicted w is off by +-relative |w| (random
-    signs) at every step, i.e. how much a rail rounding error of that size moves the force. Computed once per
-    wheel, length and time points (masters of one kind share them)."""
-    key = (wheel, steps, None if times is None else tuple(times[:steps]))
+def _monolithic_reference(kernel, wheel: WheelParameters, times: list[float],
+                          relative: float = CROSS_RUNTIME_BOUND) -> tuple[dict, dict[str, float]]:
+    """The monolithic solution (t, F, z) at the solve times `times` (s; the master's t_k + h, one per step),
+    started in static equilibrium at t = 0, and the error model's gain per quantity: max |q_perturbed - q| /
+    max |q| / relative, where the rail's predicted w is off by +-relative |w| (random signs) at every step, i.e.
+    how much a rail rounding error of that size moves F and z. Computed once per wheel and time points (masters
+    of one kind share them)."""
+    key = (wheel, tuple(times))
     if key not in _REFERENCES:
         signs = np.random.default_rng(1)
 
@@ -74,23 +93,38 @@ def _monolithic_reference(kernel, wheel: WheelParameters, steps: int, times: lis
                 w = super().predicted(known_lag, velocity)
                 return w + relative * np.abs(w) * signs.choice([-1.0, 1.0], size=w.shape)
 
-        duration = steps * SETTINGS.dt
-        exact = simulate_monolithic(kernel, [wheel], duration, times=key[2])["F"][:, 0]
+        start = _StartsAtZero(**{f: getattr(wheel, f) for f in WheelParameters.__dataclass_fields__})
+        duration = len(times) * SETTINGS.dt
+        exact = simulate_monolithic(kernel, [start], duration, times=np.asarray(times))
         with mock.patch.object(coupled, "RailStream", PerturbedRail):
-            perturbed = simulate_monolithic(kernel, [wheel], duration, times=key[2])["F"][:, 0]
-        _REFERENCES[key] = exact, float(np.max(np.abs(perturbed - exact)) / np.max(np.abs(exact)) / relative)
+            perturbed = simulate_monolithic(kernel, [start], duration, times=np.asarray(times))
+        gains = {q: float(np.max(np.abs(perturbed[q] - exact[q])) / np.max(np.abs(exact[q])) / relative)
+                 for q in ("F", "z")}
+        _REFERENCES[key] = {q: exact[q][:, 0] if q != "t" else exact[q] for q in ("t", "F", "z")}, gains
     return _REFERENCES[key]
 
 
-def _assert_monolithic(kernel, wheel: WheelParameters, force: np.ndarray, times: list[float] | None,
-                       label: str) -> None:
-    """force (one per step, after it) equals the monolithic solution on the same time points, within the error
-    model (whose gain is checked to be modest: no amplification the model would hide)."""
-    monolithic, gain = _monolithic_reference(kernel, wheel, len(force), times)
-    assert 1.0 < gain < 100.0, gain
-    limit = SAFETY * gain * CROSS_RUNTIME_BOUND
-    error = np.max(np.abs(force - monolithic)) / np.max(np.abs(monolithic))
+def _assert_monolithic(kernel, wheel: WheelParameters, force: np.ndarray, times: list[float], label: str) -> None:
+    """force (one per step, read after it) equals the monolithic solution at the solve times (the master's
+    t_k + h), within the error model (whose gain is checked to be modest: no amplification the model would hide)."""
+    monolithic, gains = _monolithic_reference(kernel, wheel, times)
+    assert 1.0 < gains["F"] < 100.0, gains
+    limit = SAFETY * gains["F"] * CROSS_RUNTIME_BOUND
+    error = np.max(np.abs(force - monolithic["F"])) / np.max(np.abs(monolithic["F"]))
     assert error < limit, f"{label}: {error:.2e} of the peak force, error model allows {limit:.2e}"
+
+
+def _solve_times(master: str, result: dict, h: float) -> list[float]:
+    """The time each recorded output belongs to, t_k + h, as the Wheel computes it from the master's doStep
+    arguments: fmpy (the example's loop) passes k h and h (it returns them as t); libcosim counts whole
+    nanoseconds and passes t_k = n_k / 1e9 and the difference of the converted end and start (so t_k + h is
+    n_{k+1} / 1e9); Ecos passes the sum of its steps and h."""
+    if master == "fmpy":
+        return list(result["t"])
+    if master == "libcosim":
+        ns = np.rint(np.asarray(result["times"]) * 1e9).astype(np.int64) + int(round(h * 1e9))
+        return (ns / 1e9).tolist()
+    return (np.asarray(result["times"]) + h).tolist()
 
 
 @pytest.mark.parametrize("runtime", ["python", "native"])
@@ -107,17 +141,53 @@ def test_cosimulation_reproduces_the_monolithic_solution(kernel, one_wheel: dict
                          runtime=runtime)
     fmus = {"rail": str(Path(ssp).with_name(Path(ssp).stem + "_RailTrack.fmu")),
             "wheel": str(Path(ssp).with_name(Path(ssp).stem + "_Wheel.fmu"))}
-    outputs = [["wheel1", "F"]]
+    outputs = [["wheel1", "F"], ["wheel1", "x"]]
+    fmpy = run("fmpy_system", rail=fmus["rail"], wheels=[fmus["wheel"]], h=h, steps=STEPS,
+               wheel_start=[_wheel_start(amplitude, frequency)])
     runs = {
-        "fmpy": {"outputs": [run("fmpy_system", rail=fmus["rail"], wheels=[fmus["wheel"]], h=h, steps=STEPS,
-                                 wheel_start=[_wheel_start(amplitude, frequency)])["F"][0]], "times": None},
+        "fmpy": {"outputs": [fmpy["F"][0], fmpy["x"][0]], "t": fmpy["t"]},
         "libcosim": run("libcosim_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs),
         "ecos": run("ecos_system", ssp=ssp, h=h, steps=STEPS, outputs=outputs),
     }
     for master, result in runs.items():
-        force = np.asarray(result["outputs"][0])
+        force, position = map(np.asarray, result["outputs"])
+        times = _solve_times(master, result, h)
         assert np.all(np.isfinite(force)), master
-        _assert_monolithic(kernel, wheel, force, result["times"], f"{master}, {runtime} rail")
+        assert position.tolist() == [wheel.position(t) for t in times], master  # x: the time stamp, exactly
+        _assert_monolithic(kernel, wheel, force, times, f"{master}, {runtime} rail")
+
+
+def test_wheel_outputs_after_a_step_are_the_values_at_its_end(kernel, one_wheel: dict) -> None:
+    """FMI: what a master reads after doStep(t, h) is the value at t + h. A fixed-step fmpy run (RailTrack +
+    Wheel, 772 Hz roughness) against the monolithic solution, each of whose samples is computed at its own time t
+    (the wheel at x0 + v t) from the static equilibrium at t = 0: every output read at master time t_k + h
+    equals the monolithic value at that time (F and z within the error model above, x exactly), and the start
+    values read before the first step are that equilibrium. The old Wheel, which solved at the step's start t
+    (its outputs one step late), is 2.3e-2 of the peak force off here (11 % of the dynamic amplitude)."""
+    h, frequency = SETTINGS.dt, 772.0
+    wheel = WheelParameters(**_wheel_start(1e-5, frequency))
+    ssp = Path(one_wheel["ssp"])
+    result = run("fmpy_system", rail=str(ssp.with_name(ssp.stem + "_RailTrack.fmu")),
+                 wheels=[str(ssp.with_name(ssp.stem + "_Wheel.fmu"))], h=h, steps=STEPS,
+                 wheel_start=[_wheel_start(1e-5, frequency)])
+    t = np.asarray(result["t"])
+    assert t.tolist() == [k * h + h for k in range(STEPS)]  # the master's time after each step
+    monolithic, gains = _monolithic_reference(kernel, wheel, t.tolist())
+    assert monolithic["t"].tolist() == t.tolist()  # the monolithic sample of each master time
+    for quantity in ("F", "z"):
+        reference = monolithic[quantity]
+        error = np.max(np.abs(np.asarray(result[quantity][0]) - reference)) / np.max(np.abs(reference))
+        limit = SAFETY * gains[quantity] * CROSS_RUNTIME_BOUND
+        assert error < limit, f"{quantity}: {error:.2e} of its peak at the same time, error model allows {limit:.2e}"
+    assert np.asarray(result["x"][0]).tolist() == [wheel.position(time) for time in t]  # x(t_k + h), exactly
+    # before the first step: the start values at t = 0, the static equilibrium the monolithic solution starts from
+    force, position, z = result["start"][0]
+    stream = coupled.RailStream(kernel, 1)
+    stream.start([wheel.static_load], [wheel.position(0.0)], speeds=[wheel.speed])
+    c0, c1 = stream.compliances(0, [wheel.speed])
+    rail = stream.predicted(0, [wheel.speed])[0] + (c0[0] + c1[0]) * wheel.static_load
+    assert (force, position) == (wheel.static_load, wheel.position(0.0))
+    assert abs(z - static_state(wheel, rail, position).z) < SAFETY * CROSS_RUNTIME_BOUND * abs(z)
 
 
 def test_loss_of_contact_is_handled(kernel, one_wheel: dict) -> None:
@@ -136,12 +206,12 @@ def test_naive_coupling_is_visibly_off(kernel, one_wheel: dict) -> None:
     """The naive explicit exchange (rail w one step late, explicit wheel) misses the monolithic force by >5 %."""
     h = SETTINGS.dt
     wheel = WheelParameters(**_wheel_start(1e-5, 772.0))
-    monolithic = simulate_monolithic(kernel, [wheel], STEPS * h)["F"][:, 0]
     ssp = Path(one_wheel["ssp"])
     naive = run("fmpy_system", rail=str(ssp.with_name(ssp.stem + "_RailTrack.fmu")),
                 wheels=[str(ssp.with_name(ssp.stem + "_Wheel.fmu"))], h=h, steps=STEPS, implicit=False,
-                wheel_start=[_wheel_start(1e-5, 772.0)])["F"][0]
-    error = np.max(np.abs(np.asarray(naive) - monolithic)) / ((monolithic.max() - monolithic.min()) / 2)
+                wheel_start=[_wheel_start(1e-5, 772.0)])
+    monolithic = _monolithic_reference(kernel, wheel, naive["t"])[0]["F"]  # at the same times t_k + h
+    error = np.max(np.abs(np.asarray(naive["F"][0]) - monolithic)) / ((monolithic.max() - monolithic.min()) / 2)
     assert error > 0.05, error
 
 
@@ -232,6 +302,7 @@ def test_long_runs_in_fixed_step_masters_stay_monolithic(kernel, one_wheel: dict
     result = run(f"{master}_system", timeout=1200, ssp=str(ssp), h=h, steps=steps, outputs=[["wheel1", "F"]])
     force = np.asarray(result["outputs"][0])
     assert np.all(np.isfinite(force))
-    _assert_monolithic(kernel, wheel, force[:compared], result["times"], f"{master}, {runtime} rail, first 0.25 s")
+    _assert_monolithic(kernel, wheel, force[:compared], _solve_times(master, result, h)[:compared],
+                       f"{master}, {runtime} rail, first 0.25 s")
     quarter = steps // 4
     assert np.ptp(force[-quarter:]) < 1.2 * np.ptp(force[quarter:2 * quarter])  # no growth: stable

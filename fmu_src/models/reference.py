@@ -36,11 +36,11 @@ Models:
   0.2 m as start values) receiving prescribed rail coupling values (w_pred a slow sine around the
   rail's static deflection, C0 and C1 constant; w for the naive mode) at h = 2.5e-5 s for 0.01 s;
   outputs F, x, z, reproducing the slave's step (fmu_src/models/Wheel/slave.py) with railgreen.wheel's
-  functions: before the first step F = P0, x = x0 - v h, z = 0; ``doStep(t, h)`` starts (first step
-  only) in static equilibrium on w_pred + (C0 + C1) P0 at x(t - h), then solves the contact implicitly
-  against w_pred + C1 F_last + C0 F_new with the roughness at x(t), and outputs that force, x(t) and z.
-  The slave labels its force with the position (and time) t at which the step started, not t + h: the
-  reference records the slave as it is. No kernel: tolerance 1e-12 of each column's peak.
+  functions. Row 0, before the first step: the start values at t = 0, F = P0, x = x0 and z of the static
+  equilibrium on w_pred + (C0 + C1) P0 of row 0's inputs; ``doStep(t, h)`` starts (first step only) in
+  that equilibrium at x(t), then solves the contact at t + h implicitly against w_pred + C1 F_last + C0 F_new
+  with the roughness at x(t + h), and outputs that force, x(t + h) and z: row k + 1 holds the values of its
+  own time t_{k+1} (FMI). No kernel: tolerance 1e-12 of each column's peak.
 """
 
 from __future__ import annotations
@@ -157,17 +157,24 @@ def _wheel_outputs(ref: Reference, t: np.ndarray, inputs: dict[str, np.ndarray],
         raise ValueError(f"unknown Wheel start values: {sorted(set(ref.start) - names)}")
     p = WheelParameters(**{k: v for k, v in ref.start.items() if k in WheelParameters.__dataclass_fields__})
     h, r_extra = ref.step, 0.0  # time_step = h (built so); r_extra at its start value
-    values = {"F": p.static_load, "x": p.x0 - p.speed * h, "z": 0.0}  # the slave before its first step
-    rows = [[values[name] for name in ref.outputs]]
+
+    def rail(k: int) -> tuple[float, float, float]:
+        return tuple(float(inputs[name][k]) for name in ("w_pred", "C0", "C1"))
+
+    def start(k: int):  # the static equilibrium at t_k on the rail as the inputs of row k give it
+        w_pred, c0, c1 = rail(k)
+        return static_state(p, w_pred + (c0 + c1) * p.static_load, p.position(float(t[k])), r_extra)
+
+    first = start(0)  # the slave before its first step: the start values at t = 0
+    rows = [[{"F": first.force, "x": p.position(float(t[0])), "z": first.z}[name] for name in ref.outputs]]
     state = None
     for k in range(len(t) - 1):
-        w_pred, c0, c1 = (float(inputs[name][k]) for name in ("w_pred", "C0", "C1"))
+        w_pred, c0, c1 = rail(k)
         current = float(t[k])
-        x = p.position(current)
-        roughness = p.roughness(x) + r_extra
-        if state is None:  # static start on the rail as it is, one step before
-            state = static_state(p, w_pred + (c0 + c1) * p.static_load, p.position(current - h), r_extra)
-        state = implicit_step(p, state, h, w_pred + c1 * state.force, c0, roughness)
+        if state is None:
+            state = start(k)
+        x = p.position(current + h)  # doStep(t_k, h) solves at t_k + h
+        state = implicit_step(p, state, h, w_pred + c1 * state.force, c0, p.roughness(x) + r_extra)
         values = {"F": state.force, "x": x, "z": state.z}
         rows.append([values[name] for name in ref.outputs])
     return np.array(rows)

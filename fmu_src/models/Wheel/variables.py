@@ -29,26 +29,31 @@ def wheel_variables(step: float = 2.5e-5) -> list[Variable]:
                         "rail's w_pred, C0, C1 (rail with delayed_inputs); false: the naive explicit exchange with w",
                         start=True, variability="fixed", initial="exact", attribute="implicit_contact", index=-1))
     out.append(Variable("time_step", "Real", "parameter", "communication step the master uses (the rail kernel's "
-                        "dt): the wheel's standing start is placed one step before t = 0", unit="s", start=step,
+                        "dt): a step of another size is refused", unit="s", start=step,
                         variability="fixed", initial="exact", attribute="time_step", index=-1))
     out += [
-        Variable("w_pred", "Real", "input", "rail's predicted displacement at the contact (RailTrack w_pred)",
+        Variable("w_pred", "Real", "input", "rail's predicted displacement at the contact (RailTrack w_pred): set at "
+                 "the communication point t, the rail at t + h is w_pred + C1 F(t) + C0 F(t + h)",
                  unit="m", start=0.0, attribute="w_pred", index=-1),
-        Variable("C0", "Real", "input", "rail's compliance to the new contact force (RailTrack C0)", unit="m/N",
-                 start=0.0, attribute="C0", index=-1),
-        Variable("C1", "Real", "input", "rail's compliance to the last contact force (RailTrack C1)", unit="m/N",
+        Variable("C0", "Real", "input", "rail's compliance to the new contact force F(t + h) (RailTrack C0)",
+                 unit="m/N", start=0.0, attribute="C0", index=-1),
+        Variable("C1", "Real", "input", "rail's compliance to the last contact force F(t) (RailTrack C1)", unit="m/N",
                  start=0.0, attribute="C1", index=-1),
-        Variable("w", "Real", "input", "rail displacement at the contact, positive down (naive coupling only)",
-                 unit="m", start=0.0, attribute="w", index=-1),
+        Variable("w", "Real", "input", "rail displacement at the contact, positive down (naive coupling only: the "
+                 "force at t + h is computed from the w set at t)", unit="m", start=0.0, attribute="w", index=-1),
         Variable("r_extra", "Real", "input", "additional roughness at the contact, m (positive: a bump toward the "
                  "wheel)", unit="m", start=0.0, attribute="r_extra", index=-1),
-        Variable("F", "Real", "output", "contact force on the rail, positive down", unit="N", initial="calculated",
-                 attribute="F", index=-1),
-        Variable("x", "Real", "output", "contact position along the rail (time of F)", unit="m", initial="calculated",
-                 attribute="x", index=-1),
+        Variable("F", "Real", "output", "contact force on the rail, positive down: after doStep(t, h) the force at "
+                 "t + h; before the first step the static load P0 (the start in equilibrium)", unit="N",
+                 initial="calculated", attribute="F", index=-1),
+        Variable("x", "Real", "output", "contact position along the rail, of F's time: after doStep(t, h) "
+                 "x0 + v (t + h); before the first step x0 + v t0 (t0 the start time)", unit="m",
+                 initial="calculated", attribute="x", index=-1),
         Variable("v", "Real", "output", "contact speed along the rail (the speed parameter)", unit="m/s",
                  initial="calculated", attribute="speed", index=-1),
-        Variable("z", "Real", "output", "wheel vertical displacement, positive down", unit="m", initial="calculated",
+        Variable("z", "Real", "output", "wheel vertical displacement, positive down: after doStep(t, h) at t + h; "
+                 "before the first step the static equilibrium at t0 on the rail as the inputs give it then "
+                 "(implicit: w_pred + (C0 + C1) P0, naive: w)", unit="m", initial="calculated",
                  attribute="z", index=-1),
     ]
     return out
