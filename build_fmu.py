@@ -5,6 +5,7 @@
                         [--runtime native|python] [--platforms linux64[,win64]] [--fmi 2|3]
                         [--system rail|one_wheel|bogie] [--model railtrack|wheel]
                         [--contact suspension|wheel|hertz] [--roughness FILE.csv]
+                        [--system vehicle_suspension|vehicle_wheel|vehicle_hertz]
 
 Defaults: the paper's track, one contact, no observer, dist/RailTrack.fmu, dt = 1/40000 s,
 memory 0.1 s, influence range 6 m, the native runtime (the Python one where no C compiler exists) for
@@ -18,12 +19,14 @@ railgreen.build, whose functions take the same settings as keyword arguments.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from railgreen import default_track_path
 from railgreen.build import (RUNTIMES, SYSTEMS, build_contact_fmu, build_coupled_system, build_railtrack_fmu,
                              build_wheel_fmu, write_ssp)
 from railgreen.contact import CONTRACTS
+from railgreen.systems import VEHICLE_SYSTEMS, write_vehicle_ssp
 from railgreen.fmus.models.Wheel.variables import WHEEL_PARAMETERS
 from railgreen.kernel import KernelSettings
 from railgreen.streaming import METHODS
@@ -49,7 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--range", type=float, default=defaults.influence_range, help="influence range, m")
     parser.add_argument("--grid-step", type=float, default=defaults.grid_step, help="kernel grid step in a bay, m")
     parser.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "kernels", help="kernel cache")
-    parser.add_argument("--system", choices=sorted(SYSTEMS), help="also pack an SSP system (--out then names the .ssp)")
+    parser.add_argument("--system", choices=sorted({*SYSTEMS, *VEHICLE_SYSTEMS}),
+                        help="also pack an SSP system (--out then names the .ssp); vehicle_<contract>: a RailContact FMU "
+                             "of that contract with the example vehicle of examples/vehicles")
     parser.add_argument("--model", choices=["railtrack", "wheel"], default="railtrack", help="which FMU to build")
     parser.add_argument("--wheelbase", type=float, default=2.5, help="bogie wheelbase, m (--system bogie)")
     parser.add_argument("--naive", action="store_true", help="coupled systems: naive explicit exchange of w")
@@ -76,6 +81,10 @@ def main(argv: list[str] | None = None) -> int:
     settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
     if args.platforms is not None and (args.model == "wheel" or args.system in ("one_wheel", "bogie")):
         parser.error("--platforms applies to the RailTrack FMU alone (--model railtrack, --system rail or none)")
+    if args.system in VEHICLE_SYSTEMS:
+        if args.contact not in (None, VEHICLE_SYSTEMS[args.system]):
+            parser.error(f"--system {args.system} is a {VEHICLE_SYSTEMS[args.system]} system, not --contact {args.contact}")
+        args.contact, args.contacts = VEHICLE_SYSTEMS[args.system], 2
     if args.roughness is not None and args.contact is None:
         parser.error("--roughness applies to the RailContact FMU (--contact suspension|wheel|hertz)")
     if args.contact is not None:
@@ -117,14 +126,28 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if summary["problems"] else 0
 
 
+VEHICLES = {"suspension": "HalfBogieFrame", "wheel": "SprungHalfBogie", "hertz": "HalfBogieWithWheels"}
+
+
 def _contact(args: argparse.Namespace, settings: KernelSettings) -> int:
+    """The RailContact FMU; with a vehicle system, also the example vehicle and the SSP."""
     out = args.out if args.out.name != "RailTrack.fmu" else args.out.with_name("RailContact.fmu")
+    if args.system:
+        ssp = out if out.name != "RailContact.fmu" else out.with_name(f"{args.system}.ssp")
+        out = ssp.with_name(ssp.stem + "_RailContact.fmu")
     summary = build_contact_fmu(contract=args.contact, track_file=args.track, contacts=args.contacts, out=out,
                                 settings=settings, cache_dir=args.cache_dir, initial_positions=args.positions,
                                 roughness=args.roughness, runtime=args.runtime or "python", method=args.method)
     print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, contract {args.contact}, {summary['runtime']} "
           f"runtime, model identifier {summary['model_identifier']}) in {summary['seconds']:.1f} s")
     print(f"  fmpy validate: {'no problems' if not summary['problems'] else summary['problems']}")
+    if args.system and not summary["problems"]:
+        sys.path.insert(0, str(ROOT / "examples" / "vehicles"))
+        from build_vehicles import build_vehicle_fmus  # the example vehicles: in a checkout of railgreen
+
+        vehicle = build_vehicle_fmus(out.parent / f"{ssp.stem}_vehicles")[VEHICLES[args.contact]]
+        print(f"packed {write_vehicle_ssp(system=args.system, out=ssp, rail_fmu=out, vehicle_fmu=vehicle)} "
+              f"(rail {summary['model_identifier']}, vehicle {vehicle.stem})")
     return 1 if summary["problems"] else 0
 
 

@@ -54,6 +54,12 @@ CONTRACT_INPUTS = {"suspension": ("za", "vza", "x", "v", "r_wheel"), "wheel": ("
 CONTRACT_OUTPUTS = {"suspension": ("S", "S_mean", "S_apply", "z", "vz", "F", "w"), "wheel": ("z", "vz", "F", "F_mean", "w"),
                     "hertz": ("F", "F_mean", "F_apply", "w")}
 
+#: how a vehicle model connects to each contract, per contact: (rail input <- vehicle output, vehicle input <- rail
+#: output), for a master that steps all FMUs from the same exchanged values (the example vehicles' names)
+CONTRACT_CONNECTIONS = {"suspension": ({"za": "za", "vza": "vza", "x": "x", "v": "v"}, {"S": "S_apply"}),
+                        "wheel": ({"S": "S", "x": "x", "v": "v"}, {"z": "z", "vz": "vz"}),
+                        "hertz": ({"z": "z", "vz": "vz", "x": "x", "v": "v"}, {"F": "F_apply"})}
+
 
 @dataclass(frozen=True)
 class ContactParameters:

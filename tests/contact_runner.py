@@ -6,6 +6,8 @@ import math
 
 from fmu_runner import Slave
 
+from railgreen.contact import CONTRACT_CONNECTIONS
+
 SPEED = 40.0
 
 
@@ -56,18 +58,12 @@ def late_inputs(fmu: str, h: float, contacts: int, inputs: dict[str, float], out
     return result
 
 
-#: what each contract's rail takes from the vehicle (rail input <- vehicle output) and gives it (vehicle <- rail)
-CONNECTIONS = {"suspension": ({"za": "za", "vza": "vza", "x": "x", "v": "v"}, {"S": "S_apply"}),
-               "wheel": ({"S": "S", "x": "x", "v": "v"}, {"z": "z", "vz": "vz"}),
-               "hertz": ({"z": "z", "vz": "vz", "x": "x", "v": "v"}, {"F": "F_apply"})}
-
-
 def vehicle_cosim(rail: str, vehicle: str, contract: str, h: float, steps: int, contacts: int = 2,
                   rail_start: dict[str, float] | None = None) -> dict:
     """A fixed-step (Jacobi) co-simulation of a RailContact FMU and a vehicle FMU, as an fmpy script does it:
     the vehicle's start outputs passed to the rail during its initialization, then at every point both exchange,
     then both step. Returns the rail's F (N) after each step (time (k + 1) h), per contact."""
-    to_rail, to_vehicle = CONNECTIONS[contract]
+    to_rail, to_vehicle = CONTRACT_CONNECTIONS[contract]
     car = Slave(vehicle, instance="vehicle")
     pairs_in = [(f"{r}[{i + 1}]", f"{v}[{i + 1}]") for r, v in to_rail.items() for i in range(contacts)]
     pairs_out = [(f"{v}[{i + 1}]", f"{r}[{i + 1}]") for v, r in to_vehicle.items() for i in range(contacts)]

@@ -18,6 +18,7 @@ from railgreen.contact import ContactParameters, Roughness, read_roughness
 from railgreen.coupled import HalfBogie, simulate_vehicle_monolithic
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import cached_kernel
+from railgreen.systems import write_vehicle_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples" / "vehicles"))
@@ -49,7 +50,10 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     np.savetxt(dip, dip_table(), delimiter=",", header="x,r", comments="")
     rails = {c: build_contact_fmu(contract=c, contacts=2, out=folder / f"rail_{c}.fmu", settings=SETTINGS,
                                   roughness=dip, progress=False)["fmu"] for c in VEHICLES}
-    return {"rails": rails, "vehicles": {k: str(v) for k, v in build_vehicle_fmus(folder).items()}, "dip": dip}
+    vehicles = build_vehicle_fmus(folder)
+    systems = {c: str(write_vehicle_ssp(system=f"vehicle_{c}", out=folder / f"vehicle_{c}.ssp", rail_fmu=rails[c],
+                                        vehicle_fmu=vehicles[VEHICLES[c]])) for c in VEHICLES}
+    return {"rails": rails, "vehicles": {k: str(v) for k, v in vehicles.items()}, "dip": dip, "systems": systems}
 
 
 @pytest.fixture(scope="module")
@@ -57,17 +61,33 @@ def monolithic(kernel, setup: dict) -> dict:
     return simulate_vehicle_monolithic(kernel, HalfBogie(), DURATION, Roughness(*read_roughness(setup["dip"])))
 
 
-@pytest.mark.parametrize("contract, samples, goal", GOALS)
-def test_vehicle_on_contact_rail_matches_the_monolithic_solution(kernel, setup: dict, monolithic: dict,
-                                                                 contract: str, samples: int, goal: float) -> None:
-    h = samples * kernel.dt
-    steps = int(round(DURATION / h))
-    result = run("vehicle_cosim", module="contact_runner", rail=setup["rails"][contract],
-                 vehicle=setup["vehicles"][VEHICLES[contract]], contract=contract, h=h, steps=steps)
-    force = np.array(result["F"])
-    reference = monolithic["F"][samples::samples][:steps]
+def _assert_goal(force: np.ndarray, monolithic: dict, contract: str, samples: int, goal: float, label: str) -> None:
+    """force: after each step of `samples` kernel samples, per contact; against the monolithic one at those times."""
+    reference = monolithic["F"][samples::samples][: len(force)]
     dynamic = np.max(np.abs(monolithic["F"] - ContactParameters().static_force))
     assert dynamic > 5e4  # the dip really is an impact (the force nearly drops to zero)
     error = np.max(np.abs(force - reference)) / dynamic
-    print(f"{contract} at {h * 1e6:.0f} us: {error:.2e} of the dynamic force")
-    assert error < goal, f"{contract} at {h * 1e6:.0f} us: {error:.2e} of the dynamic force, goal {goal:.0e}"
+    print(f"{label}: {error:.2e} of the dynamic force")
+    assert error < goal, f"{label}: {error:.2e} of the dynamic force, goal {goal:.0e}"
+
+
+@pytest.mark.parametrize("contract, samples, goal", GOALS)
+def test_vehicle_on_contact_rail_matches_the_monolithic_solution(kernel, setup: dict, monolithic: dict,
+                                                                 contract: str, samples: int, goal: float) -> None:
+    """fmpy, a Jacobi master loop of our own (tests/contact_runner.py)."""
+    steps = int(round(DURATION / (samples * kernel.dt)))
+    result = run("vehicle_cosim", module="contact_runner", rail=setup["rails"][contract],
+                 vehicle=setup["vehicles"][VEHICLES[contract]], contract=contract, h=samples * kernel.dt, steps=steps)
+    _assert_goal(np.array(result["F"]), monolithic, contract, samples, goal, f"fmpy, {contract}, {samples} dt")
+
+
+@pytest.mark.parametrize("master", ["libcosim", "ecos"])
+@pytest.mark.parametrize("contract, samples, goal", [GOALS[1], GOALS[3], GOALS[4]])
+def test_vehicle_systems_in_libcosim_and_ecos(kernel, setup: dict, monolithic: dict, master: str, contract: str,
+                                              samples: int, goal: float) -> None:
+    """The SSP of build_fmu.py --system vehicle_<contract> in the masters users run: they pass connected values
+    only after initialization (the rail starts from them at the first step) and step all FMUs together."""
+    steps = int(round(DURATION / (samples * kernel.dt)))
+    result = run(f"{master}_system", ssp=setup["systems"][contract], h=samples * kernel.dt, steps=steps,
+                 outputs=[["rail", "F[1]"], ["rail", "F[2]"]])
+    _assert_goal(np.array(result["outputs"]).T, monolithic, contract, samples, goal, f"{master}, {contract}, {samples} dt")
