@@ -104,11 +104,20 @@ def _fmi3_table(groups: list[Group]) -> list[str]:
             *rows, "};", ""]
 
 
+#: the FMI 2.0 layer and the saved states every native model shares (over its rg_model functions, model.h)
+MODEL_LAYER = (FMI_DIR / "model_fmi2.c", FMI_DIR / "model_state.c", FMI_DIR / "model_state.h")
+#: C files a model takes from another model's native runtime: RailContact runs on RailTrack's stream
+ENGINE = {"RailContact": ("RailTrack", ("rail_kernel", "rail_stream", "rail_far"))}
+
+
 def model_sources(model_dir: Path, fmi_version: int = 2) -> list[Path]:
-    """The C sources and headers a model's native FMU ships: its own (with the FMI layer of that version,
-    *_fmi2.c or *_fmi3.c) and the generic plumbing."""
-    other = "fmi3" if fmi_version == 2 else "fmi2"
-    return sorted([*(p for p in (model_dir / "native").glob("*.[ch]") if not p.stem.endswith(other)), *PLUMBING])
+    """The C sources and headers a model's native FMU ships: its own (with its FMI 3.0 layer *_fmi3.c for
+    version 3, else the shared FMI 2.0 layer), the engine it runs on, the saved states and the plumbing."""
+    own = [p for p in (model_dir / "native").glob("*.[ch]") if not p.stem.endswith("fmi3") or fmi_version == 3]
+    engine_model, stems = ENGINE.get(model_dir.name, ("", ()))
+    engine = [model_dir.parent / engine_model / "native" / f"{stem}{ext}" for stem in stems for ext in (".c", ".h")]
+    layer = MODEL_LAYER if fmi_version == 2 else MODEL_LAYER[1:]
+    return sorted([*own, *engine, *layer, *PLUMBING]) if own else []
 
 
 def fmi_headers() -> Path:

@@ -80,10 +80,12 @@ static void start_stream(rg_model *m)
     m->outputs_valid = m->coupling_valid = 0;
 }
 
-void rg_model_exit_initialization(rg_model *m)
+rg_verdict rg_model_exit_initialization(rg_model *m, char *why)
 {
+    (void)why;
     start_stream(m);
     m->initialized = 1;
+    return RG_DONE;
 }
 
 /* In initialization mode the outputs show the start under the current values. */
@@ -268,7 +270,7 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
         return RG_REFUSED;
     }
     if (!m->initialized) {
-        rg_model_exit_initialization(m);
+        rg_model_exit_initialization(m, why);
     }
     if (delayed) {
         if (samples != 1) {
@@ -321,8 +323,9 @@ static void state_fields(rg_model *m, double *fields[STATE_FIELDS], size_t sizes
 
 void rg_model_save(rg_model *m, unsigned char *bytes)
 {
+    char why[RG_WHY_SIZE];
     if (!m->initialized) {
-        rg_model_exit_initialization(m);
+        rg_model_exit_initialization(m, why);
     }
     const rg_stream *s = &m->stream;
     rg_state_header h = {.version = RG_STATE_VERSION, .contacts = N, .observers = N_OBS, .fast = RG_FAST,
@@ -353,7 +356,7 @@ rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, s
 rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size, char *why)
 {
     if (!m->initialized) {
-        rg_model_exit_initialization(m);
+        rg_model_exit_initialization(m, why);
     }
     if (rg_model_check_state(m, bytes, size, why) != RG_DONE) {
         return RG_REFUSED;
@@ -379,68 +382,4 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     m->problem[0] = '\0';
     m->outputs_valid = m->coupling_valid = 0;
     return RG_DONE;
-}
-
-/* ---- saved states --------------------------------------------------------------------------------- */
-static rg_saved_state *new_saved(size_t size)
-{
-    rg_saved_state *saved = malloc(sizeof(rg_saved_state) + size);
-    if (saved != NULL) {
-        saved->size = size;
-    }
-    return saved;
-}
-
-rg_saved_state *rg_model_snapshot(rg_model *m)
-{
-    rg_saved_state *saved = new_saved(rg_model_state_size(m));
-    if (saved != NULL) {
-        rg_model_save(m, saved->bytes);
-    }
-    return saved;
-}
-
-static rg_verdict no_state(char *why, const char *what)
-{
-    snprintf(why, RG_WHY_SIZE, "%s", what);
-    return RG_REFUSED;
-}
-
-rg_verdict rg_model_resume(rg_model *m, const rg_saved_state *saved, char *why)
-{
-    return saved == NULL ? no_state(why, "FMU state rejected: null state")
-                         : rg_model_restore(m, saved->bytes, saved->size, why);
-}
-
-rg_verdict rg_saved_size(const rg_saved_state *saved, size_t *size, char *why)
-{
-    if (saved == NULL) {
-        return no_state(why, "no FMU state to measure (null state)");
-    }
-    *size = saved->size;
-    return RG_DONE;
-}
-
-rg_verdict rg_saved_serialize(const rg_saved_state *saved, unsigned char *bytes, size_t size, char *why)
-{
-    if (saved == NULL || size < saved->size) {
-        return no_state(why, saved == NULL ? "no FMU state to serialize (null state)"
-                                           : "buffer too small for the serialized FMU state");
-    }
-    memcpy(bytes, saved->bytes, saved->size);
-    return RG_DONE;
-}
-
-rg_saved_state *rg_model_deserialize(const rg_model *m, const unsigned char *bytes, size_t size, char *why)
-{
-    if (rg_model_check_state(m, bytes, size, why) != RG_DONE) {
-        return NULL;
-    }
-    rg_saved_state *saved = new_saved(size);
-    if (saved == NULL) {
-        no_state(why, "not enough memory for the FMU state");
-        return NULL;
-    }
-    memcpy(saved->bytes, bytes, size);
-    return saved;
 }

@@ -14,7 +14,7 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "rail_model.h"
+#include "model.h"
 
 typedef struct {
     fmi3InstanceEnvironment environment;
@@ -143,8 +143,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    rg_model_exit_initialization(&((Instance *)instance)->model);
-    return fmi3OK;
+    char why[RG_WHY_SIZE];
+    return verdict(instance, rg_model_exit_initialization(&((Instance *)instance)->model, why), why);
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)

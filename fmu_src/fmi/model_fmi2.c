@@ -1,7 +1,8 @@
 /*
- * railgreen native runtime: the FMI 2.0 co-simulation functions of the RailTrack FMU, plain plumbing:
- * value references are checked against the generated variable table (rg_fmi2.c) and mapped onto the
- * model (rail_model.c), which holds every rule. A refused call returns fmi2Error, a value that is not
+ * railgreen native runtime: the FMI 2.0 co-simulation functions of every native model, plain plumbing:
+ * value references are checked against the generated variable table (rg_fmi2.c) and mapped onto the model
+ * behind model.h (RailTrack: rail_model.c, RailContact: contact_model.c), which holds every rule. A refused
+ * call returns fmi2Error, a value that is not
  * taken fmi2Warning; the reason is logged whether or not debug logging is on. Instances share the
  * expanded kernel (read-only after loading).
  */
@@ -10,7 +11,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "rail_model.h"
+#include "model.h"
 #include "rg_fmi2.h"
 
 typedef struct {
@@ -57,7 +58,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     (void)visible, (void)loggingOn;
-    const char *name = instanceName ? instanceName : "RailTrack";
+    const char *name = instanceName ? instanceName : RG_MODEL_NAME;
     char folder[4096], path[4200], error[2 * sizeof path];
     if (fmuType != fmi2CoSimulation) {
         rg_log(functions, name, fmi2Error, "this FMU supports co-simulation only");
@@ -81,7 +82,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     Instance *inst = calloc(1, sizeof *inst);
     if (inst == NULL || rg_model_init(&inst->model, kernel) != 0) {
-        rg_log(functions, name, fmi2Error, "not enough memory for a RailTrack instance");
+        rg_log(functions, name, fmi2Error, "not enough memory for an instance of %s", RG_MODEL_NAME);
         free(inst);
         rg_kernel_release();
         return NULL;
@@ -122,8 +123,8 @@ NOTHING_TO_DO(fmi2Terminate)
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    rg_model_exit_initialization(&((Instance *)c)->model);
-    return fmi2OK;
+    char why[RG_WHY_SIZE];
+    return verdict(c, rg_model_exit_initialization(&((Instance *)c)->model, why), why);
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
@@ -215,7 +216,7 @@ NO_VARIABLES(fmi2SetInteger, fmi2Integer, const, "Integer")
 NO_VARIABLES(fmi2GetString, fmi2String, , "String")
 NO_VARIABLES(fmi2SetString, fmi2String, const, "String")
 
-/* ---- FMU state (rail_model.c keeps it) ------------------------------------------------------------ */
+/* ---- FMU state (the model keeps it) ------------------------------------------------------------ */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     free(*state); /* a state passed back in is overwritten (FMI 2.0, 2.1.8) */
@@ -268,7 +269,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 
 /* ---- co-simulation ------------------------------------------------------------------------------ */
 /* canInterpolateInputs: first derivatives of F, x, v at the current communication point, for the coming step
- * (rail_model.c applies the rules); element by element as fmi2SetReal. */
+ * (the model applies its rules); element by element as fmi2SetReal. */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
