@@ -12,7 +12,7 @@ memory 0.1 s, influence range 6 m, the native runtime (the Python one where no C
 linux64 (--platforms linux64,win64 adds binaries/win64/<id>.dll, cross-compiled with mingw-w64).
 --contact builds the RailContact FMU instead: the rail carrying the wheel contacts (and, by contract, the
 unsprung masses and primary suspensions) for vehicle models that exchange kinematics and forces
-(dist/RailContact.fmu; Python runtime). The run prints what it built and the kernel's measured accuracy. A thin command line over
+(dist/RailContact.fmu; native or Python runtime, as RailTrack). The run prints what it built and the kernel's measured accuracy. A thin command line over
 railgreen.build, whose functions take the same settings as keyword arguments.
 """
 
@@ -137,7 +137,8 @@ def _contact(args: argparse.Namespace, settings: KernelSettings) -> int:
         out = ssp.with_name(ssp.stem + "_RailContact.fmu")
     summary = build_contact_fmu(contract=args.contact, track_file=args.track, contacts=args.contacts, out=out,
                                 settings=settings, cache_dir=args.cache_dir, initial_positions=args.positions,
-                                roughness=args.roughness, runtime=args.runtime or "python", method=args.method)
+                                roughness=args.roughness, runtime=args.runtime, method=args.method,
+                                platforms=args.platforms or ("linux64",))
     print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, contract {args.contact}, {summary['runtime']} "
           f"runtime, model identifier {summary['model_identifier']}) in {summary['seconds']:.1f} s")
     print(f"  fmpy validate: {'no problems' if not summary['problems'] else summary['problems']}")

@@ -32,7 +32,7 @@ from .fmus.fmi.model_description import can_interpolate_inputs, fmi3_groups, mod
 from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c_string, compile_library,
                               config_header, model_sources, platform_of)
 from .fmus.fmi.variables import Variable
-from .contact import CONTRACTS, read_roughness
+from .contact import CONTRACT_INPUTS, CONTRACTS, read_roughness
 from .fmus.models.RailContact import variables as railcontact
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
@@ -71,6 +71,7 @@ class FmuSpec:
     attributes: tuple[str, ...] = ()  # the model fields the variables refer to (default: as they come)
     state_check: tuple[str, str] = ("", "")  # (C file, expression) checking serialized states in the shim
     arrays3: dict[str, tuple[str, ...]] = field(default_factory=dict)  # FMI 3.0: size parameter -> its arrays
+    macros: dict[str, str] = field(default_factory=dict)  # raw C definitions of the configuration header
 
     @property
     def folder(self) -> Path:
@@ -129,7 +130,7 @@ def _c_defines(spec: FmuSpec) -> dict[str, object]:
     """The C configuration of a spec: its config (sizes instead of lists) and the resource file names."""
     defines = {key: (len(value) if isinstance(value, list) else value) for key, value in spec.config.items()
                if key != "initial_positions"}
-    defines.update({f"{Path(name).stem}_file": name for name in spec.resources})
+    defines.update({f"{Path(name).stem}_file": name for name in spec.resources}, model_name=spec.name)
     return defines
 
 
@@ -186,42 +187,64 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
 def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(), contacts: int = 1,
                       out: Path = Path("dist") / "RailContact.fmu", settings: KernelSettings = KernelSettings(),
                       cache_dir: Path = DEFAULT_CACHE, initial_positions: tuple[float, ...] | None = None,
-                      roughness: Path | None = None, progress: bool = True, runtime: str | None = "python",
-                      method: str = "fast") -> dict:
+                      roughness: Path | None = None, progress: bool = True, runtime: str | None = None,
+                      method: str = "fast", platforms: tuple[str, ...] = ("linux64",)) -> dict:
     """Build and validate a RailContact FMU: the rail carrying the contacts of one contract (suspension, wheel,
     hertz; see railgreen.contact), optionally with a rail-fixed roughness table (CSV x,r in m, checked here).
-    The Python runtime only, for now."""
+    runtime: native (the default where a C compiler exists) or python, as for the RailTrack FMU."""
     if contract not in CONTRACTS:
         raise ValueError(f"--contact must be one of {', '.join(CONTRACTS)}, got {contract!r}")
     if contacts < 1:
         raise ValueError(f"--contacts must be >= 1, got {contacts}")
-    if runtime not in (None, "python"):
-        raise ValueError(f"--contact {contract} has the Python runtime only so far (its native twin is not written "
-                         f"yet): use --runtime python")
     if method not in METHODS:
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-    table = read_roughness(roughness) if roughness is not None else None  # a bad file fails before the kernel build
+    runtime = resolved_runtime(runtime)
+    if runtime == "python" and tuple(platforms) != ("linux64",):
+        raise ValueError("the Python runtime is built for linux64 only: use --runtime native for other platforms")
+    table = read_roughness(roughness) if roughness is not None else ((), ())  # a bad file fails before the kernel
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
     kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
     positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
-    config = {"contract": contract, "contacts": contacts, "initial_positions": list(positions), "method": method,
-              "kernel_hash": kernel.metadata["kernel_hash"], "roughness_table": table is not None}
+    spec = contact_spec(contract=contract, contacts=contacts, positions=positions, method=method, kernel=kernel,
+                        kernel_file=kernel_file, table=table, roughness=roughness,
+                        description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}) carrying {contacts} "
+                                     f"contact(s), contract {contract}; kernel dt {settings.dt} s, {method} method"
+                                     + (f", roughness table of {len(table[0])} points" if table[0] else "")))
+    tag = build_tag(spec, runtime)
+    if runtime == "native":
+        model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=tuple(platforms))
+    else:
+        model_identifier, problems = pack_python(spec=spec, tag=tag, out=Path(out))
+    return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
+            "runtime": runtime, "contract": contract, "kernel_file": str(kernel_file),
+            "seconds": time.perf_counter() - started, "problems": problems}
+
+
+def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], method: str, kernel: GreenKernel,
+                 kernel_file: Path, table: tuple[tuple[float, ...], tuple[float, ...]], roughness: Path | None,
+                 description: str) -> FmuSpec:
+    """What a RailContact FMU is made of, for either runtime: one configuration (JSON for Python, the generated
+    header for C) with the roughness table compiled into C and a resource file for Python."""
+    inputs = CONTRACT_INPUTS[contract]
+    far_values = FarField(kernel, contacts, contacts).size() if method == "fast" else 0
+    config = {"contract": contract, "contract_index": CONTRACTS.index(contract), "contacts": contacts,
+              "initial_positions": list(positions), "method": method, "fast": int(method == "fast"),
+              "far_values": far_values, "kernel_hash": kernel.metadata["kernel_hash"], "roughness_table": bool(table[0]),
+              "roughness_points": len(table[0]), "input_count": len(inputs),
+              "parameter_count": len(railcontact.PARAMETER_ATTRIBUTES), "signal_count": len(railcontact.ARRAYS)}
     resources = {railcontact.KERNEL_FILE: kernel_file}
     if roughness is not None:
         resources[railcontact.ROUGHNESS_FILE] = Path(roughness)
-    spec = FmuSpec(name="RailContact", variables=railcontact.contact_variables(contract, contacts, positions),
-                   description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}) carrying {contacts} "
-                                f"contact(s), contract {contract}; kernel dt {settings.dt} s, {method} method"
-                                + (f", roughness table of {len(table[0])} points" if table else "")),
-                   step=settings.dt, runtime_modules=CONTACT_RUNTIME, resources=resources, config=config,
-                   config_file=railcontact.CONFIG_FILE)
-    model_identifier, problems = pack_python(spec=spec, tag=build_tag(spec, "python"), out=Path(out))
-    return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
-            "runtime": "python", "contract": contract, "kernel_file": str(kernel_file),
-            "seconds": time.perf_counter() - started, "problems": problems}
+    return FmuSpec(name="RailContact", variables=railcontact.contact_variables(contract, contacts, positions),
+                   description=description, step=kernel.dt, runtime_modules=CONTACT_RUNTIME, resources=resources,
+                   config=config, config_file=railcontact.CONFIG_FILE, attributes=railcontact.ATTRIBUTES,
+                   arrays={"roughness_x": table[0], "roughness_r": table[1],
+                           "parameter_defaults": tuple(railcontact.PARAMETER_DEFAULTS.values())},
+                   macros={"RG_CONTRACT_INPUTS": "{" + ", ".join(f"RG_ATTR_{name.upper()}" for name in inputs) + "}",
+                           "RG_CONTRACT_NAME": c_string(contract)})
 
 
 def build_wheel_fmu(*, out: Path = Path("dist") / "Wheel.fmu", step: float = KernelSettings().dt) -> dict:
@@ -276,7 +299,7 @@ def _write_config_header(spec: FmuSpec, folder: Path, guid: str, extra: dict[str
     attributes = spec.attributes or tuple(dict.fromkeys(v.attribute for v in spec.variables))
     path.write_text(config_header(name=spec.name, variables=spec.variables, attributes=attributes,
                                   defines={"guid": guid, **_c_defines(spec), **(extra or {})}, arrays=spec.arrays,
-                                  macros=macros, includes=includes, groups=groups))
+                                  macros={**spec.macros, **(macros or {})}, includes=includes, groups=groups))
     return path
 
 

@@ -324,7 +324,9 @@ class RailStream:
 
     # ---- state ------------------------------------------------------------------------------------
     def snapshot(self) -> dict:
-        """A deep copy of the state (restorable with :meth:`restore`)."""
+        """A deep copy of the state (restorable with :meth:`restore`), the live samples written (as the native
+        runtime keeps them: one state layout)."""
+        self._refresh_live()
         far = None if self.far is None else np.concatenate([a.ravel() for a in self.far.arrays()])
         return {"force": self.force.copy(), "position": self.position.copy(), "inputs": self.inputs.copy(),
                 "anchor": self.anchor.copy(), "head": self.head, "interval": self.interval, "far": far}

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import math
+import runpy
 
-from fmu_runner import Slave
-
-from railgreen.contact import CONTRACT_CONNECTIONS
+from fmu_runner import EXAMPLES, Slave
 
 SPEED = 40.0
 
@@ -59,25 +58,35 @@ def late_inputs(fmu: str, h: float, contacts: int, inputs: dict[str, float], out
 
 
 def vehicle_cosim(rail: str, vehicle: str, contract: str, h: float, steps: int, contacts: int = 2,
-                  rail_start: dict[str, float] | None = None) -> dict:
-    """A fixed-step (Jacobi) co-simulation of a RailContact FMU and a vehicle FMU, as an fmpy script does it:
-    the vehicle's start outputs passed to the rail during its initialization, then at every point both exchange,
-    then both step. Returns the rail's F (N) after each step (time (k + 1) h), per contact."""
-    to_rail, to_vehicle = CONTRACT_CONNECTIONS[contract]
-    car = Slave(vehicle, instance="vehicle")
-    pairs_in = [(f"{r}[{i + 1}]", f"{v}[{i + 1}]") for r, v in to_rail.items() for i in range(contacts)]
-    pairs_out = [(f"{v}[{i + 1}]", f"{r}[{i + 1}]") for v, r in to_vehicle.items() for i in range(contacts)]
-    start = dict(zip([r for r, _ in pairs_in], car.get([v for _, v in pairs_in])))
-    track = Slave(rail, {**(rail_start or {}), **start})
-    forces = []
-    for k in range(steps):
-        rail_in = dict(zip([r for r, _ in pairs_in], car.get([v for _, v in pairs_in])))
-        vehicle_in = dict(zip([v for v, _ in pairs_out], track.get([r for _, r in pairs_out])))
-        track.set(rail_in)
-        car.set(vehicle_in)
-        track.fmu.doStep(k * h, h)
-        car.fmu.doStep(k * h, h)
-        forces.append(track.get([f"F[{i + 1}]" for i in range(contacts)]))
-    track.close()
-    car.close()
-    return {"F": forces}
+                  vehicle_start: dict[str, float] | None = None) -> dict:
+    """The example's fixed-step (Jacobi) fmpy master (examples/vehicle_coupling.py): the rail's F (N) after each
+    step (time (k + 1) h), per contact."""
+    run_vehicle = runpy.run_path(str(EXAMPLES / "vehicle_coupling.py"))["run_vehicle"]
+    return run_vehicle(rail, vehicle, contract, h, steps, contacts, vehicle_start)
+
+
+def swapped_states(python: str, native: str, h: float, contacts: int, outputs: list[str]) -> dict:
+    """Run both runtimes 4 steps, swap their serialized states, run 4 more: the outputs after each of them, and
+    those of the Python runtime continuing on its own state."""
+    slaves = {name: Slave(fmu, _positions(0, h, contacts), instance=name) for name, fmu in
+              (("python", python), ("native", native))}
+    states = {}
+    for name, slave in slaves.items():
+        for k in range(4):
+            slave.set(_positions(k, h, contacts))
+            slave.fmu.doStep(k * h, h)
+        states[name] = slave.fmu.serializeFMUstate(slave.fmu.getFMUstate())
+
+    def continued(slave: Slave, state) -> list[float]:
+        slave.fmu.setFMUstate(slave.fmu.deSerializeFMUstate(state))
+        for k in range(4, 8):
+            slave.set(_positions(k, h, contacts))
+            slave.fmu.doStep(k * h, h)
+        return slave.get(outputs)
+
+    result = {"reference": continued(slaves["python"], states["python"]),
+              "python_from_native": continued(slaves["python"], states["native"]),
+              "native_from_python": continued(slaves["native"], states["python"])}
+    for slave in slaves.values():
+        slave.close()
+    return result

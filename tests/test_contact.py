@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmu_runner import run
 
-from railgreen.build import build_contact_fmu
+from railgreen.build import RUNTIMES, build_contact_fmu
 from railgreen.contact import CONTRACTS, ContactParameters, ContactRail, Roughness, RoughnessFileError, read_roughness
 from railgreen.coupled import simulate_monolithic
 from railgreen.kernel import KernelSettings
@@ -26,12 +26,13 @@ def kernel(track):
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], str]:
+    """(contract, runtime) -> RailContact FMU with two contacts."""
     folder = tmp_path_factory.mktemp("contact")
-    built = {c: build_contact_fmu(contract=c, contacts=2, out=folder / f"{c}.fmu", settings=SETTINGS, progress=False)
-             for c in CONTRACTS}
-    assert all(not b["problems"] for b in built.values()), {c: b["problems"] for c, b in built.items()}
-    return {c: b["fmu"] for c, b in built.items()}
+    built = {(c, r): build_contact_fmu(contract=c, contacts=2, out=folder / f"{c}_{r}.fmu", settings=SETTINGS,
+                                       progress=False, runtime=r) for c in CONTRACTS for r in RUNTIMES}
+    assert all(not b["problems"] for b in built.values()), {k: b["problems"] for k, b in built.items()}
+    return {k: b["fmu"] for k, b in built.items()}
 
 
 @pytest.mark.parametrize("text, message", [("a,b\n0,0\n1,0\n", "header"), ("x,r\n0,0\n", "at least two"),
@@ -97,12 +98,13 @@ def test_a_standing_vehicle_stays_in_static_equilibrium(kernel, contract: str) -
         np.testing.assert_allclose(out["S_mean"], p.static_load, rtol=1e-9)
 
 
+@pytest.mark.parametrize("runtime", RUNTIMES)
 @pytest.mark.parametrize("contract", CONTRACTS)
-def test_contact_fmu_rules(fmus: dict[str, str], contract: str) -> None:
+def test_contact_fmu_rules(fmus: dict, contract: str, runtime: str) -> None:
     """Outputs in initialization are the static start; a NaN input is a warning (value kept) and refuses the next
     step; fixed parameters after initialization and fractional steps are errors; a state restores exactly."""
     outputs = ["F[1]", "F[2]", "w[1]"]
-    result = run("rules", module="contact_runner", fmu=fmus[contract], h=1e-3, contacts=2, outputs=outputs)
+    result = run("rules", module="contact_runner", fmu=fmus[contract, runtime], h=1e-3, contacts=2, outputs=outputs)
     p = ContactParameters()
     np.testing.assert_allclose(result["start"][:2], p.static_force, rtol=1e-12)
     assert 2e-4 < result["start"][2] < 1e-3  # the rail's static deflection under 66 kN
@@ -111,10 +113,22 @@ def test_contact_fmu_rules(fmus: dict[str, str], contract: str) -> None:
     assert result["first"] == result["again"] and result["state_bytes"] > 0
 
 
-def test_contact_fmu_starts_from_values_set_after_initialization(fmus: dict[str, str]) -> None:
+@pytest.mark.parametrize("runtime", RUNTIMES)
+def test_contact_fmu_starts_from_values_set_after_initialization(fmus: dict, runtime: str) -> None:
     """libcosim and Ecos pass connected values only before the first step: the start uses them then."""
     inputs = {"S[1]": 50000.0, "S[2]": 70000.0}
-    result = run("late_inputs", module="contact_runner", fmu=fmus["wheel"], h=1e-3, contacts=2, inputs=inputs,
-                 outputs=["F[1]", "F[2]", "z[1]"])
+    result = run("late_inputs", module="contact_runner", fmu=fmus["wheel", runtime], h=1e-3, contacts=2,
+                 inputs=inputs, outputs=["F[1]", "F[2]", "z[1]"])
     assert result["late"] == result["early"]
     assert abs(result["late"][0] - result["late"][1]) > 1e4  # the start really is under those loads
+
+
+@pytest.mark.parametrize("contract", CONTRACTS)
+def test_the_two_runtimes_share_one_state_layout(fmus: dict, contract: str) -> None:
+    """A state saved by either runtime restores in the other, and both then continue alike (outputs to 1e-12 of
+    the peak: the runtimes' own agreement, tests/test_vehicle_coupling.py)."""
+    outputs = ["F[1]", "F[2]", "w[1]", "w[2]"]
+    result = run("swapped_states", module="contact_runner", python=fmus[contract, "python"],
+                 native=fmus[contract, "native"], h=2.5e-4, contacts=2, outputs=outputs)
+    for name in ("python_from_native", "native_from_python"):
+        np.testing.assert_allclose(result[name], result["reference"], rtol=1e-12)

@@ -1,5 +1,6 @@
 """Vehicle models on the contact-carrying rail: the example vehicles (examples/vehicles) coupled to RailContact
-FMUs in a fixed-step (Jacobi) fmpy master, against the monolithic solution of the same equations and kernel
+FMUs (native runtime; the Python one checked against it) in a fixed-step (Jacobi) fmpy master, and in libcosim
+and Ecos from the SSPs, against the monolithic solution of the same equations and kernel
 (railgreen.coupled.simulate_vehicle_monolithic). The error is the largest contact-force difference over the run,
 of the dynamic force amplitude (max |F - F0|). Its bounds are the goals of the contracts (issue #10): they are
 the requirement; the coupling error itself is what the test measures and prints."""
@@ -49,7 +50,9 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     dip = folder / "dip.csv"
     np.savetxt(dip, dip_table(), delimiter=",", header="x,r", comments="")
     rails = {c: build_contact_fmu(contract=c, contacts=2, out=folder / f"rail_{c}.fmu", settings=SETTINGS,
-                                  roughness=dip, progress=False)["fmu"] for c in VEHICLES}
+                                  roughness=dip, progress=False, runtime="native")["fmu"] for c in VEHICLES}
+    rails["python"] = build_contact_fmu(contract="wheel", contacts=2, out=folder / "rail_wheel_python.fmu",
+                                        settings=SETTINGS, roughness=dip, progress=False, runtime="python")["fmu"]
     vehicles = build_vehicle_fmus(folder)
     systems = {c: str(write_vehicle_ssp(system=f"vehicle_{c}", out=folder / f"vehicle_{c}.ssp", rail_fmu=rails[c],
                                         vehicle_fmu=vehicles[VEHICLES[c]])) for c in VEHICLES}
@@ -91,3 +94,16 @@ def test_vehicle_systems_in_libcosim_and_ecos(kernel, setup: dict, monolithic: d
     result = run(f"{master}_system", ssp=setup["systems"][contract], h=samples * kernel.dt, steps=steps,
                  outputs=[["rail", "F[1]"], ["rail", "F[2]"]])
     _assert_goal(np.array(result["outputs"]).T, monolithic, contract, samples, goal, f"{master}, {contract}, {samples} dt")
+
+
+def test_both_runtimes_couple_alike(kernel, setup: dict) -> None:
+    """The Python runtime's RailContact in the same loop: the native one's forces to rounding. Error model: the
+    runtimes' open-loop outputs agree to 1e-12 of the peak (test_native.py), the closed contact loop amplifies a
+    rail error by a gain of 10-15 (measured in test_coupling.py), 10x margin for sign patterns: 1.5e-10."""
+    steps = int(round(0.01 / kernel.dt))
+    forces = [np.array(run("vehicle_cosim", module="contact_runner", rail=rail, vehicle=setup["vehicles"]["SprungHalfBogie"],
+                           contract="wheel", h=kernel.dt, steps=steps)["F"]) for rail in (setup["rails"]["wheel"],
+                                                                                        setup["rails"]["python"])]
+    difference = np.max(np.abs(forces[0] - forces[1])) / np.max(np.abs(forces[0]))
+    print(f"native vs Python runtime: {difference:.1e} of the peak force")
+    assert difference < 1.5e-10

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import fields
 
 from ....contact import CONTRACT_INPUTS, CONTRACT_OUTPUTS, ContactParameters
-from ....contact_model import LIMITS
+from ....contact_model import LIMITS, PARAMETERS
 from ...fmi.variables import Variable
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel
@@ -56,13 +56,17 @@ _WHEEL_INPUT = {"S": "suspension force of the vehicle on wheel {i}, positive pus
                 "z": "vehicle's wheel {i} displacement from its static equilibrium at the start, positive down "
                      "(the wheel's start position is taken as that equilibrium)"}
 ARRAYS = ("za", "vza", "S", "S_mean", "S_apply", "z", "vz", "F", "F_mean", "F_apply", "w", "x", "v", "r_wheel")  # per-contact attributes
+PARAMETER_DEFAULTS = {**{f.name: f.default for f in fields(ContactParameters)}, "roughness_amplitude": 0.0,
+                      "roughness_wavelength": 1.0}  # of every contract, in the state's order (contact_model.PARAMETERS)
+assert tuple(PARAMETER_DEFAULTS) == PARAMETERS
+PARAMETER_ATTRIBUTES = PARAMETERS
+ATTRIBUTES = (*PARAMETERS, "cross_coupling", *ARRAYS)  # the native model's attributes: parameters first, then signals
 
 
 def contact_variables(contract: str, n_contacts: int, initial_positions: tuple[float, ...]) -> list[Variable]:
     """All variables of a RailContact FMU of a contract with n contacts. Outputs have no direct feedthrough:
     after doStep(t, h) they are the values at t + h, computed from the inputs of t (extrapolated)."""
-    defaults = {f.name: f.default for f in fields(ContactParameters)}
-    defaults.update(roughness_amplitude=0.0, roughness_wavelength=1.0)
+    defaults = PARAMETER_DEFAULTS
     out = [Variable(name, "Real", "parameter", _PARAMETERS[name][1], unit=_PARAMETERS[name][0], start=defaults[name],
                     variability="fixed", initial="exact", attribute=name, index=-1)
            for name in _CONTRACT_PARAMETERS[contract]]

@@ -479,6 +479,21 @@ void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds
     }
 }
 
+void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c0, double *c1)
+{
+    int n = s->n;
+    double ahead[n], now[n];
+    extrapolated(s, 1, 0, speeds, ahead);
+    extrapolated(s, 0, 0, speeds, now);
+    for (int i = 0; i < n; i++) {
+        for (int j = 0; j < n; j++) {
+            int kept = s->cross_coupling || i == j;
+            c0[i * n + j] = kept ? rg_kernel_evaluate(s->kernel, ahead[i], ahead[j], 0) : 0.0;
+            c1[i * n + j] = kept ? rg_kernel_evaluate(s->kernel, ahead[i], now[j], 1) : 0.0;
+        }
+    }
+}
+
 void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval)
 {
     int64_t m = s->kernel->n_lags;

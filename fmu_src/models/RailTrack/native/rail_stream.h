@@ -65,6 +65,10 @@ void rg_stream_predicted(rg_stream *s, int64_t known_lag, const double *speeds, 
 /* Kernel weights (m/N) of each contact's own force at lags 0 and 1, one sample ahead. */
 void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds, double *c0, double *c1);
 
+/* (C0, C1), row-major [n][n] m/N: the kernel weights of contact j's force at lags 0 and 1 at contact i one
+ * sample ahead (off-diagonals 0 without cross coupling): w(t + dt) = predicted + C1 F(t) + C0 F(t + dt). */
+void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c0, double *c1);
+
 /* Continue from a saved history written into force, position, inputs, anchor (and the far field's values):
  * set the counters and recompute the stencils. */
 void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval);

@@ -1,0 +1,407 @@
+/* railgreen native runtime: the RailContact model (see contact_model.h and core/contact_model.py). */
+#include "contact_model.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#define N RG_CONTACTS
+
+static const int CONTRACT_INPUTS[RG_INPUT_COUNT] = RG_CONTRACT_INPUTS;
+#define STATE_HEADER_SIZE 116 /* "<8s4I3qi64s" (railgreen.contact_model.STATE_HEADER) */
+#define STATE_MAGIC "RGCONTC"
+#define STATE_VERSION 1u
+#define HASH_LENGTH 64
+
+int rg_model_init(rg_model *m, const rg_kernel *kernel)
+{
+    memset(m, 0, sizeof *m);
+    m->kernel = kernel;
+    if (rg_stream_init(&m->stream, kernel, N, 0, NULL, 1, RG_FAST) != 0 ||
+        (RG_FAST && m->stream.far.count != (size_t)RG_FAR_VALUES) ||
+        rg_contact_init(&m->rail, (rg_contract)RG_CONTRACT_INDEX, N, &m->stream) != 0) {
+        return -1;
+    }
+    rg_model_reset(m);
+    return 0;
+}
+
+void rg_model_free(rg_model *m)
+{
+    rg_contact_free(&m->rail);
+    rg_stream_free(&m->stream);
+}
+
+void rg_model_reset(rg_model *m)
+{
+    memcpy(m->parameters, RG_PARAMETER_DEFAULTS, sizeof m->parameters); /* those of other contracts too */
+    for (int vr = 0; vr < RG_N_VARIABLES; vr++) {
+        const rg_variable *var = &RG_VARIABLES[vr];
+        if (var->kind == RG_BOOLEAN) {
+            m->cross_coupling = var->start != 0.0;
+        } else if (var->causality == RG_PARAMETER) {
+            m->parameters[var->attribute] = var->start;
+        } else if (var->causality == RG_INPUT) {
+            m->signals[RG_SIGNAL(var->attribute)][var->index] = var->start;
+        }
+    }
+    m->initialized = m->started = 0;
+    m->steps_done = 0;
+    m->problem[0] = '\0';
+}
+
+/* ---- variables ----------------------------------------------------------------------------------- */
+static rg_verdict fixed(const rg_model *m, const char *name, char *why)
+{
+    if (!m->initialized) {
+        return RG_DONE;
+    }
+    snprintf(why, RG_WHY_SIZE, "%s is a fixed parameter: it can be set only before initialization ends", name);
+    return RG_REFUSED;
+}
+
+rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, char *why)
+{
+    if (var->causality == RG_PARAMETER) {
+        if (fixed(m, var->name, why) != RG_DONE) {
+            return RG_REFUSED;
+        }
+        m->parameters[var->attribute] = value;
+        m->started = 0;
+        return RG_DONE;
+    }
+    if (!(fabs(value) <= var->limit)) {
+        char limit[64];
+        snprintf(limit, sizeof limit, "is beyond +-%s", rg_format_real(var->limit).text);
+        snprintf(m->problem, sizeof m->problem, "%s = %s %s; the last valid value is kept", var->name,
+                 rg_format_real(value).text, isfinite(value) ? limit : "is not finite");
+        snprintf(why, RG_WHY_SIZE, "%s", m->problem);
+        return RG_KEPT;
+    }
+    m->signals[RG_SIGNAL(var->attribute)][var->index] = value;
+    if (!m->initialized) {
+        m->started = 0;
+    }
+    return RG_DONE;
+}
+
+rg_verdict rg_model_set_flag(rg_model *m, const rg_variable *var, int value, char *why)
+{
+    if (fixed(m, var->name, why) != RG_DONE) {
+        return RG_REFUSED;
+    }
+    m->cross_coupling = value != 0;
+    m->started = 0;
+    return RG_DONE;
+}
+
+int rg_model_get_flag(const rg_model *m, const rg_variable *var)
+{
+    (void)var;
+    return m->cross_coupling;
+}
+
+static rg_verdict start(rg_model *m, char *why);
+
+static double output(const rg_model *m, int attribute, int i)
+{
+    const rg_contact_rail *r = &m->rail;
+    switch (attribute) {
+    case RG_ATTR_F: return r->force[i];
+    case RG_ATTR_W: return r->w[i];
+    case RG_ATTR_Z: return r->z[i];
+    case RG_ATTR_VZ: return r->vz[i];
+    case RG_ATTR_S: return r->suspension[i];
+    case RG_ATTR_S_APPLY:
+    case RG_ATTR_F_APPLY: return r->applied[i];
+    default: return r->mean[i]; /* S_mean, F_mean */
+    }
+}
+
+double rg_model_get_real(rg_model *m, const rg_variable *var)
+{
+    if (var->causality == RG_PARAMETER) {
+        return m->parameters[var->attribute];
+    }
+    if (var->causality == RG_INPUT) {
+        return m->signals[RG_SIGNAL(var->attribute)][var->index];
+    }
+    char why[RG_WHY_SIZE];
+    if (!m->started && start(m, why) != RG_DONE) {
+        return NAN; /* invalid parameters: exitInitializationMode says why */
+    }
+    return output(m, var->attribute, var->index);
+}
+
+/* ---- life cycle ---------------------------------------------------------------------------------- */
+static void current(const rg_model *m, double out[RG_INPUT_COUNT * N])
+{
+    for (int k = 0; k < RG_INPUT_COUNT; k++) {
+        memcpy(out + k * N, m->signals[RG_SIGNAL(CONTRACT_INPUTS[k])], N * sizeof(double));
+    }
+}
+
+static rg_contact_inputs inputs_of(const rg_model *m)
+{
+    static const double zeros[N];
+    const double *at[RG_SIGNAL_COUNT];
+    for (int a = 0; a < RG_SIGNAL_COUNT; a++) {
+        at[a] = zeros;
+    }
+    for (int k = 0; k < RG_INPUT_COUNT; k++) {
+        at[RG_SIGNAL(CONTRACT_INPUTS[k])] = m->signals[RG_SIGNAL(CONTRACT_INPUTS[k])];
+    }
+    rg_contact_inputs in = {at[RG_SIGNAL(RG_ATTR_ZA)], at[RG_SIGNAL(RG_ATTR_VZA)], at[RG_SIGNAL(RG_ATTR_S)],
+                            at[RG_SIGNAL(RG_ATTR_Z)],  at[RG_SIGNAL(RG_ATTR_VZ)],  at[RG_SIGNAL(RG_ATTR_X)],
+                            at[RG_SIGNAL(RG_ATTR_V)],  at[RG_SIGNAL(RG_ATTR_R_WHEEL)]};
+    return in;
+}
+
+/* The parameters' problem (the texts of railgreen.contact_model), or NULL. */
+static const char *invalid_parameter(const rg_model *m, char *text, size_t size)
+{
+    static const int names[] = {RG_ATTR_MASS, RG_ATTR_STATIC_LOAD, RG_ATTR_HERTZ_CONSTANT, RG_ATTR_SUSPENSION_STIFFNESS,
+                                RG_ATTR_SUSPENSION_DAMPING, RG_ATTR_GRAVITY};
+    static const char *labels[] = {"mass", "static_load", "hertz_constant", "suspension_stiffness",
+                                   "suspension_damping", "gravity"};
+    for (size_t k = 0; k < sizeof names / sizeof names[0]; k++) {
+        double value = m->parameters[names[k]];
+        if (!(isfinite(value) && value >= 0)) {
+            snprintf(text, size, "%s must be a finite number >= 0, got %s", labels[k], rg_format_real(value).text);
+            return text;
+        }
+    }
+    double amplitude = m->parameters[RG_ATTR_ROUGHNESS_AMPLITUDE], wavelength = m->parameters[RG_ATTR_ROUGHNESS_WAVELENGTH];
+    if (!(m->parameters[RG_ATTR_HERTZ_CONSTANT] > 0)) {
+        snprintf(text, size, "hertz_constant must be > 0, got %s", rg_format_real(m->parameters[RG_ATTR_HERTZ_CONSTANT]).text);
+    } else if (!(isfinite(amplitude) && wavelength > 0 && isfinite(wavelength))) {
+        snprintf(text, size, "roughness_wavelength must be finite and > 0 and roughness_amplitude finite, got %s and %s",
+                 rg_format_real(wavelength).text, rg_format_real(amplitude).text);
+    } else if (RG_CONTRACT_INDEX != RG_HERTZ && !(m->parameters[RG_ATTR_MASS] > 0)) {
+        snprintf(text, size, "mass must be > 0 for the %s contract (the rail carries the wheel)", RG_CONTRACT_NAME);
+    } else {
+        return NULL;
+    }
+    return text;
+}
+
+static rg_verdict start(rg_model *m, char *why)
+{
+    char problem[512];
+    if (invalid_parameter(m, problem, sizeof problem) != NULL) {
+        snprintf(why, RG_WHY_SIZE, "invalid parameters: %s", problem);
+        return RG_REFUSED;
+    }
+    const double *p = m->parameters;
+    m->rail.p = (rg_contact_parameters){p[RG_ATTR_MASS], p[RG_ATTR_STATIC_LOAD], p[RG_ATTR_HERTZ_CONSTANT],
+                                        p[RG_ATTR_SUSPENSION_STIFFNESS], p[RG_ATTR_SUSPENSION_DAMPING], p[RG_ATTR_GRAVITY]};
+    m->rail.roughness = (rg_roughness){RG_ROUGHNESS_X, RG_ROUGHNESS_R, RG_ROUGHNESS_POINTS,
+                                       p[RG_ATTR_ROUGHNESS_AMPLITUDE], p[RG_ATTR_ROUGHNESS_WAVELENGTH]};
+    m->stream.cross_coupling = m->cross_coupling;
+    rg_contact_inputs in = inputs_of(m);
+    rg_contact_start(&m->rail, &in);
+    current(m, m->started_with);
+    m->started = 1;
+    return RG_DONE;
+}
+
+rg_verdict rg_model_exit_initialization(rg_model *m, char *why)
+{
+    if (start(m, why) != RG_DONE) {
+        return RG_REFUSED;
+    }
+    m->initialized = 1;
+    return RG_DONE;
+}
+
+rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, char *why)
+{
+    if (m->problem[0] != '\0') {
+        snprintf(why, RG_WHY_SIZE, "step at t = %s refused: %s", rg_format_real(current_time).text, m->problem);
+        m->problem[0] = '\0';
+        return RG_REFUSED;
+    }
+    double samples;
+    if (rg_step_samples(step_size, m->kernel->dt, &samples, why, RG_WHY_SIZE) != 0) {
+        return RG_REFUSED;
+    }
+    if (samples > 2147483648.0) {
+        snprintf(why, RG_WHY_SIZE, "communication step %s s refused: this model sub-steps every kernel time step and "
+                 "takes at most 2^31 of them per step", rg_format_real(step_size).text);
+        return RG_REFUSED;
+    }
+    if (!m->initialized && rg_model_exit_initialization(m, why) != RG_DONE) {
+        return RG_REFUSED;
+    }
+    double now[RG_INPUT_COUNT * N];
+    current(m, now);
+    if (m->steps_done == 0 && memcmp(now, m->started_with, sizeof now) != 0 && start(m, why) != RG_DONE) {
+        return RG_REFUSED; /* (the master passed its values after initialization: start from those) */
+    }
+    rg_contact_inputs in = inputs_of(m);
+    rg_contact_step(&m->rail, &in, (int64_t)samples);
+    m->steps_done++;
+    return RG_DONE;
+}
+
+/* ---- state bytes: the Python runtime's layout (railgreen.contact_model.to_bytes) -------------------- */
+#define RAIL_ARRAYS 14
+
+/* The per-contact arrays of the rail's state in the state's order (railgreen.contact: Unsprung, Exchange, rest). */
+static void rail_arrays(rg_contact_rail *r, double *arrays[RAIL_ARRAYS])
+{
+    double *at[RAIL_ARRAYS] = {r->z,    r->vz,   r->az,   r->force,      r->suspension, r->mean,   r->previous_mean,
+                               r->applied, r->given, r->debt, r->proxy_load, r->before, r->offset, r->w};
+    memcpy(arrays, at, sizeof at);
+}
+
+size_t rg_model_state_size(const rg_model *m)
+{
+    size_t n = N, ring = n * (size_t)m->kernel->n_lags;
+    size_t values = RG_PARAMETER_COUNT + 2 * RG_INPUT_COUNT * n + RAIL_ARRAYS * n + 2 + 2 * ring + 4 * n + RG_FAR_VALUES;
+    return STATE_HEADER_SIZE + sizeof(double) * values;
+}
+
+static void put(unsigned char *bytes, size_t *at, const void *value, size_t size)
+{
+    memcpy(bytes + *at, value, size);
+    *at += size;
+}
+
+static void take(const unsigned char *bytes, size_t *at, void *value, size_t size)
+{
+    memcpy(value, bytes + *at, size);
+    *at += size;
+}
+
+/* The stream's arrays in the state's order, and their sizes in bytes. */
+static void stream_arrays(rg_model *m, double *arrays[5], size_t sizes[5])
+{
+    rg_stream *s = &m->stream;
+    size_t ring = sizeof(double) * N * (size_t)m->kernel->n_lags;
+    double *at[5] = {s->force, s->position, s->inputs, s->anchor, s->far.values};
+    size_t bytes[5] = {ring, ring, 2 * N * sizeof(double), 2 * N * sizeof(double), RG_FAR_VALUES * sizeof(double)};
+    memcpy(arrays, at, sizeof at);
+    memcpy(sizes, bytes, sizeof bytes);
+}
+
+void rg_model_save(rg_model *m, unsigned char *bytes)
+{
+    char why[RG_WHY_SIZE];
+    if (!m->initialized) {
+        rg_model_exit_initialization(m, why);
+    }
+    uint32_t words[4] = {STATE_VERSION, (uint32_t)RG_CONTRACT_INDEX, (uint32_t)N, (uint32_t)m->kernel->n_lags};
+    int64_t counters[3] = {m->stream.head, m->stream.interval, m->steps_done};
+    int32_t cross = m->cross_coupling;
+    double now[RG_INPUT_COUNT * N], *arrays[RAIL_ARRAYS], *stream[5], span_time[2] = {m->rail.span, m->rail.time};
+    size_t at = 0, sizes[5];
+    put(bytes, &at, STATE_MAGIC, 8);
+    put(bytes, &at, words, sizeof words);
+    put(bytes, &at, counters, sizeof counters);
+    put(bytes, &at, &cross, sizeof cross);
+    put(bytes, &at, m->kernel->hash, HASH_LENGTH);
+    current(m, now);
+    put(bytes, &at, m->parameters, sizeof m->parameters);
+    put(bytes, &at, now, sizeof now);
+    put(bytes, &at, m->started_with, sizeof m->started_with);
+    rail_arrays(&m->rail, arrays);
+    for (int a = 0; a < RAIL_ARRAYS; a++) {
+        put(bytes, &at, arrays[a], N * sizeof(double));
+    }
+    put(bytes, &at, span_time, sizeof span_time);
+    stream_arrays(m, stream, sizes);
+    for (int a = 0; a < 5; a++) {
+        if (sizes[a] > 0) {
+            put(bytes, &at, stream[a], sizes[a]);
+        }
+    }
+}
+
+rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why)
+{
+    size_t expected = rg_model_state_size(m);
+    if (size != expected) {
+        snprintf(why, RG_WHY_SIZE, "FMU state rejected: %zu bytes, expected %zu", size, expected);
+        return RG_REFUSED;
+    }
+    uint32_t words[4];
+    int64_t counters[3];
+    size_t at = 8;
+    take(bytes, &at, words, sizeof words);
+    take(bytes, &at, counters, sizeof counters);
+    at += sizeof(int32_t);
+    if (memcmp(bytes, STATE_MAGIC, 8) != 0 || words[0] != STATE_VERSION) {
+        snprintf(why, RG_WHY_SIZE, "FMU state rejected: not a RailContact state of this version");
+        return RG_REFUSED;
+    }
+    if (words[1] != (uint32_t)RG_CONTRACT_INDEX || words[2] != (uint32_t)N || words[3] != (uint32_t)m->kernel->n_lags ||
+        memcmp(bytes + at, m->kernel->hash, HASH_LENGTH) != 0) {
+        snprintf(why, RG_WHY_SIZE, "FMU state rejected: it belongs to another contract, kernel or number of contacts");
+        return RG_REFUSED;
+    }
+    for (size_t v = STATE_HEADER_SIZE; v + sizeof(double) <= size; v += sizeof(double)) {
+        double value;
+        memcpy(&value, bytes + v, sizeof value);
+        if (!isfinite(value)) {
+            counters[2] = -1;
+        }
+    }
+    if (!(counters[0] >= 0 && counters[0] < m->kernel->n_lags && counters[1] >= 1 && counters[2] >= 0)) {
+        snprintf(why, RG_WHY_SIZE, "FMU state rejected: non-finite values or counters out of range (corrupt state)");
+        return RG_REFUSED;
+    }
+    return RG_DONE;
+}
+
+rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size, char *why)
+{
+    if (!m->initialized && rg_model_exit_initialization(m, why) != RG_DONE) {
+        return RG_REFUSED;
+    }
+    if (rg_model_check_state(m, bytes, size, why) != RG_DONE) {
+        return RG_REFUSED;
+    }
+    int64_t counters[3];
+    int32_t cross;
+    double now[RG_INPUT_COUNT * N], started_with[RG_INPUT_COUNT * N], *arrays[RAIL_ARRAYS], *stream[5], span_time[2];
+    size_t at = 8 + 4 * sizeof(uint32_t), sizes[5];
+    take(bytes, &at, counters, sizeof counters);
+    take(bytes, &at, &cross, sizeof cross);
+    at += HASH_LENGTH;
+    take(bytes, &at, m->parameters, sizeof m->parameters);
+    take(bytes, &at, now, sizeof now);
+    take(bytes, &at, started_with, sizeof started_with);
+    for (int k = 0; k < RG_INPUT_COUNT; k++) {
+        memcpy(m->signals[RG_SIGNAL(CONTRACT_INPUTS[k])], now + k * N, N * sizeof(double));
+    }
+    m->cross_coupling = cross != 0;
+    if (start(m, why) != RG_DONE) { /* the restored parameters, applied */
+        return RG_REFUSED;
+    }
+    memcpy(m->started_with, started_with, sizeof started_with);
+    rail_arrays(&m->rail, arrays);
+    for (int a = 0; a < RAIL_ARRAYS; a++) {
+        take(bytes, &at, arrays[a], N * sizeof(double));
+    }
+    take(bytes, &at, span_time, sizeof span_time);
+    m->rail.span = span_time[0];
+    m->rail.time = span_time[1];
+    stream_arrays(m, stream, sizes);
+    for (int a = 0; a < 5; a++) {
+        if (sizes[a] > 0) {
+            take(bytes, &at, stream[a], sizes[a]);
+        }
+    }
+    rg_stream_resume(&m->stream, counters[0], counters[1]);
+    m->steps_done = counters[2];
+    m->problem[0] = '\0';
+    return RG_DONE;
+}
+
+rg_verdict rg_model_set_derivative(rg_model *m, const rg_variable *var, int order, double value, char *why)
+{
+    (void)m, (void)order, (void)value;
+    snprintf(why, RG_WHY_SIZE, "the derivative of %s is refused: %s", var->name, RG_NO_INPUT_DERIVATIVES);
+    return RG_REFUSED;
+}

@@ -1,0 +1,61 @@
+/*
+ * railgreen native runtime: the rail carrying the wheel contacts, the C twin of core/contact.py (ContactRail)
+ * with the same arithmetic: per contact the Hertz spring and, by contract, the unsprung mass and the primary
+ * suspension, solved implicitly with the rail (rail_stream.h) at every kernel sample.
+ */
+#ifndef CONTACT_RAIL_H
+#define CONTACT_RAIL_H
+
+#include <stddef.h>
+
+#include "rail_stream.h"
+
+typedef enum { RG_SUSPENSION = 0, RG_WHEEL = 1, RG_HERTZ = 2 } rg_contract; /* railgreen.contact.CONTRACTS */
+
+/* Shared by all contacts (railgreen.contact.ContactParameters): kg, N, N/m^1.5, N/m, N s/m, m/s^2. */
+typedef struct {
+    double mass, static_load, hertz_constant, suspension_stiffness, suspension_damping, gravity;
+} rg_contact_parameters;
+
+/* Rail-fixed roughness (railgreen.contact.Roughness), m: a table (linear, zero outside) plus a sine. */
+typedef struct {
+    const double *x, *r; /* [points] (points 0: no table) */
+    size_t points;
+    double amplitude, wavelength;
+} rg_roughness;
+
+/* The inputs of a communication point, per contact (those the contract does not have stay 0). */
+typedef struct {
+    const double *za, *vza, *S, *z, *vz, *x, *v, *r_wheel;
+} rg_contact_inputs;
+
+typedef struct {
+    rg_contract contract;
+    int n;
+    rg_contact_parameters p;
+    rg_roughness roughness;
+    rg_stream *stream;
+    double *z, *vz, *az, *force, *suspension;   /* the state at the last sample (railgreen.contact.Unsprung) */
+    double *mean, *previous_mean, *applied, *given, *debt, *proxy_load, *before; /* railgreen.contact.Exchange */
+    double *offset, *w;
+    double span, time;                          /* s: the last communication step, since the start */
+    double *work;                               /* scratch: 2 n^2 + 8 n */
+} rg_contact_rail;
+
+/* n contacts of a contract on a stream (owned by the caller); 0 on success. */
+int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *stream);
+void rg_contact_free(rg_contact_rail *rail);
+/* Static equilibrium at the inputs' positions, the loads having moved at their speeds for ever. */
+void rg_contact_start(rg_contact_rail *rail, const rg_contact_inputs *in);
+/* Advance `samples` kernel samples from the current communication point, whose inputs these are. */
+void rg_contact_step(rg_contact_rail *rail, const rg_contact_inputs *in, int64_t samples);
+/* F (N) with F_i = C_H max(base_i - sum_j slopes_ij F_j, 0)^1.5 from guess (Gauss-Seidel); 0, or -1 if it
+ * does not converge. */
+int rg_contact_forces(int n, const double *base, const double *slopes, double hertz_constant, double *force);
+/* F >= 0 with F = C_H max(base - slope F, 0)^1.5 (railgreen.wheel.hertz_root). */
+double rg_hertz_root(double base, double slope, double hertz_constant);
+/* r(x) and dr/dx, m and m/m. */
+double rg_roughness_value(const rg_roughness *r, double x);
+double rg_roughness_slope(const rg_roughness *r, double x);
+
+#endif
