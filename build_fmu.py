@@ -147,8 +147,9 @@ def _contact(args: argparse.Namespace, settings: KernelSettings) -> int:
         from build_vehicles import build_vehicle_fmus  # the example vehicles: in a checkout of railgreen
 
         vehicle = build_vehicle_fmus(out.parent / f"{ssp.stem}_vehicles")[VEHICLES[args.contact]]
-        print(f"packed {write_vehicle_ssp(system=args.system, out=ssp, rail_fmu=out, vehicle_fmu=vehicle)} "
-              f"(rail {summary['model_identifier']}, vehicle {vehicle.stem})")
+        ssp = write_vehicle_ssp(system=args.system, out=ssp, rail_fmu=out, vehicle_fmu=vehicle,
+                                vehicle_parameters={"speed": args.speed})
+        print(f"packed {ssp} (rail {summary['model_identifier']}, vehicle {vehicle.stem} at {args.speed:g} m/s)")
     return 1 if summary["problems"] else 0
 
 

@@ -12,12 +12,15 @@ from .contact import CONTRACT_CONNECTIONS, CONTRACTS
 
 VEHICLE_SYSTEMS = {f"vehicle_{contract}": contract for contract in CONTRACTS}
 _NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
 
 
-def vehicle_system_ssd(contract: str, contacts: int, vehicle_name: str) -> bytes:
+def vehicle_system_ssd(contract: str, contacts: int, vehicle_name: str,
+                       vehicle_parameters: dict[str, float] | None = None) -> bytes:
     """SystemStructure.ssd: components ``rail`` (resources/RailContact.fmu) and ``vehicle``
-    (resources/<vehicle_name>.fmu), connected per contact as the contract says."""
+    (resources/<vehicle_name>.fmu), connected per contact as the contract says; vehicle_parameters: the
+    vehicle's parameter set "initialValues" (e.g. its speed, m/s)."""
     to_rail, to_vehicle = CONTRACT_CONNECTIONS[contract]
     root = Element("ssd:SystemStructureDescription", {"version": "1.0", "name": f"vehicle_{contract}",
                                                       **{f"xmlns:{k}": v for k, v in _NS.items()}})
@@ -33,6 +36,8 @@ def vehicle_system_ssd(contract: str, contacts: int, vehicle_name: str) -> bytes
         connectors = SubElement(component, "ssd:Connectors")
         for port, kind in ports:
             SubElement(SubElement(connectors, "ssd:Connector", name=port, kind=kind), "ssc:Real")
+        if name == "vehicle" and vehicle_parameters:
+            _parameter_set(component, vehicle_parameters)
     connections = SubElement(system, "ssd:Connections")
     for rail_input, vehicle_output in to_rail.items():
         for i in indices:
@@ -45,12 +50,23 @@ def vehicle_system_ssd(contract: str, contacts: int, vehicle_name: str) -> bytes
     return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
 
 
-def write_vehicle_ssp(*, system: str, out: Path, rail_fmu: Path, vehicle_fmu: Path, contacts: int = 2) -> Path:
+def _parameter_set(component: Element, values: dict[str, float]) -> None:
+    """The component's parameter set "initialValues" (what Ecos and libcosim apply before initialization)."""
+    binding = SubElement(SubElement(component, "ssd:ParameterBindings"), "ssd:ParameterBinding")
+    parameter_set = SubElement(SubElement(binding, "ssd:ParameterValues"), "ssv:ParameterSet", version="1.0",
+                               name="initialValues")
+    parameters = SubElement(parameter_set, "ssv:Parameters")
+    for name, value in values.items():
+        SubElement(SubElement(parameters, "ssv:Parameter", name=name), "ssv:Real", value=repr(float(value)))
+
+
+def write_vehicle_ssp(*, system: str, out: Path, rail_fmu: Path, vehicle_fmu: Path, contacts: int = 2,
+                      vehicle_parameters: dict[str, float] | None = None) -> Path:
     """Pack a vehicle system (:data:`VEHICLE_SYSTEMS`) with its two FMUs, atomically."""
     if system not in VEHICLE_SYSTEMS:
         raise ValueError(f"system must be one of {', '.join(VEHICLE_SYSTEMS)}, got {system!r}")
     vehicle_fmu = Path(vehicle_fmu)
-    ssd = vehicle_system_ssd(VEHICLE_SYSTEMS[system], contacts, vehicle_fmu.stem)
+    ssd = vehicle_system_ssd(VEHICLE_SYSTEMS[system], contacts, vehicle_fmu.stem, vehicle_parameters)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(out.name + ".partial")

@@ -70,7 +70,8 @@ def run_vehicle(rail_fmu: str, vehicle_fmu: str, contract: str, h: float, steps:
 def roughness_cases(length: float, seed: int = 7) -> dict[str, np.ndarray]:
     """Rail-fixed roughness tables (x, r in m) over [-3 m, length]: a 0.6 mm deep cosine dip, 0.3 m long at
     x = 0.3 m; and broadband roughness: random phases, wavelengths 0.04-2 m, amplitude spectrum falling as the
-    wavelength^1.5 (a rail-roughness shape), 15 um rms, sampled every 5 mm."""
+    wavelength^1.5 (a rail-roughness shape), 15 um rms, sampled every 5 mm, faded in over x = 0..1 m (every
+    wheel starts on smooth rail: a vehicle model's wheels start at rest, as the monolithic solution's do there)."""
     x_dip = np.linspace(0.3, 0.6, 61)
     dip = np.column_stack([x_dip, -3e-4 * (1 - np.cos(2 * np.pi * (x_dip - 0.3) / 0.3))])
     rng = np.random.default_rng(seed)
@@ -79,8 +80,9 @@ def roughness_cases(length: float, seed: int = 7) -> dict[str, np.ndarray]:
     phases = rng.uniform(0, 2 * np.pi, wavelengths.size)
     x = np.arange(-3.0, length, 0.005)
     r = np.sin(2 * np.pi * x[:, None] / wavelengths[None] + phases[None]) @ amplitudes
-    r *= 15e-6 / np.sqrt(np.mean(r**2))
-    return {"dip": dip, "broadband": np.column_stack([x, r])}
+    r *= 15e-6 / np.sqrt(np.mean(r[x >= 1.0] ** 2))
+    fade_in = np.where(x < 0, 0.0, np.where(x < 1.0, (1 - np.cos(np.pi * np.clip(x, 0, 1))) / 2, 1.0))
+    return {"dip": dip, "broadband": np.column_stack([x, r * fade_in])}
 
 
 def accuracy(*, duration: float, speeds: tuple[float, ...], cases: tuple[str, ...], steps: tuple[float, ...],

@@ -132,3 +132,26 @@ def test_the_two_runtimes_share_one_state_layout(fmus: dict, contract: str) -> N
                  native=fmus[contract, "native"], h=2.5e-4, contacts=2, outputs=outputs)
     for name in ("python_from_native", "native_from_python"):
         np.testing.assert_allclose(result[name], result["reference"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("contract", CONTRACTS)
+def test_wheel_roughness_is_a_bump_toward_the_rail(kernel, contract: str) -> None:
+    """r_wheel > 0 compresses the contact: over one sample the force rises by r over the compliances in series,
+    the contact's linearised 1 / (1.5 C_H d0^0.5) and the rail's at lag 0 (C0; the wheel's dt^2 / 4m is 1e-4 of
+    it): to 1 % (the Hertz law's curvature over r = 1e-7 m is 0.1 %). The other contact feels it only through the
+    rail's lag-0 cross weight."""
+    p, r = ContactParameters(), 1e-7
+    inputs = {"x": np.array([0.3, -2.2]), "v": np.zeros(2), "r_wheel": np.zeros(2), "S": np.full(2, p.static_load),
+              "za": np.zeros(2), "vza": np.zeros(2), "z": np.zeros(2), "vz": np.zeros(2)}
+    forces = []
+    for bump in (0.0, r):
+        rail = ContactRail(kernel, contract, 2, p)
+        rail.start(inputs)
+        c0 = rail.stream.compliance_matrices(inputs["v"])[0]
+        rail.step({**inputs, "r_wheel": np.array([bump, 0.0])}, 1)
+        forces.append(rail.outputs()["F"])
+    contact = 1 / (1.5 * p.hertz_constant * (p.static_force / p.hertz_constant) ** (1 / 3))
+    rise = forces[1] - forces[0]
+    assert rise[0] == pytest.approx(r / (contact + c0[0, 0]), rel=1e-2)
+    # the other contact, through the kernel's lag-0 weight 2.5 m away (1 % of the own one: the band limit's spread)
+    assert rise[1] == pytest.approx(-c0[1, 0] * rise[0] / (contact + c0[1, 1]), rel=5e-2)

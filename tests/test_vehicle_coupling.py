@@ -7,6 +7,7 @@ the requirement; the coupling error itself is what the test measures and prints.
 
 from __future__ import annotations
 
+import runpy
 import sys
 from pathlib import Path
 
@@ -64,11 +65,13 @@ def monolithic(kernel, setup: dict) -> dict:
     return simulate_vehicle_monolithic(kernel, HalfBogie(), DURATION, Roughness(*read_roughness(setup["dip"])))
 
 
-def _assert_goal(force: np.ndarray, monolithic: dict, contract: str, samples: int, goal: float, label: str) -> None:
-    """force: after each step of `samples` kernel samples, per contact; against the monolithic one at those times."""
+def _assert_goal(force: np.ndarray, monolithic: dict, samples: int, goal: float, label: str,
+                 least_dynamic: float = 5e4) -> None:
+    """force: after each step of `samples` kernel samples, per contact; against the monolithic one at those times
+    (whose dynamic force must be at least least_dynamic, N: the dip is an impact, the force nearly drops to 0)."""
     reference = monolithic["F"][samples::samples][: len(force)]
     dynamic = np.max(np.abs(monolithic["F"] - ContactParameters().static_force))
-    assert dynamic > 5e4  # the dip really is an impact (the force nearly drops to zero)
+    assert dynamic > least_dynamic
     error = np.max(np.abs(force - reference)) / dynamic
     print(f"{label}: {error:.2e} of the dynamic force")
     assert error < goal, f"{label}: {error:.2e} of the dynamic force, goal {goal:.0e}"
@@ -81,7 +84,7 @@ def test_vehicle_on_contact_rail_matches_the_monolithic_solution(kernel, setup: 
     steps = int(round(DURATION / (samples * kernel.dt)))
     result = run("vehicle_cosim", module="contact_runner", rail=setup["rails"][contract],
                  vehicle=setup["vehicles"][VEHICLES[contract]], contract=contract, h=samples * kernel.dt, steps=steps)
-    _assert_goal(np.array(result["F"]), monolithic, contract, samples, goal, f"fmpy, {contract}, {samples} dt")
+    _assert_goal(np.array(result["F"]), monolithic, samples, goal, f"fmpy, {contract}, {samples} dt")
 
 
 @pytest.mark.parametrize("master", ["libcosim", "ecos"])
@@ -93,7 +96,7 @@ def test_vehicle_systems_in_libcosim_and_ecos(kernel, setup: dict, monolithic: d
     steps = int(round(DURATION / (samples * kernel.dt)))
     result = run(f"{master}_system", ssp=setup["systems"][contract], h=samples * kernel.dt, steps=steps,
                  outputs=[["rail", "F[1]"], ["rail", "F[2]"]])
-    _assert_goal(np.array(result["outputs"]).T, monolithic, contract, samples, goal, f"{master}, {contract}, {samples} dt")
+    _assert_goal(np.array(result["outputs"]).T, monolithic, samples, goal, f"{master}, {contract}, {samples} dt")
 
 
 def test_both_runtimes_couple_alike(kernel, setup: dict) -> None:
@@ -107,3 +110,48 @@ def test_both_runtimes_couple_alike(kernel, setup: dict) -> None:
     difference = np.max(np.abs(forces[0] - forces[1])) / np.max(np.abs(forces[0]))
     print(f"native vs Python runtime: {difference:.1e} of the peak force")
     assert difference < 1.5e-10
+
+
+@pytest.fixture(scope="module")
+def broadband(kernel, setup: dict, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """RailContact FMUs and SSPs over the example's broadband roughness (15 um rms, 0.04-2 m), the vehicles at
+    60 m/s, and the monolithic solution over the first 0.25 s."""
+    folder = tmp_path_factory.mktemp("broadband")
+    cases = runpy.run_path(str(ROOT / "examples" / "vehicle_coupling.py"))["roughness_cases"](LONG_SPEED * 1.0 + 5.0)
+    table = folder / "broadband.csv"
+    np.savetxt(table, cases["broadband"], delimiter=",", header="x,r", comments="")
+    rails = {c: build_contact_fmu(contract=c, contacts=2, out=folder / f"rail_{c}.fmu", settings=SETTINGS,
+                                  roughness=table, progress=False, runtime="native")["fmu"] for c in VEHICLES}
+    systems = {c: str(write_vehicle_ssp(system=f"vehicle_{c}", out=folder / f"vehicle_{c}.ssp", rail_fmu=rails[c],
+                                        vehicle_fmu=setup["vehicles"][VEHICLES[c]],
+                                        vehicle_parameters={"speed": LONG_SPEED})) for c in VEHICLES}
+    reference = simulate_vehicle_monolithic(kernel, HalfBogie(speed=LONG_SPEED), COMPARED,
+                                            Roughness(*map(tuple, cases["broadband"].T)))
+    return {"rails": rails, "systems": systems, "monolithic": reference}
+
+
+LONG_SPEED, COMPARED = 60.0, 0.25  # m/s, s of the 1 s runs compared with the monolithic solution
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("master, contract, samples, goal", [("fmpy", "hertz", 1, 1e-2), ("libcosim", "wheel", 4, 1e-2),
+                                                             ("ecos", "suspension", 40, 5e-3)])
+def test_one_second_over_broadband_roughness_at_60_m_s(kernel, setup: dict, broadband: dict, master: str,
+                                                      contract: str, samples: int, goal: float) -> None:
+    """Each master and contract once, at the coarsest step its goal allows: 1 s stays finite and stationary (the
+    force's rms over the second half within 1.5x the first's: no growth) and the first 0.25 s meet the goal."""
+    h = samples * kernel.dt
+    steps = int(round(1.0 / h))
+    if master == "fmpy":
+        force = np.array(run("vehicle_cosim", module="contact_runner", rail=broadband["rails"][contract],
+                             vehicle=setup["vehicles"][VEHICLES[contract]], contract=contract, h=h, steps=steps,
+                             vehicle_start={"speed": LONG_SPEED})["F"])
+    else:
+        force = np.array(run(f"{master}_system", ssp=broadband["systems"][contract], h=h, steps=steps,
+                             outputs=[["rail", "F[1]"], ["rail", "F[2]"]])["outputs"]).T
+    assert force.shape == (steps, 2) and np.all(np.isfinite(force))
+    dynamic = force - ContactParameters().static_force
+    halves = np.sqrt(np.mean(dynamic[: steps // 2] ** 2)), np.sqrt(np.mean(dynamic[steps // 2:] ** 2))
+    assert halves[1] < 1.5 * halves[0], halves
+    compared = int(round(COMPARED / h))
+    _assert_goal(force[:compared], broadband["monolithic"], samples, goal, f"{master}, {contract}, 1 s", 1e4)
