@@ -3,15 +3,20 @@ independent wheel-rail solution, the static start, and the RailContact FMU's rul
 
 from __future__ import annotations
 
+import os
+import subprocess
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmu_runner import run
+from test_native import SANITIZER_ENV, _compile_with_sanitizers
 
 from railgreen.build import RUNTIMES, build_contact_fmu
 from railgreen.contact import CONTRACTS, ContactParameters, ContactRail, Roughness, RoughnessFileError, read_roughness
 from railgreen.coupled import simulate_monolithic
+from railgreen.fmus.fmi.native import fmi_headers
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import cached_kernel
 from railgreen.wheel import WheelParameters
@@ -155,3 +160,23 @@ def test_wheel_roughness_is_a_bump_toward_the_rail(kernel, contract: str) -> Non
     assert rise[0] == pytest.approx(r / (contact + c0[0, 0]), rel=1e-2)
     # the other contact, through the kernel's lag-0 weight 2.5 m away (1 % of the own one: the band limit's spread)
     assert rise[1] == pytest.approx(-c0[1, 0] * rise[0] / (contact + c0[1, 1]), rel=5e-2)
+
+
+@pytest.mark.parametrize("contract", CONTRACTS)
+def test_native_sources_run_clean_under_address_and_ub_sanitizers(fmus: dict, contract: str, tmp_path: Path) -> None:
+    """tests/contact_driver.c + the FMU's sources/ under ASan + UBSan: 40 steps of 1 ms (each 40 sub-steps) with
+    states, reset and refusals; no sanitizer report, every call returns what it should, the forces finite (the
+    runtimes' agreement is checked in tests/test_vehicle_coupling.py and by the state swap above)."""
+    folder = tmp_path / "fmu"
+    with zipfile.ZipFile(fmus[contract, "native"]) as fmu:
+        fmu.extractall(folder)
+    driver = tmp_path / "driver"
+    _compile_with_sanitizers([ROOT / "tests" / "contact_driver.c", *sorted((folder / "sources").glob("*.c"))],
+                             [fmi_headers(), folder / "sources"], driver)
+    result = subprocess.run([str(driver), str(folder / "resources"), "40"], capture_output=True, text=True,
+                            env={**os.environ, **SANITIZER_ENV}, timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert "Sanitizer" not in result.stderr and "runtime error" not in result.stderr, result.stderr[-3000:]
+    assert result.stdout.strip().endswith("OK: 0 failure(s)")
+    assert "x[1] = nan is not finite" in result.stdout and "invalid parameters: mass" in result.stdout
+    assert np.all([np.isfinite(float(line.split()[2])) for line in result.stdout.splitlines() if line.startswith("F ")])

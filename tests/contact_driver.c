@@ -1,0 +1,121 @@
+/*
+ * A plain-C master for the native RailContact FMU, compiled with the FMU's own sources/ under AddressSanitizer
+ * and UBSan: a vehicle-like input history (attachment, wheel or suspension motion by contract, 1 ms steps over a
+ * roughness table), states saved, serialized and restored, reset, refusals (a NaN input, a fixed parameter after
+ * initialization, a fractional step, a corrupt state, invalid parameters).
+ *
+ *     contact_driver RESOURCE_FOLDER STEPS
+ *
+ * Prints the logger's messages and "F <values>" lines; exits 0 only if every call returned what it should.
+ */
+#include "railcontact_config.h"
+#include "driver_common.h"
+
+#define STEP 1e-3
+
+/* The contract's inputs at time t (s): contacts at 40 m/s, 2.5 m apart; the vehicle's motion a 6 Hz bounce. */
+static void set_inputs(fmi2Component c, double t)
+{
+    char name[32];
+    double bounce = 1e-4 * sin(2 * 3.14159265358979323846 * 6 * t), rate = 1e-4 * 2 * 3.14159265358979323846 * 6;
+    for (int i = 1; i <= RG_CONTACTS; i++) {
+        const char *names[] = {"x", "v", "za", "vza", "z", "vz", "S"};
+        double values[] = {40.0 * t - 2.5 * (i - 1), 40.0, bounce, rate * cos(12 * 3.14159265358979323846 * t),
+                           bounce, rate, 60000.0 + 1e3 * bounce / 1e-4};
+        for (size_t k = 0; k < sizeof names / sizeof names[0]; k++) {
+            snprintf(name, sizeof name, "%s[%d]", names[k], i);
+            for (unsigned vr = 0; vr < RG_N_VARIABLES; vr++) {
+                if (strcmp(RG_VARIABLES[vr].name, name) == 0 && RG_VARIABLES[vr].causality == RG_INPUT) {
+                    set_real(c, name, values[k]);
+                }
+            }
+        }
+    }
+}
+
+static double run_steps(fmi2Component c, int k0, int steps, int print)
+{
+    double force = NAN;
+    for (int k = k0; k < k0 + steps; k++) {
+        set_inputs(c, k * STEP);
+        expect(fmi2DoStep(c, k * STEP, STEP, fmi2True) == fmi2OK, "doStep");
+        force = get_real(c, "F[1]");
+        if (print) {
+            printf("F %d %.17g %.17g\n", k + 1, force, get_real(c, "w[1]"));
+        }
+    }
+    return force;
+}
+
+static fmi2Component start(const char *uri)
+{
+    static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = fmi2Instantiate("rail", fmi2CoSimulation, RG_GUID, uri, &callbacks, fmi2False, fmi2False);
+    expect(c != NULL, "instantiate");
+    if (c == NULL) {
+        exit(1);
+    }
+    expect(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK, "setup");
+    expect(fmi2EnterInitializationMode(c) == fmi2OK, "enter init");
+    set_inputs(c, 0.0);
+    expect(isfinite(get_real(c, "F[1]")), "outputs in initialization mode");
+    expect(fmi2ExitInitializationMode(c) == fmi2OK, "exit init");
+    return c;
+}
+
+/* Saved, copied through serialization, restored: the same forces; a corrupt state refused. */
+static void check_states(fmi2Component c, int k0)
+{
+    fmi2FMUstate saved = NULL, copy = NULL;
+    size_t size = 0;
+    expect(fmi2GetFMUstate(c, &saved) == fmi2OK, "get state");
+    double first = run_steps(c, k0, 5, 0);
+    expect(fmi2SerializedFMUstateSize(c, saved, &size) == fmi2OK && size > 0, "state size");
+    char *bytes = malloc(size);
+    expect(fmi2SerializeFMUstate(c, saved, bytes, size) == fmi2OK, "serialize");
+    expect(fmi2DeSerializeFMUstate(c, bytes, size, &copy) == fmi2OK, "deserialize");
+    expect(fmi2SetFMUstate(c, copy) == fmi2OK, "set state");
+    expect(run_steps(c, k0, 5, 0) == first, "a restored state repeats the steps exactly");
+    bytes[size - 1] ^= 0x7f; /* a far-field value's top byte: not finite or another number */
+    bytes[size / 2] = (char)0xff;
+    fmi2FMUstate bad = NULL;
+    expect(fmi2DeSerializeFMUstate(c, bytes, size - 8, &bad) == fmi2Error && bad == NULL, "truncated state refused");
+    free(bytes);
+    fmi2FreeFMUstate(c, &saved);
+    fmi2FreeFMUstate(c, &copy);
+}
+
+static void check_refusals(fmi2Component c, int k0)
+{
+    fmi2ValueReference x = vr_of("x[1]"), mass = vr_of("mass");
+    double nan = NAN, value = 1000.0;
+    expect(fmi2SetReal(c, &x, 1, &nan) == fmi2Warning, "NaN position kept with a warning");
+    expect(fmi2DoStep(c, k0 * STEP, STEP, fmi2True) == fmi2Error, "step after a NaN position refused");
+    expect(fmi2SetReal(c, &mass, 1, &value) == fmi2Error, "fixed parameter after initialization refused");
+    expect(fmi2DoStep(c, k0 * STEP, 1e-5, fmi2True) == fmi2Error, "a step of 0.4 kernel dt refused");
+    fmi2Integer order = 1;
+    expect(fmi2SetRealInputDerivatives(c, &x, 1, &order, &value) == fmi2Error, "input derivatives refused");
+}
+
+int main(int argc, char **argv)
+{
+    if (argc != 3) {
+        fprintf(stderr, "usage: %s RESOURCE_FOLDER STEPS\n", argv[0]);
+        return 2;
+    }
+    char uri[4200];
+    snprintf(uri, sizeof uri, "file://%s", argv[1]);
+    int steps = atoi(argv[2]);
+    fmi2Component c = start(uri);
+    run_steps(c, 0, steps, 1);
+    check_states(c, steps);
+    check_refusals(c, steps + 5);
+    expect(fmi2Reset(c) == fmi2OK, "reset");
+    fmi2ValueReference mass = vr_of("mass");
+    double negative = -1.0;
+    expect(fmi2SetReal(c, &mass, 1, &negative) == fmi2OK, "a parameter before initialization is taken");
+    expect(fmi2ExitInitializationMode(c) == fmi2Error, "invalid parameters refused at the end of initialization");
+    fmi2FreeInstance(c);
+    printf("OK: %d failure(s)\n", failures);
+    return failures != 0;
+}
