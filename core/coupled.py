@@ -18,14 +18,15 @@ def simulate_monolithic(kernel: GreenKernel, wheels: list[WheelParameters], dura
 
     times (s): the time of each step as a co-simulation master hands it to the wheels (they place
     themselves at x0 + v t): default k dt; give a master's own time points to compare like with like
-    (Ecos sums its steps, libcosim counts integer nanoseconds: their t differ from k dt in the last bits).
+    (Ecos sums its steps, libcosim counts integer nanoseconds: their t differ from k dt in the last bits). The
+    start is one kernel step before the first time point (default: at -dt; a co-simulation's t_k + h: at 0).
     Returns times (s), and per wheel the contact force F (N), rail displacement w (m) and z (m).
     """
     dt, n = kernel.dt, int(round(duration / kernel.dt))
     times = dt * np.arange(n) if times is None else np.asarray(times, dtype=float)[:n]
     if times.size < n:
         raise ValueError(f"{times.size} time points for {n} steps")
-    positions0 = np.array([wh.position(-dt) for wh in wheels])  # the sample before t = 0
+    positions0 = np.array([wh.position(times[0] - dt) for wh in wheels])  # the sample before the first time point
     loads = np.array([wh.static_load for wh in wheels])
     speeds = np.array([wh.speed for wh in wheels])
     stream = RailStream(kernel, len(wheels), cross_coupling=cross_coupling)

@@ -12,8 +12,9 @@ contacts, then the observers, m) and :meth:`coupling` ((w_pred, C0, C1) per cont
 * an input that is not finite or beyond its limit (:data:`LIMITS`) is refused with a message, the
   last valid value kept, and the next step is refused;
 * a step is a positive integer multiple of dt (:func:`~railgreen.streaming.step_samples`); with
-  ``delayed_inputs`` exactly dt, the inputs at a communication point being the previous point's
-  (a master that sets them after initialization restarts the stream from them);
+  ``delayed_inputs`` exactly dt, the inputs at a communication point being a wheel's values of that point,
+  solved in its previous step against this model's w_pred, C0, C1 (a master that sets them after
+  initialization restarts the stream from them);
 * within a step the inputs are extrapolated (not in the delayed mode): after ``step(t, h)`` contact i
   stands at x_i + v_i h, or x_i + (dx_i/dt) h if the master gave that derivative at t
   (:meth:`set_derivative`, FMI 2.0's fmi2SetRealInputDerivatives, order 1); F is held, or F + (dF/dt) h;
@@ -118,8 +119,8 @@ class RailTrackModel:
             raise Refused(f"the derivative of {name} of order {order} is refused: this FMU takes first derivatives "
                           f"(order 1) only")
         if self.flags["delayed_inputs"]:
-            raise Refused(f"the derivative of {name} is refused: with delayed_inputs the inputs are the previous "
-                          f"point's, they are not extrapolated")
+            raise Refused(f"the derivative of {name} is refused: with delayed_inputs the inputs are a wheel's "
+                          f"values of each point, they are not extrapolated")
         if not np.isfinite(value):
             self.problem = f"d{name}/dt = {format_real(value)} is not finite; the last valid value is kept"
             raise ValueKept(self.problem)

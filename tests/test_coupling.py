@@ -25,7 +25,8 @@ STEPS = 400  # 10 ms of co-simulation per master: enough to see any drift, cheap
 # Timing (FMI): the outputs a master reads after doStep(t, h) are the values at t + h. The Wheel starts in static
 # equilibrium at t = 0 (its start values), doStep(t, h) solves its contact at t + h, at x0 + v (t + h); the rail
 # (delayed_inputs) takes that force and position at the next communication point. The reference is the monolithic
-# solution with each sample at its own time t (the wheel at x0 + v t), from the same start (_StartsAtZero).
+# solution with each sample at its own time t (the wheel at x0 + v t), from the same start (simulate_monolithic
+# starts one kernel step before the first time point it is given: at t = 0).
 # Error model of "co-simulation = monolithic solution": both solve the same equations on the same time points
 # (the master's own t_k + h), so they differ only by the rail runtime's rounding. Its open-loop outputs differ from
 # the numpy stream's by at most CROSS_RUNTIME_BOUND of their peak (asserted in test_native.py; measured ~1e-14);
@@ -33,19 +34,6 @@ STEPS = 400  # 10 ms of co-simulation per master: enough to see any drift, cheap
 # predicted w by that bound with random signs every step: ~15 here); SAFETY covers sign patterns worse than random.
 CROSS_RUNTIME_BOUND = 1e-12
 SAFETY = 10.0
-
-
-@dataclass(frozen=True)
-class _StartsAtZero(WheelParameters):
-    """The co-simulated wheel as simulate_monolithic's wheel: its static start at t = 0, x0.
-
-    simulate_monolithic places the standing start one kernel step before t = 0 (at position(-dt)), the sample
-    before its default time points k dt. Given the co-simulation's time points t_k + h (h, 2h, ...) the sample
-    before the first is t = 0, where the Wheel FMU starts: x(t < 0) = x0 puts it there. Every sample is then at
-    its own time, x0 + v t."""
-
-    def position(self, t: float) -> float:
-        return super().position(max(t, 0.0))
 
 
 def test_contact_step_static_and_loss_of_contact() -> None:
@@ -93,11 +81,10 @@ def _monolithic_reference(kernel, wheel: WheelParameters, times: list[float],
                 w = super().predicted(known_lag, velocity)
                 return w + relative * np.abs(w) * signs.choice([-1.0, 1.0], size=w.shape)
 
-        start = _StartsAtZero(**{f: getattr(wheel, f) for f in WheelParameters.__dataclass_fields__})
         duration = len(times) * SETTINGS.dt
-        exact = simulate_monolithic(kernel, [start], duration, times=np.asarray(times))
+        exact = simulate_monolithic(kernel, [wheel], duration, times=np.asarray(times))
         with mock.patch.object(coupled, "RailStream", PerturbedRail):
-            perturbed = simulate_monolithic(kernel, [start], duration, times=np.asarray(times))
+            perturbed = simulate_monolithic(kernel, [wheel], duration, times=np.asarray(times))
         gains = {q: float(np.max(np.abs(perturbed[q] - exact[q])) / np.max(np.abs(exact[q])) / relative)
                  for q in ("F", "z")}
         _REFERENCES[key] = {q: exact[q][:, 0] if q != "t" else exact[q] for q in ("t", "F", "z")}, gains

@@ -289,7 +289,7 @@ def test_derivative_refusals_are_the_same_in_both_runtimes(single: dict[str, str
                 "value reference 99999 is not a Real variable of this FMU", "dx[1]/dt = nan is not finite",
                 "step at t = 0 refused: dx[1]/dt = nan is not finite",
                 "output derivatives are not provided (maxOutputDerivativeOrder=0)",
-                "the derivative of x[1] is refused: with delayed_inputs the inputs are the previous point's"]
+                "the derivative of x[1] is refused: with delayed_inputs the inputs are a wheel's values of each point"]
     log = "\n".join(messages["native"])
     assert all(text in log for text in expected), log
 

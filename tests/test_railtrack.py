@@ -187,7 +187,7 @@ def test_derivative_refusals(kernel) -> None:
     with pytest.raises(Refused, match=r"step at t = 0 refused: dF\[1\]/dt = inf"):
         model.step(0.0, kernel.dt)
     model.set_flag("delayed_inputs", True)
-    with pytest.raises(Refused, match="with delayed_inputs the inputs are the previous point's"):
+    with pytest.raises(Refused, match="with delayed_inputs the inputs are a wheel's values of each point"):
         model.set_derivative("x", 0, 1, 1.0)
 
 

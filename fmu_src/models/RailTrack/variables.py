@@ -30,8 +30,9 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
                  "(false: each contact sees only its own force)", start=True, variability="fixed",
                  initial="exact", attribute="cross_coupling", index=-1),
         Variable("delayed_inputs", "Boolean", "parameter", "coupling mode for wheel models that solve the contact "
-                 "themselves: F and x at a communication point are the values of the previous one, steps are "
-                 "one kernel dt, and w_pred, C0, C1 describe the displacement at the next point", start=False,
+                 "themselves: steps are one kernel dt, F and x at a communication point are the wheel's values of "
+                 "that point (solved in its previous step), and w_pred, C0, C1 describe the displacement at the end "
+                 "of the coming step", start=False,
                  variability="fixed", initial="exact", attribute="delayed_inputs", index=-1),
     ]
     out += [Variable(f"x_obs[{k + 1}]", "Real", "parameter", f"position of fixed observer {k + 1} along the rail",

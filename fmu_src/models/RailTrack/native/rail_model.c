@@ -148,8 +148,8 @@ rg_verdict rg_model_set_derivative(rg_model *m, const rg_variable *var, int orde
         return RG_REFUSED;
     }
     if (m->flags[RG_ATTR_DELAYED_INPUTS]) {
-        snprintf(why, RG_WHY_SIZE, "the derivative of %s is refused: with delayed_inputs the inputs are the previous "
-                 "point's, they are not extrapolated", var->name);
+        snprintf(why, RG_WHY_SIZE, "the derivative of %s is refused: with delayed_inputs the inputs are a wheel's "
+                 "values of each point, they are not extrapolated", var->name);
         return RG_REFUSED;
     }
     if (!isfinite(value)) {
