@@ -115,8 +115,12 @@ class Group:
 
     @property
     def description(self) -> str:
-        """The first row's description; for an array, of element i (its "1" read as "i")."""
-        return re.sub(r"\b1\b", "i", self.template.description) if self.dimension else self.template.description
+        """The first row's description; for an array, of element i (its "contact 1", "wheel 1", "observer 1" and
+        "[1]" read with i: other numbers, as in "(k + 1/2) d", stay)."""
+        if not self.dimension:
+            return self.template.description
+        text = re.sub(r"\b(contact|wheel|observer) 1\b", r"\1 i", self.template.description)
+        return text.replace("[1]", "[i]")
 
 
 def fmi3_groups(variables: list[Variable], arrays: dict[str, tuple[str, ...]]) -> list[Group]:
