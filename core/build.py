@@ -414,6 +414,7 @@ def _vendor(package: Path, spec: FmuSpec) -> None:
     for sub in ("", "fmus/", "fmus/fmi/", "fmus/models/", f"fmus/models/{spec.name}/"):
         files[f"{sub}__init__.py"] = None  # plain markers: railgreen's own __init__ imports the physics (scipy)
     files.update({"fmus/fmi/adapter.py": FMUS / "fmi" / "adapter.py", "fmus/fmi/variables.py": FMUS / "fmi" / "variables.py",
+                  "fmus/fmi/model_slave.py": FMUS / "fmi" / "model_slave.py",
                   f"fmus/models/{spec.name}/variables.py": spec.folder / "variables.py",
                   f"fmus/models/{spec.name}/slave.py": spec.folder / "slave.py"})
     for name, source in files.items():

@@ -25,8 +25,8 @@ import numpy as np
 
 from .contact import CONTRACT_INPUTS, CONTRACTS, ContactParameters, ContactRail, Exchange, Roughness, Unsprung
 from .kernel import GreenKernel
-from .railtrack import Refused, ValueKept
-from .streaming import StepRefused, format_real, step_samples
+from .railtrack import Refused, ValueKept, samples_of_step
+from .streaming import format_real
 
 LIMITS = {"F": 1e12, "S": 1e12, "x": 1e9, "v": 1e6, "z": 1.0, "za": 1.0, "vz": 1e3, "vza": 1e3, "r_wheel": 0.1}
 PARAMETERS = (*(f.name for f in fields(ContactParameters)), "roughness_amplitude", "roughness_wavelength")
@@ -105,13 +105,8 @@ class ContactRailModel:
 
     def step(self, current_time: float, step_size: float) -> None:
         """Advance by step_size s from current_time s; Refused (model unchanged) if the step cannot be taken."""
-        if self.problem:
-            problem, self.problem = self.problem, ""
-            raise Refused(f"step at t = {format_real(current_time)} refused: {problem}")
-        try:
-            samples = step_samples(step_size, self.kernel.dt)
-        except StepRefused as refusal:
-            raise Refused(str(refusal)) from None
+        pending, self.problem = self.problem, ""
+        samples = samples_of_step(pending, current_time, step_size, self.kernel.dt)
         if samples > 2**31:
             raise Refused(f"communication step {format_real(step_size)} s refused: this model sub-steps every kernel "
                           f"time step and takes at most 2^31 of them per step")

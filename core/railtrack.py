@@ -60,6 +60,17 @@ class ValueKept(Refused):
     """A value the model does not take: it keeps the last valid one and refuses the next step."""
 
 
+def samples_of_step(pending: str, current_time: float, step_size: float, dt: float) -> float:
+    """The kernel samples of a communication step (:func:`~railgreen.streaming.step_samples`), or Refused: first
+    for a value not taken since the last step (pending: its message), then for a step no whole multiple of dt."""
+    if pending:
+        raise Refused(f"step at t = {format_real(current_time)} refused: {pending}")
+    try:
+        return step_samples(step_size, dt)
+    except StepRefused as refusal:
+        raise Refused(str(refusal)) from None
+
+
 class RailTrackModel:
     """The RailTrack FMU's behaviour for N contacts and fixed observers, on one kernel."""
 
@@ -160,13 +171,8 @@ class RailTrackModel:
 
     def step(self, current_time: float, step_size: float) -> None:
         """Advance by step_size s from current_time s; Refused (with the reason) if the step cannot be taken."""
-        if self.problem:
-            problem, self.problem = self.problem, ""
-            raise Refused(f"step at t = {format_real(current_time)} refused: {problem}")
-        try:
-            samples = step_samples(step_size, self.kernel.dt)
-        except StepRefused as refusal:
-            raise Refused(str(refusal)) from None
+        pending, self.problem = self.problem, ""
+        samples = samples_of_step(pending, current_time, step_size, self.kernel.dt)
         delayed = self.flags["delayed_inputs"]
         ahead = None if delayed else self._extrapolated(current_time, step_size)
         if not self.initialized:

@@ -23,9 +23,6 @@ extrapolated values (the live samples of the step are re-shaped, as before).
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
@@ -52,16 +49,7 @@ EQUAL = 1e-12  # the documented cross-runtime bound, relative to each output's l
 
 def _run(function: str, **kwargs) -> dict:
     """This module's ``function(**kwargs)`` in a subprocess of its own (an FMU that crashes takes only that)."""
-    code = (f"import json, sys; import test_input_extrapolation as m; "
-            f"print('RESULT' + json.dumps(m.{function}(**json.loads(sys.stdin.read()))), flush=True)")
-    proc = subprocess.run([sys.executable, "-c", code], input=json.dumps(kwargs), capture_output=True, text=True,
-                          timeout=600, cwd=HERE)
-    lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT")]
-    if proc.returncode != 0 or not lines:
-        raise RuntimeError(f"{function} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
-    result = json.loads(lines[-1][6:])
-    result["_log"] = [line for line in proc.stdout.splitlines() if not line.startswith("RESULT")]
-    return result
+    return run(function, module="test_input_extrapolation", **kwargs)
 
 
 @pytest.fixture(scope="module")

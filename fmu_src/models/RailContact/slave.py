@@ -1,29 +1,27 @@
 """pythonfmu slave of the RailContact FMU: plumbing from FMI calls to railgreen's ContactRailModel.
 
 Every rule lives in the model (contact_model.py); this class registers the variables of the model's list and
-forwards calls. A refused call is logged and never raises (a Python exception is fmi2Fatal in pythonfmu): the
-FMU's C shim (fmi/status_shim.c) turns a call that logged an error into fmi2Error, a warning into fmi2Warning.
+forwards calls, logging refusals (fmi/model_slave.py).
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Callable
 
-from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 from ....contact import read_roughness
 from ....contact_model import ContactRailModel
 from ....kernel import GreenKernel
-from ....railtrack import Refused, ValueKept
-from ...fmi.adapter import fmi_variable, state_bytes
+from ....railtrack import Refused
+from ...fmi.adapter import fmi_variable
+from ...fmi.model_slave import ModelSlave
 from ...fmi.variables import Variable
 from .variables import CONFIG_FILE, KERNEL_FILE, ROUGHNESS_FILE, contact_variables
 
 
-class RailContact(Fmi2Slave):
+class RailContact(ModelSlave):
     """Rail carrying N wheel contacts (Hertz, and by contract the unsprung masses and primary suspensions)."""
 
     author = "railgreen"
@@ -59,27 +57,3 @@ class RailContact(Fmi2Slave):
         except Refused as refusal:
             self.log(str(refusal), Fmi2Status.error)
             return float("nan")
-
-    def _call(self, function: Callable, *args) -> bool:
-        """Run a model call; a refusal is logged as an error, a value not taken as a warning, and gives False."""
-        try:
-            function(*args)
-        except Refused as refusal:
-            self.log(str(refusal), Fmi2Status.warning if isinstance(refusal, ValueKept) else Fmi2Status.error)
-            return False
-        return True
-
-    def exit_initialization_mode(self) -> None:
-        self._call(self.model.exit_initialization)
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        return self._call(self.model.step, current_time, step_size)
-
-    def _get_fmu_state(self) -> bytes:
-        return self.model.to_bytes()
-
-    def _set_fmu_state(self, state: bytes) -> None:
-        self._call(self.model.restore, bytes(state))
-
-    _fmu_state_to_bytes = staticmethod(state_bytes)
-    _fmu_state_from_bytes = staticmethod(state_bytes)

@@ -1,9 +1,7 @@
 """pythonfmu slave of the RailTrack FMU: plumbing from FMI calls to railgreen's RailTrackModel.
 
 Every rule lives in the model (railtrack.py); this class only registers the variables of the model's
-list and forwards calls. A call the model refuses is logged and never raises (a Python exception is
-fmi2Fatal in pythonfmu and leaves its instance unusable): the FMU's C shim (fmi/status_shim.c) turns
-a call that logged an error into fmi2Error, a warning into fmi2Warning. The package this module sits
+list and forwards calls, logging refusals (fmi/model_slave.py). The package this module sits
 in is vendored into each FMU under a unique name, so two RailTrack FMUs in one process never share
 modules (pythonfmu issue #228).
 
@@ -17,19 +15,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Callable
-
-from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Status
 
 from ....kernel import GreenKernel
-from ....railtrack import RailTrackModel, Refused, ValueKept
-from ...fmi.adapter import fmi_variable, state_bytes
+from ....railtrack import RailTrackModel
+from ...fmi.adapter import fmi_variable
+from ...fmi.model_slave import ModelSlave
 from ...fmi.variables import Variable
 from .variables import CONFIG_FILE, KERNEL_FILE, railtrack_variables
 
 
-class RailTrack(Fmi2Slave):
+class RailTrack(ModelSlave):
     """Rail vertical displacement at N moving wheel contacts from their contact forces (Green's-function kernel)."""
 
     author = "railgreen"
@@ -70,28 +65,3 @@ class RailTrack(Fmi2Slave):
             getter = lambda a=var.attribute, i=var.index: model.values[a][i]  # noqa: E731
             setter = lambda v, a=var.attribute, i=var.index: self._call(model.set_real, a, i, v)  # noqa: E731
         return fmi_variable(var, getter, setter)
-
-    def _call(self, function: Callable, *args) -> bool:
-        """Run a model call; a refusal is logged as an error, a value not taken as a warning (the shim's cue
-        for fmi2Error or fmi2Warning), and gives False."""
-        try:
-            function(*args)
-        except Refused as refusal:
-            self.log(str(refusal), Fmi2Status.warning if isinstance(refusal, ValueKept) else Fmi2Status.error)
-            return False
-        return True
-
-    def exit_initialization_mode(self) -> None:
-        self.model.exit_initialization()
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        return self._call(self.model.step, current_time, step_size)
-
-    def _get_fmu_state(self) -> bytes:
-        return self.model.to_bytes()
-
-    def _set_fmu_state(self, state: bytes) -> None:
-        self._call(self.model.restore, bytes(state))
-
-    _fmu_state_to_bytes = staticmethod(state_bytes)
-    _fmu_state_from_bytes = staticmethod(state_bytes)
