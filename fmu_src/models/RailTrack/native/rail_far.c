@@ -55,9 +55,13 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
     far->nodes = kernel->nodes;
     far->count = rg_far_count(kernel, sources, receivers);
     far->values = malloc(far->count * sizeof(double));
-    if (far->values == NULL) {
+    far->factor = malloc((size_t)(4 * far->poles) * sizeof(double));
+    far->pending = calloc((size_t)sources + 1, 1);
+    if (far->values == NULL || far->factor == NULL || far->pending == NULL) {
+        rg_far_free(far);
         return -1;
     }
+    far->turned_factor = far->factor + 2 * far->poles;
     size_t w = (size_t)far->bay_slots, q = (size_t)far->poles, s = (size_t)sources;
     far->tags = far->values;
     far->state = far->tags + s * w;
@@ -71,12 +75,17 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
 void rg_far_free(rg_far *far)
 {
     free(far->values);
+    free(far->factor);
+    free(far->pending);
     far->values = NULL;
+    far->factor = far->turned_factor = NULL;
+    far->pending = NULL;
 }
 
 void rg_far_reset(rg_far *far)
 {
     memset(far->values, 0, far->count * sizeof(double));
+    memset(far->pending, 0, (size_t)far->sources);
     size_t w = (size_t)far->bay_slots, s = (size_t)far->sources, r = (size_t)far->receivers;
     for (size_t i = 0; i < s * w; i++) {
         far->tags[i] = RG_EMPTY;
@@ -102,27 +111,31 @@ void rg_pole_power(const double *pole, double samples, double *power)
     power[1] = magnitude * sin(turn);
 }
 
-void rg_far_decay(rg_far *far, double samples)
+/* cache[n2] (Q (re, im) pairs) times the factors, value by value as cmul: (a + ib)(c + id) = a (c, d) + b (-d, c),
+ * whose lanes are a c + b (-d) = a c - b d and a d + b c exactly (turned: the factors' (-d, c)). */
+static void decay_values(double *cache, const double *factor, const double *turned, int64_t n2)
 {
+    for (int64_t q = 0; q < n2; q += 2) {
+        rg_v2d c = RG_LOAD2(cache + q);
+        RG_STORE2(cache + q, RG_RE2(c) * RG_LOAD2(factor + q) + RG_IM2(c) * RG_LOAD2(turned + q));
+    }
+}
+
+void rg_far_begin_decay(rg_far *far, double samples)
+{
+    rg_far_settle(far); /* a decay still pending first */
     int64_t q_count = far->poles;
-    double factor[2 * RG_MAX_POLES], scale[2 * RG_MAX_POLES];
+    double *factor = far->factor, scale[2 * RG_MAX_POLES];
     int keep = 1;
     for (int64_t q = 0; q < q_count; q++) {
         rg_pole_power(far->kernel->poles + 2 * q, samples, factor + 2 * q);
+        far->turned_factor[2 * q] = -factor[2 * q + 1];
+        far->turned_factor[2 * q + 1] = factor[2 * q];
         cdiv(far->scale + 2 * q, factor + 2 * q, scale + 2 * q);
         double squared = scale[2 * q] * scale[2 * q] + scale[2 * q + 1] * scale[2 * q + 1];
         keep = keep && squared <= RG_LARGEST_SCALE * RG_LARGEST_SCALE; /* false for inf and NaN too */
     }
-    size_t entries = (size_t)far->receivers * (size_t)far->sources * RG_CACHE_SLOTS;
-    for (size_t e = 0; e < entries; e++) {
-        if (far->keys[e] == RG_EMPTY) {
-            continue;
-        }
-        double *cache = far->cache + e * (size_t)q_count * 2;
-        for (int64_t q = 0; q < q_count; q++) {
-            cmul(cache + 2 * q, factor + 2 * q, cache + 2 * q);
-        }
-    }
+    memset(far->pending, 1, (size_t)far->sources);
     if (keep) {
         memcpy(far->scale, scale, (size_t)(2 * q_count) * sizeof(double));
         return;
@@ -144,11 +157,42 @@ void rg_far_decay(rg_far *far, double samples)
     }
 }
 
+/* The pending decay of one source's caches (held keys; empty slots hold zeros). */
+static void settle_source(rg_far *far, int source)
+{
+    if (!far->pending[source]) {
+        return;
+    }
+    far->pending[source] = 0;
+    int64_t n2 = 2 * far->poles;
+    for (int row = 0; row < far->receivers; row++) {
+        size_t entry = ((size_t)row * (size_t)far->sources + (size_t)source) * RG_CACHE_SLOTS;
+        for (size_t e = entry; e < entry + RG_CACHE_SLOTS; e++) {
+            if (far->keys[e] != RG_EMPTY) {
+                decay_values(far->cache + e * (size_t)n2, far->factor, far->turned_factor, n2);
+            }
+        }
+    }
+}
+
+void rg_far_settle(rg_far *far)
+{
+    for (int source = 0; source < far->sources; source++) {
+        settle_source(far, source);
+    }
+}
+
+void rg_far_decay(rg_far *far, double samples)
+{
+    rg_far_begin_decay(far, samples);
+    rg_far_settle(far);
+}
+
 /* The residues C_q(offset, p, y) (offset in -B..B): Q (re, im) pairs. */
 static inline const double *residues_at(const rg_far *far, int64_t offset, int64_t p, int64_t y)
 {
     int64_t nn = far->nodes;
-    return far->kernel->residues + ((((offset + far->kernel->bays) * nn + p) * nn + y) * far->poles) * 2;
+    return far->kernel->residues + ((((offset + far->kernel->bays) * nn + y) * nn + p) * far->poles) * 2;
 }
 
 static double *cache_at(const rg_far *far, int row, int source, int64_t slot)
@@ -166,6 +210,27 @@ static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
 {
     return far->state + ((((size_t)source * (size_t)far->bay_slots + (size_t)slot) * (size_t)far->nodes +
                           (size_t)p) * (size_t)far->poles) * 2;
+}
+
+/* cache += sum_a amounts_a r_a (the sample's share at a receiver node, summed in a's order), after the step's decay
+ * cache * factor when factor is not NULL: the numbers of decay_values and then the sum, in one pass. */
+static void add_sample(double *cache, const double amounts[4], const double *r0, const double *r1, const double *r2,
+                       const double *r3, const double *factor, const double *turned, int64_t n2)
+{
+    rg_v2d a0 = RG_SPLAT2(amounts[0]), a1 = RG_SPLAT2(amounts[1]), a2 = RG_SPLAT2(amounts[2]);
+    rg_v2d a3 = RG_SPLAT2(amounts[3]);
+    if (factor != NULL) {
+        for (int64_t q = 0; q < n2; q += 2) {
+            rg_v2d c = RG_LOAD2(cache + q);
+            rg_v2d sum = a0 * RG_LOAD2(r0 + q) + a1 * RG_LOAD2(r1 + q) + a2 * RG_LOAD2(r2 + q) + a3 * RG_LOAD2(r3 + q);
+            RG_STORE2(cache + q, (RG_RE2(c) * RG_LOAD2(factor + q) + RG_IM2(c) * RG_LOAD2(turned + q)) + sum);
+        }
+        return;
+    }
+    for (int64_t q = 0; q < n2; q += 2) {
+        rg_v2d sum = a0 * RG_LOAD2(r0 + q) + a1 * RG_LOAD2(r1 + q) + a2 * RG_LOAD2(r2 + q) + a3 * RG_LOAD2(r3 + q);
+        RG_STORE2(cache + q, RG_LOAD2(cache + q) + sum);
+    }
 }
 
 void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight)
@@ -192,36 +257,56 @@ void rg_far_absorb(rg_far *far, int source, double position, double force, const
             state[q] += amounts[a] * scaled_weight[q];
         }
     }
+    int decaying = far->pending[source]; /* the step's decay goes with this sample (first of the step) */
+    if (decaying && !unit) {
+        settle_source(far, source);
+        decaying = 0;
+    }
+    far->pending[source] = 0;
     for (int row = 0; row < far->receivers; row++) {
         for (int64_t s = 0; s < RG_CACHE_SLOTS; s++) {
             double key = *key_at(far, row, source, s);
             if (key == RG_EMPTY) {
                 continue;
             }
+            double *cache = cache_at(far, row, source, s);
             int64_t node_key = (int64_t)key, receiver_bay = floor_div(node_key, nn), offset = receiver_bay - bay;
             if (offset < -bays || offset > bays) {
-                continue;
-            }
-            int64_t node = node_key - receiver_bay * nn;
-            double *cache = cache_at(far, row, source, s), sum[2 * RG_MAX_POLES];
-            const double *r0 = residues_at(far, offset, first, node), *r1 = residues_at(far, offset, first + 1, node);
-            const double *r2 = residues_at(far, offset, first + 2, node), *r3 = residues_at(far, offset, first + 3, node);
-            for (int64_t q = 0; q < 2 * q_count; q++) {
-                sum[q] = amounts[0] * r0[q] + amounts[1] * r1[q] + amounts[2] * r2[q] + amounts[3] * r3[q];
-            }
-            if (unit) {
-                for (int64_t q = 0; q < 2 * q_count; q++) {
-                    cache[q] += sum[q];
+                if (decaying) {
+                    decay_values(cache, far->factor, far->turned_factor, 2 * q_count);
                 }
                 continue;
             }
+            int64_t node = node_key - receiver_bay * nn;
+            const double *r0 = residues_at(far, offset, first, node), *r1 = residues_at(far, offset, first + 1, node);
+            const double *r2 = residues_at(far, offset, first + 2, node), *r3 = residues_at(far, offset, first + 3, node);
+            if (unit) {
+                add_sample(cache, amounts, r0, r1, r2, r3, decaying ? far->factor : NULL, far->turned_factor,
+                           2 * q_count);
+                continue;
+            }
             for (int64_t q = 0; q < q_count; q++) {
-                double product[2];
-                cmul(sum + 2 * q, weight + 2 * q, product);
+                double product[2], sum[2];
+                for (int c = 0; c < 2; c++) {
+                    sum[c] = amounts[0] * r0[2 * q + c] + amounts[1] * r1[2 * q + c] + amounts[2] * r2[2 * q + c] +
+                             amounts[3] * r3[2 * q + c];
+                }
+                cmul(sum, weight + 2 * q, product);
                 cache[2 * q] += product[0];
                 cache[2 * q + 1] += product[1];
             }
         }
+    }
+}
+
+/* cache += residue * state, value by value as cmul and then the sum: with the residue (c, d) and the state
+ * (a, b), a (c, d) + b (-d, c), whose lanes are a c - b d and a d + b c as cmul's c a - d b and c b + d a
+ * (-d: a sign flip, exact). */
+static void add_products(double *cache, const double *residue, const double *state, int64_t n2)
+{
+    for (int64_t q = 0; q < n2; q += 2) {
+        rg_v2d s = RG_LOAD2(state + q), r = RG_LOAD2(residue + q), turned = {-residue[q + 1], residue[q]};
+        RG_STORE2(cache + q, RG_LOAD2(cache + q) + (RG_RE2(s) * r + RG_IM2(s) * turned));
     }
 }
 
@@ -241,13 +326,7 @@ static void node_value(const rg_far *far, int source, int64_t key, double *cache
             continue;
         }
         for (int64_t p = 0; p < nn; p++) {
-            const double *residue = residues_at(far, offset, p, node), *state = state_at(far, source, slot, p);
-            for (int64_t q = 0; q < q_count; q++) {
-                double product[2];
-                cmul(residue + 2 * q, state + 2 * q, product);
-                cache[2 * q] += product[0];
-                cache[2 * q + 1] += product[1];
-            }
+            add_products(cache, residues_at(far, offset, p, node), state_at(far, source, slot, p), 2 * q_count);
         }
     }
     for (int64_t q = 0; q < q_count; q++) {
@@ -309,6 +388,7 @@ void rg_far_values(rg_far *far, int row, double position, int shift, const doubl
     double stencil[4];
     rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
     int64_t first_key = bay * nn + first;
+    rg_far_settle(far);
     for (int source = 0; source < far->sources; source++) {
         for (int64_t slot = 0; slot < RG_CACHE_SLOTS; slot++) { /* drop the keys a moving receiver left */
             double *held = key_at(far, row, source, slot);

@@ -23,6 +23,10 @@ typedef struct {
     double *values;  /* the whole state, serialised order */
     double *tags, *state, *scale, *keys, *cache; /* views into values */
     size_t count;    /* doubles in values */
+    /* not state: the last decay's factors lambda^samples as (re, im) and turned by i (-im, re), and per source
+     * whether its caches still wait for that decay (rg_far_begin_decay: applied with its next sample) */
+    double *factor, *turned_factor;
+    unsigned char *pending;
 } rg_far;
 
 /* Bay slots per source: the power of two >= 2 (2B + 1). */
@@ -35,6 +39,11 @@ void rg_far_free(rg_far *far);
 void rg_far_reset(rg_far *far);
 /* Time moves on by samples kernel steps (a whole number >= 1). */
 void rg_far_decay(rg_far *far, double samples);
+/* The same in two parts, for a step that absorbs samples: the states now, each source's caches with its first
+ * rg_far_absorb (in the same pass over them), and those of sources that absorbed none in rg_far_settle, which
+ * must follow before anything else reads or writes the far field. Same numbers as rg_far_decay. */
+void rg_far_begin_decay(rg_far *far, double samples);
+void rg_far_settle(rg_far *far);
 /* Add one sample of a source: position (m), force (N), pole weights weight[Q][2] (lambda^(lag - L)). */
 void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight);
 /* Far-field w (m) at a receiver (cache row, position m) from each source: out[S]. shift +1: one sample

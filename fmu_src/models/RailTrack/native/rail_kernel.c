@@ -209,8 +209,17 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     k->table_reference = near_only ? k->near_reference : k->reference;
     k->table_lags = near_only ? s.near_lags : s.n_lags;
     const float *residues = payload + n_time + n_space + n_rtime + n_rspace;
-    for (size_t i = 0; i < n_residues; i++) {
-        k->residues[i] = (double)residues[i];
+    size_t pole_pairs = (size_t)(2 * s.poles), nn = (size_t)s.nodes;
+    for (size_t n = 0; n < (size_t)s.offsets; n++) { /* [n][p][y] -> [n][y][p] */
+        for (size_t p = 0; p < nn; p++) {
+            for (size_t y = 0; y < nn; y++) {
+                const float *from = residues + ((n * nn + p) * nn + y) * pole_pairs;
+                double *to = k->residues + ((n * nn + y) * nn + p) * pole_pairs;
+                for (size_t q = 0; q < pole_pairs; q++) {
+                    to[q] = (double)from[q];
+                }
+            }
+        }
     }
     memcpy(k->poles, residues + n_residues, (size_t)(2 * s.poles) * sizeof(double)); /* little-endian float64 */
     free(rows);

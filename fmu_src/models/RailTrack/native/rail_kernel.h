@@ -14,6 +14,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #define RG_KERNEL_MAGIC "RGKERNEL"
 #define RG_KERNEL_VERSION 3u
@@ -41,8 +42,23 @@ typedef struct {
     const double *table_support, *table_reference; /* support and reference, or the near ones if loaded near-only */
     int64_t table_lags;    /* their lags (and stride): M, or L */
     double *poles;         /* [Q][2]: lambda_q (re, im) per kernel dt */
-    double *residues;      /* [2B+1][J+1 p][J+1 y][Q][2]: C_q (re, im), m/N */
+    double *residues;      /* [2B+1][J+1 y][J+1 p][Q][2]: C_q (re, im), m/N: the file's [2B+1][p][y][Q] with the
+                            * receiver node outside the source node, so the far field's reads (all or 4 source nodes
+                            * at one receiver node) are contiguous */
 } rg_kernel;
+
+/* Complex values (re, im) as 2-double GCC/Clang vectors (SSE2 on x86-64, plain code elsewhere) for the far
+ * field's loops: only lane-wise IEEE operations, so the numbers are those of the scalar code. */
+typedef double rg_v2d __attribute__((vector_size(16)));
+#define RG_LOAD2(p) ((rg_v2d){(p)[0], (p)[1]})
+#define RG_STORE2(p, v)                                                            \
+    do {                                                                           \
+        rg_v2d stored_ = (v);                                                      \
+        memcpy((p), &stored_, sizeof stored_);                                     \
+    } while (0)
+#define RG_RE2(v) ((rg_v2d){(v)[0], (v)[0]}) /* (re, re) */
+#define RG_IM2(v) ((rg_v2d){(v)[1], (v)[1]}) /* (im, im) */
+#define RG_SPLAT2(x) ((rg_v2d){(x), (x)})
 
 /* Read and expand a kernel file (near_only: the tables of lags below L alone, for the fast method); 0 on
  * success, else -1 with a reason in `error`. */
@@ -107,10 +123,11 @@ static inline double rg_reference_value(const rg_kernel *k, int64_t lag, double 
  * (railgreen.kernel.range_taper, the same operations). */
 static inline double rg_range_taper(const rg_kernel *k, double distance)
 {
-    double phase = (distance - (k->influence_range - k->taper)) / k->taper;
-    if (phase <= 0.0) {
+    double beyond = distance - (k->influence_range - k->taper);
+    if (beyond <= 0.0) { /* phase <= 0, without the division */
         return 1.0;
     }
+    double phase = beyond / k->taper;
     double s = phase < 1.0 ? phase : 1.0;
     return 1.0 - s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
 }
