@@ -30,10 +30,17 @@ static void refresh_live(rg_stream *s)
         double fraction = (double)(s->interval - lag) / (double)s->interval;
         int64_t slot = slot_of(s, lag);
         for (int j = 0; j < s->n; j++) {
+            double sample[2];
             for (int q = 0; q < 2; q++) {
                 double start = s->anchor[q * s->n + j], current = s->inputs[q * s->n + j];
-                (q == 0 ? s->force : s->position)[j * m + slot] = start + (current - start) * fraction;
+                sample[q] = start + (current - start) * fraction;
             }
+            double *force = s->force + j * m + slot, *position = s->position + j * m + slot;
+            if (memcmp(force, &sample[0], sizeof(double)) == 0 && memcmp(position, &sample[1], sizeof(double)) == 0) {
+                continue; /* the same bits (one of several inputs set): the stencil is up to date */
+            }
+            *force = sample[0];
+            *position = sample[1];
             update_stencil(s, j, slot);
         }
     }
@@ -216,9 +223,10 @@ void rg_stream_advance(rg_stream *s, double n_samples)
     int64_t m = s->kernel->n_lags, shift = (int64_t)fmod(n_samples, (double)m);
     refresh_live(s);
     if (s->fast) { /* the samples that are L or more lags old after the step, read before it */
-        rg_far_decay(&s->far, n_samples);
+        rg_far_begin_decay(&s->far, n_samples); /* the caches decay with the step's samples, in one pass */
         double oldest_new = fmax((double)s->kernel->near_lags, n_samples) - n_samples; /* their lags now */
         absorb_lags(s, oldest_new > 0.0 ? (int64_t)oldest_new : 0, near_end(s), n_samples, (double)s->interval);
+        rg_far_settle(&s->far);
     }
     memcpy(s->anchor, s->inputs, 2 * (size_t)s->n * sizeof(double));
     s->head = ((s->head - shift) % m + m) % m;
@@ -353,10 +361,8 @@ static double support_sum(const rg_kernel *k, const lag_table *t, const receiver
 }
 
 /* sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source. */
-static double pair_sum(const rg_stream *s, int j, double x, int64_t lo, int64_t hi, int64_t lead)
+static double pair_sum(const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t lead)
 {
-    receiver r = {.x = x};
-    rg_bay_stencil(s->kernel, x, &r.bay, &r.first, r.weights);
     const rg_kernel *k = s->kernel;
     int64_t m = k->n_lags;
     lag_table t = {k->table_support, k->table_reference, k->table_lags};
@@ -376,10 +382,10 @@ static double pair_sum(const rg_stream *s, int j, double x, int64_t lo, int64_t 
         g.l0 = lag + lead;
         g.count = count;
         for (int64_t i = 0; i < count; i++) {
-            double distance = fabs(x - g.position[i]);
+            double distance = fabs(r->x - g.position[i]);
             g.taper[i] = distance <= k->influence_range ? rg_range_taper(k, distance) : 0.0;
         }
-        total += reference_sum(k, &t, &r, &g) + support_sum(k, &t, &r, &g);
+        total += reference_sum(k, &t, r, &g) + support_sum(k, &t, r, &g);
         lag += count;
     }
     return total;
@@ -405,13 +411,15 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
     }
     double weight[2 * RG_MAX_POLES];
     for (int r = 0; r < n_receivers; r++) {
+        receiver at_r = {.x = receivers[r]}; /* its stencil, once for all sources */
+        rg_bay_stencil(s->kernel, at_r.x, &at_r.bay, &at_r.first, at_r.weights);
         if (s->fast) {
             rg_far_values(&s->far, r, receivers[r], shift, moving_position, moving_force, far);
         }
         out[r] = 0.0;
         for (int j = 0; j < s->n; j++) {
             if (s->cross_coupling || r >= s->n || r == j) {
-                double total = pair_sum(s, j, receivers[r], lo, table_hi, lead) + (s->fast ? far[j] : 0.0);
+                double total = pair_sum(s, j, &at_r, lo, table_hi, lead) + (s->fast ? far[j] : 0.0);
                 for (int64_t lag = pole_lo; lag < hi; lag++) {
                     pole_weights(s, lag, sample_count(s, lag, (double)s->interval), (double)lead, weight);
                     int64_t at = j * m + slot_of(s, lag);
