@@ -49,14 +49,7 @@ static double run_steps(fmi2Component c, int k0, int steps, int print)
 
 static fmi2Component start(const char *uri)
 {
-    static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = fmi2Instantiate("rail", fmi2CoSimulation, RG_GUID, uri, &callbacks, fmi2False, fmi2False);
-    expect(c != NULL, "instantiate");
-    if (c == NULL) {
-        exit(1);
-    }
-    expect(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK, "setup");
-    expect(fmi2EnterInitializationMode(c) == fmi2OK, "enter init");
+    fmi2Component c = instantiate_for_initialization(uri);
     set_inputs(c, 0.0);
     expect(isfinite(get_real(c, "F[1]")), "outputs in initialization mode");
     expect(fmi2ExitInitializationMode(c) == fmi2OK, "exit init");

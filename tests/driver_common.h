@@ -60,4 +60,18 @@ static double get_real(fmi2Component c, const char *name)
     return value;
 }
 
+/* An instance of the FMU at uri (file:// resources) in initialization mode (exits the program if none). */
+static fmi2Component instantiate_for_initialization(const char *uri)
+{
+    static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = fmi2Instantiate("rail", fmi2CoSimulation, RG_GUID, uri, &callbacks, fmi2False, fmi2False);
+    expect(c != NULL, "instantiate");
+    if (c == NULL) {
+        exit(1);
+    }
+    expect(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK, "setup");
+    expect(fmi2EnterInitializationMode(c) == fmi2OK, "enter init");
+    return c;
+}
+
 #endif

@@ -1,4 +1,4 @@
-/* railgreen native runtime: saved FMU states of any native model (see model_state.h), over its state bytes. */
+/* railgreen native runtime: saved FMU states of any native model (see model_api.h), over its state bytes. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>

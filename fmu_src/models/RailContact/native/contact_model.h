@@ -28,23 +28,8 @@ typedef struct {
     char problem[256];
 } rg_model;
 
-int rg_model_init(rg_model *m, const rg_kernel *kernel);
-void rg_model_free(rg_model *m);
-void rg_model_reset(rg_model *m);
-
-rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, char *why);
-rg_verdict rg_model_set_flag(rg_model *m, const rg_variable *var, int value, char *why);
-double rg_model_get_real(rg_model *m, const rg_variable *var);
-int rg_model_get_flag(const rg_model *m, const rg_variable *var);
-
-rg_verdict rg_model_exit_initialization(rg_model *m, char *why);
-rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, char *why);
-/* Input derivatives: refused (canInterpolateInputs is false: inputs are extrapolated by the model's own rule). */
-rg_verdict rg_model_set_derivative(rg_model *m, const rg_variable *var, int order, double value, char *why);
-
-size_t rg_model_state_size(const rg_model *m);
-void rg_model_save(rg_model *m, unsigned char *bytes);
-rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why);
-rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size, char *why);
+/* The rg_model functions (model_api.h). RailContact's particulars: rg_model_exit_initialization refuses invalid
+ * parameters; rg_model_set_derivative refuses every derivative (inputs are extrapolated by the model's rule). */
+#include "model_api.h"
 
 #endif

@@ -1,8 +1,7 @@
-/* The model behind the shared FMI layers (fmi/model_fmi2.c, model_state.c): RailContact. */
+/* The model behind the shared FMI layers (fmi/model_fmi2.c, model_state.c; its header includes model_api.h): RailContact. */
 #ifndef MODEL_H
 #define MODEL_H
 
 #include "contact_model.h"
-#include "model_state.h"
 
 #endif

@@ -29,31 +29,10 @@ typedef struct {
     char problem[256];                    /* why the last input was not taken (the next step is refused) */
 } rg_model;
 
-/* A model on a loaded kernel, with the start values; 0 on success. */
-int rg_model_init(rg_model *m, const rg_kernel *kernel);
-void rg_model_free(rg_model *m);
-/* Start values of all variables, not initialized: as a new instance. */
-void rg_model_reset(rg_model *m);
-
-/* Variables (rows of RG_VARIABLES): reals, flags (0/1), outputs; why[RG_WHY_SIZE] says why if not RG_DONE. */
-rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, char *why);
-rg_verdict rg_model_set_flag(rg_model *m, const rg_variable *var, int value, char *why);
-double rg_model_get_real(rg_model *m, const rg_variable *var);
-int rg_model_get_flag(const rg_model *m, const rg_variable *var);
-/* The order-th time derivative of an input (F, x, v) at the current communication point, for the coming step
- * (FMI 2.0 fmi2SetRealInputDerivatives): refused for another order than 1, other variables and in the delayed
- * mode; a value that is not finite is not taken (RG_KEPT: the next step is refused). */
-rg_verdict rg_model_set_derivative(rg_model *m, const rg_variable *var, int order, double value, char *why);
-
-/* End initialization: start the stream (RG_DONE: the RailTrack model refuses no parameters). */
-rg_verdict rg_model_exit_initialization(rg_model *m, char *why);
-/* Advance by step_size s from current_time s. */
-rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, char *why);
-
-/* The state: its size, written into bytes[size], restored from bytes (checked first). */
-size_t rg_model_state_size(const rg_model *m);
-void rg_model_save(rg_model *m, unsigned char *bytes);
-rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why);
-rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size, char *why);
+/* The rg_model functions (model_api.h). RailTrack's particulars: rg_model_set_derivative takes the first
+ * derivatives of the inputs F, x, v at the current communication point for the coming step (FMI 2.0
+ * fmi2SetRealInputDerivatives), refused for another order, other variables and in the delayed mode, a value that
+ * is not finite not taken (RG_KEPT); rg_model_exit_initialization starts the stream and refuses nothing. */
+#include "model_api.h"
 
 #endif
