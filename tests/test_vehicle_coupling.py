@@ -28,7 +28,8 @@ from build_vehicles import build_vehicle_fmus  # noqa: E402
 
 SETTINGS = KernelSettings()
 VEHICLES = {"suspension": "HalfBogieFrame", "wheel": "SprungHalfBogie", "hertz": "HalfBogieWithWheels"}
-DURATION = 0.03  # s: the leading wheel crosses the dip (7.5-15 ms) and rings out
+DURATION = 0.03  # s: the leading wheel crosses the dip (5-10 ms) and rings out
+SPEED = 60.0  # m/s: over the dip the leading wheel loses contact (for about 0.5 ms)
 # (contract, communication step in kernel samples, goal of the dynamic force amplitude)
 GOALS = [("suspension", 1, 3e-3), ("suspension", 40, 5e-3), ("wheel", 1, 3e-3), ("wheel", 4, 1e-2),
          ("hertz", 1, 1e-2)]
@@ -56,13 +57,17 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
                                         settings=SETTINGS, roughness=dip, progress=False, runtime="python")["fmu"]
     vehicles = build_vehicle_fmus(folder)
     systems = {c: str(write_vehicle_ssp(system=f"vehicle_{c}", out=folder / f"vehicle_{c}.ssp", rail_fmu=rails[c],
-                                        vehicle_fmu=vehicles[VEHICLES[c]])) for c in VEHICLES}
+                                        vehicle_fmu=vehicles[VEHICLES[c]], vehicle_parameters={"speed": SPEED}))
+               for c in VEHICLES}
     return {"rails": rails, "vehicles": {k: str(v) for k, v in vehicles.items()}, "dip": dip, "systems": systems}
 
 
 @pytest.fixture(scope="module")
 def monolithic(kernel, setup: dict) -> dict:
-    return simulate_vehicle_monolithic(kernel, HalfBogie(), DURATION, Roughness(*read_roughness(setup["dip"])))
+    reference = simulate_vehicle_monolithic(kernel, HalfBogie(speed=SPEED), DURATION,
+                                            Roughness(*read_roughness(setup["dip"])))
+    assert np.min(reference["F"]) == 0.0  # the wheel loses contact
+    return reference
 
 
 def _assert_goal(force: np.ndarray, monolithic: dict, samples: int, goal: float, label: str,
@@ -80,11 +85,16 @@ def _assert_goal(force: np.ndarray, monolithic: dict, samples: int, goal: float,
 @pytest.mark.parametrize("contract, samples, goal", GOALS)
 def test_vehicle_on_contact_rail_matches_the_monolithic_solution(kernel, setup: dict, monolithic: dict,
                                                                  contract: str, samples: int, goal: float) -> None:
-    """fmpy, a Jacobi master loop of our own (tests/contact_runner.py)."""
+    """fmpy, the Jacobi master loop of examples/vehicle_coupling.py; the contact is lost (F = 0 for about 0.5 ms:
+    seen at every sample with h = dt, nearly at the points of coarser steps) and regained."""
     steps = int(round(DURATION / (samples * kernel.dt)))
     result = run("vehicle_cosim", module="contact_runner", rail=setup["rails"][contract],
-                 vehicle=setup["vehicles"][VEHICLES[contract]], contract=contract, h=samples * kernel.dt, steps=steps)
-    _assert_goal(np.array(result["F"]), monolithic, samples, goal, f"fmpy, {contract}, {samples} dt")
+                 vehicle=setup["vehicles"][VEHICLES[contract]], contract=contract, h=samples * kernel.dt, steps=steps,
+                 vehicle_start={"speed": SPEED})
+    force = np.array(result["F"])
+    assert force.min() == 0.0 if samples == 1 else force.min() < 0.02 * ContactParameters().static_force
+    assert force[-1].min() > 0  # contact regained
+    _assert_goal(force, monolithic, samples, goal, f"fmpy, {contract}, {samples} dt")
 
 
 @pytest.mark.parametrize("master", ["libcosim", "ecos"])
@@ -105,8 +115,8 @@ def test_both_runtimes_couple_alike(kernel, setup: dict) -> None:
     rail error by a gain of 10-15 (measured in test_coupling.py), 10x margin for sign patterns: 1.5e-10."""
     steps = int(round(0.01 / kernel.dt))
     forces = [np.array(run("vehicle_cosim", module="contact_runner", rail=rail, vehicle=setup["vehicles"]["SprungHalfBogie"],
-                           contract="wheel", h=kernel.dt, steps=steps)["F"]) for rail in (setup["rails"]["wheel"],
-                                                                                        setup["rails"]["python"])]
+                           contract="wheel", h=kernel.dt, steps=steps, vehicle_start={"speed": SPEED})["F"])
+              for rail in (setup["rails"]["wheel"], setup["rails"]["python"])]
     difference = np.max(np.abs(forces[0] - forces[1])) / np.max(np.abs(forces[0]))
     print(f"native vs Python runtime: {difference:.1e} of the peak force")
     assert difference < 1.5e-10
