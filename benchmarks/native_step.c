@@ -6,7 +6,9 @@
  *
  * The first WARMUP steps (the contacts already moving) are not timed: time the steady state.
  */
+#define _XOPEN_SOURCE 700 /* realpath */
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,7 +21,12 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
                    fmi2String message, ...)
 {
     (void)env, (void)status, (void)category;
-    fprintf(stderr, "[%s] %s\n", name, message);
+    va_list args;
+    va_start(args, message);
+    fprintf(stderr, "[%s] ", name);
+    vfprintf(stderr, message, args);
+    fputc('\n', stderr);
+    va_end(args);
 }
 
 static fmi2ValueReference vr_of(const char *prefix, int i)
@@ -49,8 +56,12 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: %s RESOURCE_FOLDER DT WARMUP STEPS SPEED SPACING FREQUENCY\n", argv[0]);
         return 2;
     }
-    char uri[4200];
-    snprintf(uri, sizeof uri, "file://%s", argv[1]);
+    char folder[4096], uri[4200];
+    if (realpath(argv[1], folder) == NULL) { /* a file: URI needs the absolute path */
+        fprintf(stderr, "resource folder %s not found\n", argv[1]);
+        return 2;
+    }
+    snprintf(uri, sizeof uri, "file://%s", folder);
     double dt = atof(argv[2]), speed = atof(argv[5]), spacing = atof(argv[6]), frequency = atof(argv[7]);
     int warmup = atoi(argv[3]), steps = atoi(argv[4]);
     static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
