@@ -216,13 +216,8 @@ rg_verdict rg_model_exit_initialization(rg_model *m, char *why)
 
 rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, char *why)
 {
-    if (m->problem[0] != '\0') {
-        snprintf(why, RG_WHY_SIZE, "step at t = %s refused: %s", rg_format_real(current_time).text, m->problem);
-        m->problem[0] = '\0';
-        return RG_REFUSED;
-    }
     double samples;
-    if (rg_step_samples(step_size, m->kernel->dt, &samples, why, RG_WHY_SIZE) != 0) {
+    if (rg_samples_of_step(m->problem, current_time, step_size, m->kernel->dt, &samples, why, RG_WHY_SIZE) != 0) {
         return RG_REFUSED;
     }
     if (samples > 2147483648.0) {

@@ -255,13 +255,8 @@ static int extrapolated(const rg_model *m, double current_time, double step_size
 
 rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, char *why)
 {
-    if (m->problem[0] != '\0') {
-        snprintf(why, RG_WHY_SIZE, "step at t = %s refused: %s", rg_format_real(current_time).text, m->problem);
-        m->problem[0] = '\0';
-        return RG_REFUSED;
-    }
     double samples;
-    if (rg_step_samples(step_size, m->kernel->dt, &samples, why, RG_WHY_SIZE) != 0) {
+    if (rg_samples_of_step(m->problem, current_time, step_size, m->kernel->dt, &samples, why, RG_WHY_SIZE) != 0) {
         return RG_REFUSED;
     }
     int delayed = m->flags[RG_ATTR_DELAYED_INPUTS];

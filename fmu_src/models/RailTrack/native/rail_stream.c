@@ -198,6 +198,17 @@ rg_real_text rg_format_real(double value)
     return out;
 }
 
+int rg_samples_of_step(char *pending, double current_time, double step_size, double dt, double *samples, char *why,
+                       size_t size)
+{
+    if (pending[0] != '\0') {
+        snprintf(why, size, "step at t = %s refused: %s", rg_format_real(current_time).text, pending);
+        pending[0] = '\0';
+        return -1;
+    }
+    return rg_step_samples(step_size, dt, samples, why, size);
+}
+
 int rg_step_samples(double step_size, double dt, double *samples, char *why, size_t size)
 {
     double count = isfinite(step_size) ? step_size / dt : NAN;

@@ -47,6 +47,10 @@ void rg_stream_set_inputs(rg_stream *s, const double *forces, const double *posi
 /* Kernel samples in a communication step of step_size s: a whole number >= 1 (a double, any size) and 0,
  * or -1 with the reason in why[size] (the text of railgreen.streaming.step_samples). */
 int rg_step_samples(double step_size, double dt, double *samples, char *why, size_t size);
+/* A model's step preamble (railgreen.railtrack.samples_of_step): refused first for a value not taken since the
+ * last step (pending: its message, then cleared), then as rg_step_samples; 0 or -1 with the reason in why. */
+int rg_samples_of_step(char *pending, double current_time, double step_size, double dt, double *samples, char *why,
+                       size_t size);
 /* The shortest %g text of value that reads back exactly (as railgreen.streaming.format_real). */
 typedef struct {
     char text[32];
