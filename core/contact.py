@@ -45,7 +45,7 @@ import numpy as np
 
 from .kernel import GreenKernel
 from .streaming import RailStream
-from .wheel import _hertz_root as hertz_root  # (made public with the Wheel's timing work)
+from .wheel import hertz_root
 
 CONTRACTS = ("suspension", "wheel", "hertz")
 #: the inputs of each contract (per contact), in the order of the model's variable list

@@ -87,7 +87,7 @@ def implicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_known:
     z_free = state.z + dt * state.velocity + dt * dt / 4 * (state.acceleration + p0 / m)
     slope = dt * dt / (4 * m) + c0  # d(compression)/dF < 0 by this much
     base = z_free - w_known + roughness  # compression if F = 0
-    force = _hertz_root(base, slope, ch)
+    force = hertz_root(base, slope, ch)
     acceleration = (p0 - force) / m
     z = z_free - dt * dt / (4 * m) * force
     velocity = state.velocity + dt / 2 * (state.acceleration + acceleration)
@@ -105,7 +105,7 @@ def explicit_step(wheel: WheelParameters, state: WheelState, dt: float, w_rail: 
     return WheelState(z=z, velocity=velocity, acceleration=acceleration, force=force)
 
 
-def _hertz_root(base: float, slope: float, ch: float) -> float:
+def hertz_root(base: float, slope: float, ch: float) -> float:
     """F >= 0 with F = ch max(base - slope F, 0)^1.5 (unique: the right side decreases in F)."""
     if base <= 0:
         return 0.0  # loss of contact

@@ -248,7 +248,7 @@ def test_bogie_system_runs_and_couples_the_wheels(tmp_path: Path) -> None:
 
 def test_contact_root_is_exact_even_when_started_on_it() -> None:
     """Regression: the safeguarded Newton once returned a bisection midpoint when its guess was the root."""
-    from railgreen.wheel import _hertz_root
+    from railgreen.wheel import hertz_root
 
     wheel = WheelParameters()
     rng = np.random.default_rng(0)
@@ -256,7 +256,7 @@ def test_contact_root_is_exact_even_when_started_on_it() -> None:
         slope = rng.uniform(1e-12, 1e-9)
         force = rng.uniform(0, 2 * wheel.static_load)
         base = (force / wheel.hertz_constant) ** (2 / 3) + slope * force * (1 + rng.uniform(-1e-15, 1e-15))
-        root = _hertz_root(base, slope, wheel.hertz_constant)
+        root = hertz_root(base, slope, wheel.hertz_constant)
         assert abs(root - wheel.hertz_constant * max(base - slope * root, 0) ** 1.5) <= 1e-9 * max(root, 1.0)
 
 
