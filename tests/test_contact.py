@@ -103,11 +103,12 @@ def test_a_standing_vehicle_stays_in_static_equilibrium(kernel, contract: str) -
         np.testing.assert_allclose(out["S_mean"], p.static_load, rtol=1e-9)
 
 
-@pytest.mark.parametrize("runtime", RUNTIMES)
-@pytest.mark.parametrize("contract", CONTRACTS)
+@pytest.mark.parametrize("contract, runtime", [(c, "native") for c in CONTRACTS] + [("wheel", "python")])
 def test_contact_fmu_rules(fmus: dict, contract: str, runtime: str) -> None:
     """Outputs in initialization are the static start; a NaN input is a warning (value kept) and refuses the next
-    step; fixed parameters after initialization and fractional steps are errors; a state restores exactly."""
+    step; fixed parameters after initialization and fractional steps are errors; a state restores exactly. (The
+    Python runtime's rules are one code path for the three contracts; its states of all three are in the swap
+    test below.)"""
     outputs = ["F[1]", "F[2]", "w[1]"]
     result = run("rules", module="contact_runner", fmu=fmus[contract, runtime], h=1e-3, contacts=2, outputs=outputs)
     p = ContactParameters()
