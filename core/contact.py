@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -101,12 +101,16 @@ class Roughness:
     r: tuple[float, ...] = ()
     amplitude: float = 0.0
     wavelength: float = 1.0
+    _table: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:  # the table as arrays once: it is read at every kernel sample
+        object.__setattr__(self, "_table", (np.asarray(self.x, dtype=float), np.asarray(self.r, dtype=float)))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         value = self.amplitude * np.sin(2 * np.pi * x / self.wavelength)
         if self.x:
-            value = value + np.interp(x, self.x, self.r, left=0.0, right=0.0)
+            value = value + np.interp(x, *self._table, left=0.0, right=0.0)
         return value
 
     def slope(self, x: np.ndarray) -> np.ndarray:
@@ -115,7 +119,7 @@ class Roughness:
         k = 2 * np.pi / self.wavelength
         value = self.amplitude * k * np.cos(k * x)
         if self.x:
-            table_x, table_r = np.asarray(self.x), np.asarray(self.r)
+            table_x, table_r = self._table
             segment = np.clip(np.searchsorted(table_x, x, side="right") - 1, 0, table_x.size - 2)
             slopes = np.diff(table_r) / np.diff(table_x)
             inside = (x >= table_x[0]) & (x < table_x[-1])
