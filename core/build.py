@@ -234,7 +234,7 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
               "initial_positions": list(positions), "method": method, "fast": int(method == "fast"),
               "far_values": far_values, "kernel_hash": kernel.metadata["kernel_hash"], "roughness_table": bool(table[0]),
               "roughness_points": len(table[0]), "input_count": len(inputs),
-              "parameter_count": len(railcontact.PARAMETER_ATTRIBUTES), "signal_count": len(railcontact.ARRAYS)}
+              "parameter_count": len(railcontact.PARAMETERS), "signal_count": len(railcontact.ARRAYS)}
     resources = {railcontact.KERNEL_FILE: kernel_file}
     if roughness is not None:
         resources[railcontact.ROUGHNESS_FILE] = Path(roughness)

@@ -25,11 +25,13 @@ import numpy as np
 
 from .contact import CONTRACT_INPUTS, CONTRACTS, ContactParameters, ContactRail, Exchange, Roughness, Unsprung
 from .kernel import GreenKernel
-from .railtrack import Refused, ValueKept, samples_of_step
+from .railtrack import Refused, ValueKept, kernel_hash_bytes, samples_of_step
 from .streaming import format_real
 
 LIMITS = {"F": 1e12, "S": 1e12, "x": 1e9, "v": 1e6, "z": 1.0, "za": 1.0, "vz": 1e3, "vza": 1e3, "r_wheel": 0.1}
-PARAMETERS = (*(f.name for f in fields(ContactParameters)), "roughness_amplitude", "roughness_wavelength")
+#: every contract's parameters with their defaults (SI), in the state's order: the contact's, then the sine roughness
+PARAMETER_DEFAULTS = {**asdict(ContactParameters()), "roughness_amplitude": 0.0, "roughness_wavelength": 1.0}
+PARAMETERS = tuple(PARAMETER_DEFAULTS)
 STATE_MAGIC = b"RGCONTC\0"
 STATE_VERSION = 1
 #: magic, version, contract, contacts, n_lags, head, interval, steps_done, cross_coupling, kernel hash
@@ -51,13 +53,12 @@ class ContactRailModel:
 
     def reset(self) -> None:
         """Start values of all variables, not initialized: as a new instance."""
-        defaults = ContactParameters()
-        self.parameters = {**asdict(defaults), "roughness_amplitude": 0.0, "roughness_wavelength": 1.0}
+        self.parameters = dict(PARAMETER_DEFAULTS)
         self.cross_coupling = True
         self.inputs = {name: np.zeros(self.contacts) for name in CONTRACT_INPUTS[self.contract]}
         self.inputs["x"] = np.array(self.start_positions)
         if "S" in self.inputs:
-            self.inputs["S"][:] = defaults.static_load
+            self.inputs["S"][:] = PARAMETER_DEFAULTS["static_load"]
         self.rail: ContactRail | None = None
         self.initialized, self.steps_done, self.problem = False, 0, ""
         self.started_with: np.ndarray | None = None
@@ -122,9 +123,15 @@ class ContactRailModel:
             self._start()
 
     def _start(self) -> None:
+        self.rail = self._rail()
+        self.rail.start(self.inputs)
+        self.started_with = self._current()
+
+    def _rail(self) -> ContactRail:
+        """A contact rail of the current parameters (not started); Refused for invalid ones."""
         values = self.parameters
         try:
-            parameters = ContactParameters(**{name: values[name] for name in asdict(ContactParameters())})
+            parameters = ContactParameters(**{f.name: values[f.name] for f in fields(ContactParameters)})
             roughness = Roughness(*self.table, amplitude=values["roughness_amplitude"],
                                   wavelength=values["roughness_wavelength"])
             if not (math.isfinite(roughness.amplitude) and roughness.wavelength > 0 and math.isfinite(roughness.wavelength)):
@@ -134,10 +141,8 @@ class ContactRailModel:
                 raise ValueError(f"mass must be > 0 for the {self.contract} contract (the rail carries the wheel)")
         except ValueError as err:
             raise Refused(f"invalid parameters: {err}") from None
-        self.rail = ContactRail(self.kernel, self.contract, self.contacts, parameters, roughness,
-                                cross_coupling=self.cross_coupling, method=self.method)
-        self.rail.start(self.inputs)
-        self.started_with = self._current()
+        return ContactRail(self.kernel, self.contract, self.contacts, parameters, roughness,
+                           cross_coupling=self.cross_coupling, method=self.method)
 
     def _current(self) -> np.ndarray:
         return np.concatenate([self.inputs[name] for name in CONTRACT_INPUTS[self.contract]])
@@ -150,7 +155,7 @@ class ContactRailModel:
         stream = self.rail.stream
         header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, CONTRACTS.index(self.contract), self.contacts,
                                    self.kernel.n_lags, stream.head, stream.interval, self.steps_done,
-                                   int(self.cross_coupling), self._kernel_hash())
+                                   int(self.cross_coupling), kernel_hash_bytes(self.kernel))
         return header + self._values().astype("<f8").tobytes()
 
     def _values(self) -> np.ndarray:
@@ -163,12 +168,18 @@ class ContactRailModel:
                                snapshot["inputs"].ravel(), snapshot["anchor"].ravel(),
                                [] if snapshot["far"] is None else snapshot["far"]])
 
+    def _parts(self) -> list[int]:
+        """The float64 count of each part of a state after its header, in order (:meth:`_values`)."""
+        n, m, inputs = self.contacts, self.kernel.n_lags, len(CONTRACT_INPUTS[self.contract]) * self.contacts
+        per_contact = len(fields(Unsprung)) + len(fields(Exchange)) - 1 + 2  # Exchange but its span; offset, w
+        far = self.rail.stream.far.size() if self.rail.stream.far is not None else 0
+        return [len(PARAMETERS), inputs, inputs, *[n] * per_contact, 2, n * m, n * m, 2 * n, 2 * n, far]
+
     def restore(self, data: bytes) -> None:
         """Continue from :meth:`to_bytes` output; Refused (model unchanged) for anything else."""
-        expected = len(self.to_bytes()) if self.initialized else None
-        if expected is None:
+        if not self.initialized:
             self.exit_initialization()
-            expected = len(self.to_bytes())
+        expected = STATE_HEADER.size + 8 * sum(self._parts())
         if len(data) != expected:
             raise Refused(f"FMU state rejected: {len(data)} bytes, expected {expected}")
         magic, version, contract, contacts, n_lags, head, interval, steps_done, cross, kernel = \
@@ -177,7 +188,7 @@ class ContactRailModel:
         if magic != STATE_MAGIC or version != STATE_VERSION:
             raise Refused("FMU state rejected: not a RailContact state of this version")
         if (contract, contacts, n_lags, kernel) != (CONTRACTS.index(self.contract), self.contacts, self.kernel.n_lags,
-                                                    self._kernel_hash()):
+                                                    kernel_hash_bytes(self.kernel)):
             raise Refused("FMU state rejected: it belongs to another contract, kernel or number of contacts")
         if not (np.all(np.isfinite(values)) and 0 <= head < n_lags and interval >= 1 and steps_done >= 0):
             raise Refused("FMU state rejected: non-finite values or counters out of range (corrupt state)")
@@ -185,17 +196,14 @@ class ContactRailModel:
 
     def _unpack(self, values: np.ndarray, head: int, interval: int, steps_done: int, cross: bool) -> None:
         n, m, names = self.contacts, self.kernel.n_lags, CONTRACT_INPUTS[self.contract]
-        per_contact = len(fields(Unsprung)) + len(fields(Exchange)) - 1 + 2
-        parts = iter(np.split(values, np.cumsum([len(PARAMETERS), len(names) * n, len(names) * n, *[n] * per_contact,
-                                                 2, n * m, n * m, 2 * n, 2 * n])))
+        parts = iter(np.split(values, np.cumsum(self._parts())[:-1]))
         self.parameters = dict(zip(PARAMETERS, next(parts).tolist()))
         self.inputs = dict(zip(names, next(parts).reshape(len(names), n).copy()))
         started_with = next(parts).copy()
         self.cross_coupling = cross
-        self._start()
-        rail = self.rail
+        self.rail = rail = self._rail()  # the restored parameters; its state is the saved one, not a start
         rail.state = Unsprung(*(next(parts).copy() for _ in fields(Unsprung)))
-        rail.exchange = Exchange(*(next(parts).copy() for _ in range(len(fields(Exchange)) - 1)))
+        rail.exchange = Exchange(*(next(parts).copy() for _ in range(len(fields(Exchange)) - 1)))  # all but span
         rail.offset, rail.w = next(parts).copy(), next(parts).copy()
         rail.exchange.span, rail.time = next(parts).tolist()
         force, position, inputs, anchor, far = (next(parts) for _ in range(5))
@@ -203,6 +211,3 @@ class ContactRailModel:
                              "inputs": inputs.reshape(2, n), "anchor": anchor.reshape(2, n), "head": head,
                              "interval": interval, "far": far if far.size else None})
         self.started_with, self.steps_done, self.problem = started_with, steps_done, ""
-
-    def _kernel_hash(self) -> bytes:
-        return str(self.kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]

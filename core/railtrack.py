@@ -71,6 +71,11 @@ def samples_of_step(pending: str, current_time: float, step_size: float, dt: flo
         raise Refused(str(refusal)) from None
 
 
+def kernel_hash_bytes(kernel: GreenKernel) -> bytes:
+    """The kernel's hash as a state header carries it: 64 bytes, zero-padded."""
+    return str(kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]
+
+
 class RailTrackModel:
     """The RailTrack FMU's behaviour for N contacts and fixed observers, on one kernel."""
 
@@ -241,7 +246,7 @@ class RailTrackModel:
         s = self.stream
         header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, self.contacts, len(self.start_observers), self._fast(),
                                    self.kernel.n_lags, s.head, s.interval, self.steps_done,
-                                   *(int(self.flags[f]) for f in FLAGS), 0, self._kernel_hash())
+                                   *(int(self.flags[f]) for f in FLAGS), 0, kernel_hash_bytes(self.kernel))
         far = [] if s.far is None else [a.ravel() for a in s.far.arrays()]
         values = np.concatenate([s.force.ravel(), s.position.ravel(), s.inputs.ravel(), s.anchor.ravel(),
                                  self._current(), self.values["x_obs"], self.started_with,
@@ -275,7 +280,7 @@ class RailTrackModel:
         if version != STATE_VERSION:
             return "state version differs from this runtime's"
         if (contacts, observers, n_lags, fast, kernel) != (self.contacts, len(self.start_observers), self.kernel.n_lags,
-                                                           self._fast(), self._kernel_hash()):
+                                                           self._fast(), kernel_hash_bytes(self.kernel)):
             return "state belongs to another kernel, method or number of contacts/observers"
         if not (0 <= head < n_lags and 1 <= interval <= LONGEST_RAMP and steps_done >= 0):
             return "state counters out of range (corrupt state)"
@@ -307,5 +312,3 @@ class RailTrackModel:
     def _fast(self) -> int:
         return int(self.stream.method == "fast")
 
-    def _kernel_hash(self) -> bytes:
-        return str(self.kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]

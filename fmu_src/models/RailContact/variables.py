@@ -3,10 +3,8 @@ generator. Value references are the positions in this list."""
 
 from __future__ import annotations
 
-from dataclasses import fields
-
-from ....contact import CONTRACT_INPUTS, CONTRACT_OUTPUTS, ContactParameters
-from ....contact_model import LIMITS, PARAMETERS
+from ....contact import CONTRACT_INPUTS, CONTRACT_OUTPUTS
+from ....contact_model import LIMITS, PARAMETER_DEFAULTS, PARAMETERS
 from ...fmi.variables import Variable
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel
@@ -56,10 +54,6 @@ _WHEEL_INPUT = {"S": "suspension force of the vehicle on wheel {i}, positive pus
                 "z": "vehicle's wheel {i} displacement from its static equilibrium at the start, positive down "
                      "(the wheel's start position is taken as that equilibrium)"}
 ARRAYS = ("za", "vza", "S", "S_mean", "S_apply", "z", "vz", "F", "F_mean", "F_apply", "w", "x", "v", "r_wheel")  # per-contact attributes
-PARAMETER_DEFAULTS = {**{f.name: f.default for f in fields(ContactParameters)}, "roughness_amplitude": 0.0,
-                      "roughness_wavelength": 1.0}  # of every contract, in the state's order (contact_model.PARAMETERS)
-assert tuple(PARAMETER_DEFAULTS) == PARAMETERS
-PARAMETER_ATTRIBUTES = PARAMETERS
 ATTRIBUTES = (*PARAMETERS, "cross_coupling", *ARRAYS)  # the native model's attributes: parameters first, then signals
 
 

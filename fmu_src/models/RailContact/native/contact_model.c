@@ -185,7 +185,8 @@ static const char *invalid_parameter(const rg_model *m, char *text, size_t size)
     return text;
 }
 
-static rg_verdict start(rg_model *m, char *why)
+/* The current parameters into the rail (not started); RG_REFUSED for invalid ones. */
+static rg_verdict apply_parameters(rg_model *m, char *why)
 {
     char problem[512];
     if (invalid_parameter(m, problem, sizeof problem) != NULL) {
@@ -198,6 +199,14 @@ static rg_verdict start(rg_model *m, char *why)
     m->rail.roughness = (rg_roughness){RG_ROUGHNESS_X, RG_ROUGHNESS_R, RG_ROUGHNESS_POINTS,
                                        p[RG_ATTR_ROUGHNESS_AMPLITUDE], p[RG_ATTR_ROUGHNESS_WAVELENGTH]};
     m->stream.cross_coupling = m->cross_coupling;
+    return RG_DONE;
+}
+
+static rg_verdict start(rg_model *m, char *why)
+{
+    if (apply_parameters(m, why) != RG_DONE) {
+        return RG_REFUSED;
+    }
     rg_contact_inputs in = inputs_of(m);
     rg_contact_start(&m->rail, &in);
     current(m, m->started_with);
@@ -371,7 +380,7 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
         memcpy(m->signals[RG_SIGNAL(CONTRACT_INPUTS[k])], now + k * N, N * sizeof(double));
     }
     m->cross_coupling = cross != 0;
-    if (start(m, why) != RG_DONE) { /* the restored parameters, applied */
+    if (apply_parameters(m, why) != RG_DONE) { /* the restored parameters; the state is the saved one, no start */
         return RG_REFUSED;
     }
     memcpy(m->started_with, started_with, sizeof started_with);
