@@ -181,16 +181,16 @@ class RailStream:
         return self._fast_evaluate(ahead, np.arange(1, self._near_end()), lead=1, far=far)
 
     def compliances(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(C0, C1), m/N: kernel weights of a contact's own force at lags 0 and 1, one sample ahead."""
-        ahead, now = self._extrapolated(1, known_lag, velocity), self._extrapolated(0, known_lag, velocity)
-        return (self.kernel.evaluate(ahead, ahead, np.zeros(self.n_contacts, int)),
-                self.kernel.evaluate(ahead, now, np.ones(self.n_contacts, int)))
+        """(C0, C1), m/N: kernel weights of a contact's own force at lags 0 and 1, one sample ahead (the diagonals
+        of :meth:`compliance_matrices`)."""
+        return tuple(np.diagonal(m).copy() for m in self.compliance_matrices(velocity, known_lag))
 
-    def compliance_matrices(self, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def compliance_matrices(self, velocity: np.ndarray | None = None,
+                            known_lag: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(C0, C1), (n, n) m/N: the kernel weights of contact j's force at lags 0 and 1 at contact i one sample
-        ahead (diagonals: :meth:`compliances`; off-diagonals zero without cross coupling). With them the
-        displacement one sample ahead is complete: w(t + dt) = predicted + C1 F(t) + C0 F(t + dt)."""
-        ahead, now = self._extrapolated(1, 0, velocity), self._extrapolated(0, 0, velocity)
+        ahead (off-diagonals zero without cross coupling). With them the displacement one sample ahead is complete:
+        w(t + dt) = predicted + C1 F(t) + C0 F(t + dt)."""
+        ahead, now = self._extrapolated(1, known_lag, velocity), self._extrapolated(0, known_lag, velocity)
         shape = (self.n_contacts, self.n_contacts)
         matrices = (self.kernel.evaluate(ahead[:, None], ahead[None, :], np.zeros(shape, int)),
                     self.kernel.evaluate(ahead[:, None], now[None, :], np.ones(shape, int)))
