@@ -22,9 +22,11 @@ The runtime's twin is the far-field part of rail_stream.c; both follow this arit
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .kernel import GreenKernel, complex_pairs, from_pairs
+from .kernel import GreenKernel, Stencils, complex_pairs, from_pairs
 
 CACHE_SLOTS = 8  # receiver nodes whose E is kept per (receiver, source): a stencil now and one sample ahead
 HELD_BEHIND, HELD_AHEAD = 2, 5  # keys kept around a stencil's first key k0: k0 - 2 .. k0 + 5 (others dropped)
@@ -46,6 +48,11 @@ class FarField:
         self.nodes = self.residues.shape[1]
         self.bays = (self.residues.shape[0] - 1) // 2
         self.bay_slots = bay_slots(kernel)
+        #: residue rows [(n + B) (J+1) + p] (J+1) + y of Q complex values as 2Q floats (re, im), then a zero row
+        rows = np.ascontiguousarray(self.residues).reshape(-1, self.poles.size)
+        self._residue_rows = np.concatenate([rows, np.zeros((1, self.poles.size))]).view(np.float64)
+        self._growth = float(np.log(np.max(1.0 / np.abs(self.poles) ** 2))) + 1e-12  # >= log |scale|^2 growth/sample
+        self._decay_memo: tuple[float, np.ndarray] | None = None  # (samples, lambda^samples) of the last decay
         self.reset()
 
     def reset(self) -> None:
@@ -56,67 +63,108 @@ class FarField:
         self.scale = np.ones(q, complex)
         self.keys = np.full((self.receivers, self.sources, CACHE_SLOTS), EMPTY)
         self.cache = np.zeros((self.receivers, self.sources, CACHE_SLOTS, q), complex)
+        self._forget_derived()
+
+    def _forget_derived(self) -> None:
+        """After a reset or load: forget what was derived from the keys (the rows filled, the residue rows of
+        the last batch) and bound |scale|^2 anew."""
+        self._filled: list[int | None] = [None] * self.receivers  # per cache row: the first key it was filled for
+        self._rows_memo: tuple[tuple, np.ndarray] | None = None  # (batch, its residue rows), see _residue_index
+        self._scale_bound = float(np.max(self.scale.real**2 + self.scale.imag**2))  # >= every |scale_q|^2
 
     # ---- time -------------------------------------------------------------------------------------
     def decay(self, samples: float) -> None:
         """Move time on by `samples` kernel steps (a whole number >= 1, any size)."""
-        factor = self.poles ** samples
+        if self._decay_memo is None or self._decay_memo[0] != samples:
+            self._decay_memo = (samples, self.poles ** samples)
+        factor = self._decay_memo[1]
         self.cache *= factor  # (empty slots hold zeros)
         scale = self.scale / factor
-        if np.all(scale.real**2 + scale.imag**2 <= LARGEST_SCALE**2):  # false for inf and NaN too
+        bound = self._scale_bound * math.exp(min(samples * self._growth, 700.0))  # check |scale|^2 once it may be large
+        if bound <= LARGEST_SCALE**2 or np.all(scale.real**2 + scale.imag**2 <= LARGEST_SCALE**2):  # NaN: false
             self.scale = scale
+            self._scale_bound = bound if bound <= LARGEST_SCALE**2 else float(np.max(scale.real**2 + scale.imag**2))
         else:
             self.state *= factor / self.scale
             self.scale = np.ones_like(self.scale)
+            self._scale_bound = 1.0
 
-    def absorb(self, sources: np.ndarray, positions: np.ndarray, forces: np.ndarray, weights: np.ndarray) -> None:
-        """Add samples (source index, position m, force N, pole weights (k, Q) lambda^(lag - L)), oldest first."""
-        bay, first, stencil = self.kernel.source_stencil(np.asarray(positions, float))
-        slot = bay % self.bay_slots
-        for k in range(bay.size):  # claim the bays in order: a newer bay takes a slot over, older loads lost
-            if self.tags[sources[k], slot[k]] != bay[k]:
-                self.tags[sources[k], slot[k]] = bay[k]
-                self.state[sources[k], slot[k]] = 0.0
-        kept = self.tags[sources, slot] == bay
-        amounts = np.asarray(forces, float)[:, None] * stencil  # (k, 4), N on the source nodes
-        nodes = first[:, None] + np.arange(4)
-        loads = amounts[:, :, None] * (weights * self.scale)[:, None, :]
-        np.add.at(self.state, (sources[kept, None], slot[kept, None], nodes[kept]), loads[kept])
-        self._update_caches(sources, bay, nodes, amounts, weights)
+    def absorb(self, sources: list[int], bay: list[int], first: list[int], amounts: np.ndarray,
+               weights: np.ndarray | None) -> None:
+        """Add samples, oldest first: source index, their stencils' bay and first node, amounts (k, 4) (force
+        times stencil weights, N), pole weights (k, Q) lambda^(lag - L) (None: all exactly 1)."""
+        slot = [b % self.bay_slots for b in bay]
+        for source, s, b in zip(sources, slot, bay):  # claim the bays in order: a newer bay takes a slot over,
+            if self.tags[source, s] != b:  # older loads lost
+                self.tags[source, s] = b
+                self.state[source, s] = 0.0
+        kept = [self.tags[source, s] == b for source, s, b in zip(sources, slot, bay)]
+        unique = len(set(sources)) == len(sources)  # one sample per source
+        scaled = self.scale if weights is None else weights * self.scale
+        loads = amounts[:, :, None] * scaled[..., None, :]  # (k, 4 nodes, Q)
+        if unique:
+            for k, (source, s, p) in enumerate(zip(sources, slot, first)):
+                if kept[k]:
+                    self.state[source, s, p: p + 4] += loads[k]
+        else:
+            nodes = np.array(first)[:, None] + np.arange(4)
+            kept = np.array(kept)
+            np.add.at(self.state, (np.array(sources)[kept, None], np.array(slot)[kept, None], nodes[kept]), loads[kept])
+        self._update_caches(sources, bay, first, amounts, weights, unique)
 
-    def _update_caches(self, sources: np.ndarray, bay: np.ndarray, nodes: np.ndarray, amounts: np.ndarray,
-                       weights: np.ndarray) -> None:
+    def _update_caches(self, sources: list[int], bay: list[int], first: list[int], amounts: np.ndarray,
+                       weights: np.ndarray | None, unique: bool) -> None:
         """E += weight * sum_a C(offset, p_a, y) amount_a at every held receiver node in range."""
-        keys = self.keys[:, sources]  # (R, k, slots)
-        receiver_bay, node = np.divmod(keys, self.nodes)
-        offset = receiver_bay - bay[None, :, None]
-        live = (keys != EMPTY) & (np.abs(offset) <= self.bays)
-        if not live.any():
-            return
-        r, k, s = np.nonzero(live)
-        blocks = self.residues[offset[r, k, s].astype(np.int64)[:, None] + self.bays, nodes[k],
-                               node[r, k, s].astype(np.int64)[:, None]]  # (hits, 4, Q)
-        sums = (blocks * amounts[k][:, :, None]).sum(axis=1)
-        np.add.at(self.cache, (r, sources[k], s), sums * weights[k])
+        blocks = self._residue_rows.take(self._residue_index(sources, bay, first), axis=0)  # (k, 4, R, slots, 2Q)
+        sums = np.matmul(amounts[:, None, :], blocks.reshape(len(sources), 4, -1))  # (k, 1, R slots 2Q)
+        sums = sums.reshape(len(sources), self.receivers, CACHE_SLOTS, -1).view(complex)  # (k, R, slots, Q)
+        if weights is not None:
+            sums *= weights[:, None, None, :]
+        if unique:
+            for k, source in enumerate(sources):
+                self.cache[:, source] += sums[k]
+        else:
+            np.add.at(self.cache.swapaxes(0, 1), np.array(sources), sums)
+
+    def _residue_index(self, sources: list[int], bay: list[int], first: list[int]) -> np.ndarray:
+        """Residue rows (k, 4 nodes, R, slots) of C(held key's bay - bay, first + a, held key's node) per sample:
+        the zero row where a key is empty or out of range. The last batch's are kept (a steady step's samples
+        stay on the same nodes for several steps)."""
+        batch = (tuple(sources), tuple(bay), tuple(first))
+        if self._rows_memo is None or self._rows_memo[0] != batch:
+            keys = self.keys[:, sources].swapaxes(0, 1)  # (k, R, slots)
+            offset = np.floor_divide(keys, self.nodes) - np.array(bay, float)[:, None, None]
+            rows = (offset + self.bays) * self.nodes**2 + np.mod(keys, self.nodes)
+            rows = rows[:, None] + (np.array(first, float) * self.nodes)[:, None, None, None] \
+                + (np.arange(4) * self.nodes)[:, None, None]
+            live = (keys != EMPTY) & (np.abs(offset) <= self.bays)
+            self._rows_memo = (batch, np.where(live[:, None], rows, len(self._residue_rows) - 1).astype(np.int64))
+        return self._rows_memo[1]
 
     # ---- values -----------------------------------------------------------------------------------
-    def values(self, rows: np.ndarray, positions: np.ndarray, shift: int = 0,
+    def values(self, stencils: Stencils, shift: int = 0,
                moving: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-        """Far-field w (m) at receivers (cache rows, positions m) from each source: (receivers, S).
+        """Far-field w (m) from each source at the receivers of the first cache rows, their stencils given:
+        (receivers, S).
 
         shift +1: one sample later with no sample entering (E lambda); -1: one sample earlier, before
         `moving` (positions, forces per source: the sample now at lag L) entered: (E - its share) / lambda.
         """
-        bay, first, stencil = self.kernel.source_stencil(np.asarray(positions, float))
-        keys = bay[:, None] * self.nodes + first[:, None] + np.arange(4)  # (R, 4)
-        self._fill(rows, keys)
-        slots = (keys % CACHE_SLOTS).astype(np.int64)
-        nodes = self.cache[rows[:, None, None], np.arange(self.sources)[None, :, None], slots[:, None, :]]
+        n = len(stencils.bay)
+        firsts = [bay * self.nodes + first for bay, first in zip(stencils.bay, stencils.first)]
+        for row, key in enumerate(firsts):
+            if self._filled[row] != key:
+                self._fill(row, key)
+        slots = [[(key + a) % CACHE_SLOTS for a in range(4)] for key in firsts]
+        nodes = self.cache.view(np.float64)[np.arange(n)[:, None], :, slots]  # (R, 4 y, S, 2Q)
+        e = np.matmul(stencils.weights[:, None, :], nodes.reshape(n, 4, -1))  # E: (R, 1, S 2Q)
+        e = e.reshape(n, self.sources, -1).view(complex)
         if shift == 1:
-            nodes = nodes * self.poles
+            e = e * self.poles
         elif shift == -1:
-            nodes = (nodes - self._share(bay, first, *moving)) / self.poles
-        return np.einsum("ra,rsaq->rs", stencil, nodes).real
+            share = self._share(np.array(stencils.bay), np.array(stencils.first), *moving)
+            e = (e - np.einsum("ra,rsaq->rsq", stencils.weights, share)) / self.poles
+        return e.real.sum(axis=-1)
 
     def direct(self, receivers: np.ndarray, positions: np.ndarray, forces: np.ndarray,
                weights: np.ndarray) -> np.ndarray:
@@ -147,19 +195,21 @@ class FarField:
         share = np.einsum("sp,rspyq->rsyq", stencil * np.asarray(forces, float)[:, None], blocks)
         return np.where(inside[:, :, None, None], share, 0.0)
 
-    def _fill(self, rows: np.ndarray, keys: np.ndarray) -> None:
-        """Compute E for the cache keys that are not held yet (from the source states) and drop the held keys
-        far from them (a moving receiver leaves its old nodes: no more updates for them)."""
-        slots = (keys % CACHE_SLOTS).astype(np.int64)
-        for r, row in enumerate(rows):
-            held = self.keys[row]  # (S, slots), a view
-            far = (held != EMPTY) & ((held < keys[r, 0] - HELD_BEHIND) | (held > keys[r, 0] + HELD_AHEAD))
-            if far.any():
-                held[far] = EMPTY
-                self.cache[row][far] = 0.0
-            for source, a in zip(*np.nonzero(held[:, slots[r]] != keys[r])):
-                held[source, slots[r, a]] = keys[r, a]
-                self.cache[row, source, slots[r, a]] = self._node_value(source, int(keys[r, a]))
+    def _fill(self, row: int, first: int) -> None:
+        """Compute E for the cache keys first .. first + 3 of a row that are not held yet (from the source states)
+        and drop the held keys far from them (a moving receiver leaves its old nodes: no more updates for them)."""
+        held = self.keys[row]  # (S, slots), a view
+        far = (held != EMPTY) & ((held < first - HELD_BEHIND) | (held > first + HELD_AHEAD))
+        if far.any():
+            held[far] = EMPTY
+            self.cache[row][far] = 0.0
+        keys = first + np.arange(4)
+        slots = keys % CACHE_SLOTS
+        for source, a in zip(*np.nonzero(held[:, slots] != keys)):
+            held[source, slots[a]] = keys[a]
+            self.cache[row, source, slots[a]] = self._node_value(source, int(keys[a]))
+        self._rows_memo = None
+        self._filled[row] = first
 
     def _node_value(self, source: int, key: int) -> np.ndarray:
         receiver_bay, node = divmod(key, self.nodes)
@@ -182,6 +232,7 @@ class FarField:
             start += template.size
         self.tags, state, scale, self.keys, cache = (p.copy() for p in parts)
         self.state, self.scale, self.cache = from_pairs(state), from_pairs(scale), from_pairs(cache)
+        self._forget_derived()
 
     def size(self) -> int:
         """float64 values in :meth:`arrays`."""

@@ -37,9 +37,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import struct
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,6 +52,9 @@ FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
 #: reference step, range, taper, kernel hash, checksum
 FILE_HEADER = struct.Struct("<8sII9q5d64sQ")
 STORED = ("time_basis", "space_basis", "reference_time", "reference_space")  # in file order
+#: the cubic Lagrange weights of :func:`_stencil` as polynomials: w_a(s) = sum_k s^k LAGRANGE_POWERS[k, a]
+LAGRANGE_POWERS = np.array([[1.0, 0.0, 0.0, 0.0], [-11 / 6, 3.0, -1.5, 1 / 3], [1.0, -2.5, 2.0, -0.5],
+                            [-1 / 6, 0.5, -0.5, 1 / 6]])
 
 
 class KernelFileError(ValueError):
@@ -137,6 +142,32 @@ def _stencil(u: np.ndarray, last: int) -> tuple[np.ndarray, np.ndarray]:
     return first, weights
 
 
+def _point_stencil(u: float, last: int) -> tuple[int, float, float, float, float]:
+    """:func:`_stencil` of one coordinate in Python floats (the same operations: the same numbers)."""
+    first = min(max(math.floor(u) - 1, 0), last - 3)
+    s = u - first
+    s1, s2, s3 = s - 1, s - 2, s - 3
+    return first, -s1 * s2 * s3 / 6, s * s2 * s3 / 2, -s * s1 * s3 / 2, s * s1 * s2 / 6
+
+
+class Stencils(NamedTuple):
+    """Stencils of a few points (the receivers of a sum): bays, first nodes (Python ints), weights (R, 4)."""
+
+    bay: list[int]
+    first: list[int]
+    weights: np.ndarray
+
+
+def _joint_tables(support: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """support then reference, flat: the buffer :func:`expand_arrays` keeps them in (else a joint copy)."""
+    base = support.base
+    address = (lambda a: a.__array_interface__["data"][0])  # noqa: E731
+    if (base is not None and base is reference.base and base.ndim == 1 and base.size == support.size + reference.size
+            and address(support) == address(base) and address(reference) == address(base) + support.nbytes):
+        return base
+    return np.concatenate([support.ravel(), reference.ravel()])
+
+
 @dataclass
 class GreenKernel:
     """Tabulated discrete kernel K_l(x, xi) of one track (see module docstring). Arrays are read-only.
@@ -158,6 +189,17 @@ class GreenKernel:
     residues: np.ndarray
     near_lags: int
     n_lags: int
+
+    def __post_init__(self) -> None:
+        """The index arithmetic of :meth:`window_sum`, once (flat tables, row strides, the 4 x 4 block)."""
+        lags, bays, nodes, _ = self.support.shape
+        self._nodes, self._node_step = nodes, self.spacing / (nodes - 1)
+        self._tables = _joint_tables(self.support, self.reference)
+        self._support_lag_rows = np.arange(lags) * (bays * nodes * nodes)
+        self._reference_lag_rows = np.arange(self.reference.shape[0]) * self.reference.shape[1] + self.support.size
+        self._block = (np.arange(4)[:, None] * nodes + np.arange(4)).reshape(16, 1, 1, 1)  # p node a, y node b
+        self._four = np.arange(4).reshape(4, 1, 1, 1)  # the reference stencil's nodes
+        self._untapered = self.influence_range - self.taper  # distances (m) the range taper leaves at 1
 
     @property
     def tabulated_lags(self) -> int:
@@ -189,6 +231,65 @@ class GreenKernel:
         local = xi - (bay - 0.5) * self.spacing
         first, weights = _stencil(local / self.node_step, self.support.shape[2] - 1)
         return bay, first, weights
+
+    def point_stencil(self, x: float) -> tuple[int, int, float, float, float, float]:
+        """:meth:`source_stencil` of one position x (m) in Python numbers: bay, first node, 4 weights."""
+        bay = math.floor(x / self.spacing + 0.5)
+        return bay, *_point_stencil((x - (bay - 0.5) * self.spacing) / self._node_step, self._nodes - 1)
+
+    def point_stencils(self, xs: list[float]) -> Stencils:
+        """:meth:`point_stencil` of a few positions (m): cheaper than numpy for a handful."""
+        stencils = [self.point_stencil(x) for x in xs]
+        return Stencils([s[0] for s in stencils], [s[1] for s in stencils],
+                        np.array([s[2:] for s in stencils]).reshape(-1, 4))
+
+    def source_keys(self, bay, first):
+        """A source stencil's part of the flat support-table index of :meth:`window_sum` (ints or int arrays)."""
+        return first * self._nodes - bay * self._nodes**2
+
+    def window_sum(self, lag: int, receivers: np.ndarray, stencils: Stencils, xi: np.ndarray, force: np.ndarray,
+                   keys: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """sum_l K_{lag + l}(receiver r, xi[j, l]) force[j, l] (m) for every (r, j): (R, N), over a window of W
+        consecutive kernel lags (below ``tabulated_lags``). receivers (R,) m, their :meth:`point_stencils`;
+        xi, force (N, W) m, N; the sources' :meth:`source_keys` (N, W) and stencil weights (4, N, W).
+
+        Where every distance is inside the untapered range (the taper is 1 exactly, every bay offset within B),
+        one gather of the support blocks and one of the reference stencils; else :meth:`combined`."""
+        distance = np.abs(receivers[:, None, None] - xi)
+        if xi.shape[1] == 0 or distance.max() > self._untapered:
+            bay_s, p0, wp = self.source_stencil(xi)
+            bay_r, y0, wy = self.source_stencil(receivers)
+            shape = distance.shape
+            values = self.combined(np.broadcast_to(lag + np.arange(shape[2]), shape), bay_r[:, None, None] - bay_s,
+                                   np.broadcast_to(p0, shape), np.broadcast_to(wp, shape + (4,)),
+                                   np.broadcast_to(y0[:, None, None], shape),
+                                   np.broadcast_to(wy[:, None, None], shape + (4,)), distance)
+            return np.einsum("rjl,jl->rj", values, force)
+        return self._untapered_window(lag, stencils, distance, force, keys, weights)
+
+    def _untapered_window(self, lag: int, stencils: Stencils, distance: np.ndarray, force: np.ndarray,
+                          keys: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """:meth:`window_sum` where the taper is 1 and every bay offset within B: per (receiver, source, lag) the
+        16 support-block entries and the 4 reference-stencil entries, gathered at once from the joint table and
+        contracted with their weights (force included). The small axes lead: numpy's inner loops run over lags."""
+        n_r, n, width = distance.shape
+        index, factors = np.empty((20, n_r, n, width), np.int64), np.empty((20, n_r, n, width))
+        receiver_keys = [(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)]
+        rows = keys + self._support_lag_rows[lag: lag + width]  # (N, W), exact in float64
+        rows = (rows + np.array(receiver_keys, float)[:, None, None]).astype(np.int64)  # (R, N, W)
+        np.add(rows, self._block, out=index[:16])  # 16 = 4 p x 4 y
+        np.multiply((weights * force)[:, None, None], stencils.weights.T[None, :, :, None, None],
+                    out=factors[:16].reshape(4, 4, n_r, n, width))
+        u = distance / self.reference_step
+        first = (u - 1.0).astype(np.int64)  # max(floor(u) - 1, 0), as _stencil (never near the table's end here)
+        s = u - first
+        np.add(first + self._reference_lag_rows[lag: lag + width], self._four, out=index[16:])
+        powers = np.empty((4, n_r, n, width))  # force s^k: with LAGRANGE_POWERS the weights, force included
+        powers[0] = force
+        for k in (1, 2, 3):
+            np.multiply(powers[k - 1], s, out=powers[k])
+        np.dot(LAGRANGE_POWERS.T, powers.reshape(4, -1), out=factors[16:].reshape(4, -1))
+        return np.einsum("krjl,krjl->rj", self._tables.take(index), factors)
 
     def evaluate(self, x: np.ndarray, xi: np.ndarray, lag: np.ndarray) -> np.ndarray:
         """K_lag(x, xi), m/N, for broadcastable arrays of receivers x (m), sources xi (m), lags (int)."""
@@ -317,12 +418,16 @@ def expand_arrays(arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray
     time_basis, space_basis = arrays["time_basis"].astype(float), arrays["space_basis"].astype(float)
     rank, nb, half, nn = space_basis.shape
     half_table = (time_basis @ space_basis.reshape(rank, -1)).reshape(-1, nb, half, nn)
-    support = np.empty((half_table.shape[0], nb, nn, nn))
+    reference_time, reference_space = arrays["reference_time"].astype(float), arrays["reference_space"].astype(float)
+    lags, reference_shape = half_table.shape[0], (reference_time.shape[0], reference_space.shape[1])
+    tables = np.empty(lags * nb * nn * nn + math.prod(reference_shape))  # one buffer: one gather reads both
+    support = tables[: lags * nb * nn * nn].reshape(lags, nb, nn, nn)
     support[:, :, :half] = half_table
     mirrored = half_table[:, ::-1, :, ::-1]  # n -> -n, y -> d - y
     missing = nn - half
     support[:, :, half:] = mirrored[:, :, missing - 1::-1]
-    support.setflags(write=False)
-    reference = arrays["reference_time"].astype(float) @ arrays["reference_space"].astype(float)
-    reference.setflags(write=False)
+    reference = tables[support.size:].reshape(reference_shape)
+    np.matmul(reference_time, reference_space, out=reference)
+    for array in (tables, support, reference):
+        array.setflags(write=False)
     return support, reference

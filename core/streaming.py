@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from .far_field import FarField
-from .kernel import GreenKernel
+from .kernel import GreenKernel, Stencils
 
 STEP_TOLERANCE = 1e-9  # relative tolerance on "a step is an integer multiple of dt"
 LONGEST_RAMP = 2.0**53  # samples: a longer step interpolates its inputs as over 2^53 samples (< 1e-11 apart)
@@ -56,13 +56,12 @@ def step_samples(step_size: float, dt: float) -> float:
     beyond the memory leaves the held inputs as the whole history."""
     samples = step_size / dt if math.isfinite(step_size) else math.nan
     whole = float(round(samples)) if math.isfinite(samples) else samples  # ties to even, as C's nearbyint
-    step_text, dt_text = format_real(step_size), format_real(dt)
     if math.isinf(samples) and samples > 0:
-        raise StepRefused(f"communication step {step_text} s refused: it exceeds the longest step this runtime "
-                          f"counts in kernel time steps of {dt_text} s")
+        raise StepRefused(f"communication step {format_real(step_size)} s refused: it exceeds the longest step this "
+                          f"runtime counts in kernel time steps of {format_real(dt)} s")
     if not (samples >= 1 - STEP_TOLERANCE and abs(samples - whole) <= STEP_TOLERANCE * max(1.0, samples)):
-        raise StepRefused(f"communication step {step_text} s refused: it must be a positive integer multiple of "
-                          f"the kernel time step {dt_text} s")
+        raise StepRefused(f"communication step {format_real(step_size)} s refused: it must be a positive integer "
+                          f"multiple of the kernel time step {format_real(dt)} s")
     return whole
 
 
@@ -82,13 +81,15 @@ class RailStream:
         self.observers = np.asarray(observers, dtype=float).reshape(-1)
         self.cross_coupling = bool(cross_coupling)
         m, n = kernel.n_lags, self.n_contacts
-        self.force = np.zeros((n, m))
-        self.position = np.zeros((n, m))
+        self._samples = np.zeros((2, n, m))  # the rings: (force N, position m) of each contact's samples
+        self.force, self.position = self._samples
+        #: per ring sample, the source stencil of its position: bay, first node, support key, 4 weights
+        self._stencils = np.zeros((7, n, m))
         self.head = 0  # ring slot of lag 0 (the current time); slots ascend with the lag
         self.interval = 1  # samples since the last communication point (lags 0..interval-1 are live)
         self.inputs = np.zeros((2, n))  # current (force, position)
         self.anchor = np.zeros((2, n))  # (force, position) at the last communication point
-        self._stencils = self._source_stencils(np.arange(m))
+        self._update_stencils(np.arange(m))
         self._cache: np.ndarray | None = None
         self._stale = True  # the live samples need rewriting (inputs, anchor or time changed)
         self.far: FarField | None = None
@@ -108,11 +109,11 @@ class RailStream:
         back = np.zeros(self.n_contacts) if speeds is None else np.asarray(speeds, float) * self.kernel.dt
         self.position[:, self._slots(lags)] = self.anchor[1][:, None] - back[:, None] * lags[None, :]
         self.head, self.interval, self._stale = 0, 1, True
+        self._update_stencils(lags)
         self._refresh_live()
-        self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
         if self.method == "fast":
             self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)
-            self._absorb(np.arange(self.kernel.near_lags, self.kernel.n_lags), shift=0, span=math.inf)
+            self._absorb(self.kernel.near_lags, self.kernel.n_lags, shift=0, span=math.inf)
         self._cache = None
 
     def set_inputs(self, forces: np.ndarray, positions: np.ndarray) -> None:
@@ -135,15 +136,12 @@ class RailStream:
         self._refresh_live()
         if self.far is not None:  # the samples that are L or more lags old after the step, read before it
             self.far.decay(n_samples)
-            oldest_new = max(self.kernel.near_lags, n_samples) - n_samples  # their lags now, from ...
-            lags = np.arange(int(max(0.0, oldest_new)), self._near_end())  # ... to the first one held already
-            self._absorb(lags, shift=n_samples, span=self.interval)
+            oldest_new = max(self.kernel.near_lags, n_samples) - n_samples  # their lags now, up to the first held
+            self._absorb(int(max(0.0, oldest_new)), self._near_end(), shift=n_samples, span=self.interval)
         self.anchor = self.inputs.copy()
         self.head = (self.head - int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
         self.interval = int(min(n_samples, LONGEST_RAMP))
-        self._stale = True
-        self._refresh_live()
-        self._cache = None
+        self._cache, self._stale = None, True
 
     def displacements(self) -> np.ndarray:
         """w at the contacts (current positions) then at the observers, m (positive down)."""
@@ -157,12 +155,13 @@ class RailStream:
         (the current, still unknown sample left out): the delayed coupling mode's w. The oldest sample
         of then has been overwritten by the step, so its static tail (about 1e-4 of w) is missing."""
         self._refresh_live()
-        receivers = np.concatenate([self.position[:, self._slots(np.array([1]))[0]], self.observers])
+        receivers = np.concatenate([self.position[:, (self.head + 1) % self.kernel.n_lags], self.observers])
+        stencils = self.kernel.point_stencils(receivers.tolist())
         if self.far is None:
-            return self._evaluate_at(receivers, np.arange(1, self.kernel.n_lags), lead=-1)
+            return self._evaluate_at(receivers, stencils, 1, self.kernel.n_lags, lead=-1)
         end = min(self._near_end(), self.kernel.n_lags - 1)
-        far = self.far.values(np.arange(receivers.size), receivers, shift=-1, moving=self._sample(end))
-        return self._fast_evaluate(receivers, np.arange(1, end + 1), lead=-1, far=far)
+        far = self.far.values(stencils, shift=-1, moving=self._sample(end))
+        return self._fast_evaluate(receivers, stencils, 1, end + 1, lead=-1, far=far)
 
     def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
         """Displacement at the contacts one sample ahead, counting the samples of stream lag >= 1 only.
@@ -174,11 +173,11 @@ class RailStream:
         displacement implicitly: w(t + dt) = predicted + C1 F(t) + C0 F(t + dt).
         """
         ahead = self._extrapolated(1, known_lag, velocity)
+        stencils = self.kernel.point_stencils(ahead.tolist())
         if self.far is None:
-            lags = np.arange(1, self.kernel.n_lags)
-            return self._evaluate_at(np.concatenate([ahead, self.observers]), lags, lead=1)[: self.n_contacts]
-        far = self.far.values(np.arange(self.n_contacts), ahead, shift=1)
-        return self._fast_evaluate(ahead, np.arange(1, self._near_end()), lead=1, far=far)
+            return self._evaluate_at(ahead, stencils, 1, self.kernel.n_lags, lead=1)
+        far = self.far.values(stencils, shift=1)
+        return self._fast_evaluate(ahead, stencils, 1, self._near_end(), lead=1, far=far)
 
     def compliances(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(C0, C1), m/N: kernel weights of a contact's own force at lags 0 and 1, one sample ahead (the diagonals
@@ -221,25 +220,45 @@ class RailStream:
 
     def _sample(self, lag: int) -> tuple[np.ndarray, np.ndarray]:
         """(positions, forces) of the contacts' sample at a stream lag."""
-        slot = self._slots(np.array([lag]))[0]
+        slot = (self.head + lag) % self.kernel.n_lags
         return self.position[:, slot], self.force[:, slot]
 
-    def _absorb(self, lags: np.ndarray, shift: float, span: float) -> None:
-        """Hand the committed samples at these stream lags (ascending) to the far field, oldest first, with the
+    def _absorb(self, start: int, stop: int, shift: float, span: float) -> None:
+        """Hand the committed samples at stream lags start..stop - 1 to the far field, oldest first, with the
         weights of `shift` samples later (the live interval having been `span`): a run of equal samples of a
         contact (a standing load, the static start) goes in as one sample with the run's summed weight."""
-        if lags.size == 0:
+        n, last = self.n_contacts, self.kernel.n_lags - 1
+        if stop - start == 1:  # one sample per contact (the steady step): no runs to look for
+            slot = (self.head + start) % self.kernel.n_lags
+            if start == last and span > last + 1 or start + shift != self.kernel.near_lags:
+                lags = np.array([start])
+                weights = np.repeat(self._pole_weights(lags, self._counts(lags, span), shift), n, axis=0)
+            else:  # a single sample of weight lambda^0: exactly 1
+                weights = None
+            stencils = self._stencils[:, :, slot]  # (7, N)
+            self._absorb_samples(list(range(n)), stencils, self.force[:, slot], weights)
             return
-        slots = self._slots(lags)
-        counts = self._counts(lags, span)
-        for contact in range(self.n_contacts):
+        if stop <= start:
+            return
+        lags = np.arange(start, stop)
+        slots, counts = self._slots(lags), self._counts(lags, span)
+        contacts, chosen, weights = [], [], []
+        for contact in range(n):
             position, force = self.position[contact, slots], self.force[contact, slots]
             changes = (position[1:] != position[:-1]) | (force[1:] != force[:-1])
             firsts = np.flatnonzero(np.concatenate([[True], changes]))  # the newest sample of each run
-            run_counts = np.add.reduceat(counts, firsts)
-            order = slice(None, None, -1)  # oldest first
-            weights = self._pole_weights(lags[firsts], run_counts, shift)[order]
-            self.far.absorb(np.full(firsts.size, contact), position[firsts][order], force[firsts][order], weights)
+            oldest_first = slice(None, None, -1)
+            contacts += [contact] * firsts.size
+            chosen += slots[firsts][oldest_first].tolist()
+            weights.append(self._pole_weights(lags[firsts], np.add.reduceat(counts, firsts), shift)[oldest_first])
+        self._absorb_samples(contacts, self._stencils[:, contacts, chosen], self.force[contacts, chosen],
+                             np.concatenate(weights))
+
+    def _absorb_samples(self, contacts: list[int], stencils: np.ndarray, forces: np.ndarray,
+                        weights: np.ndarray | None) -> None:
+        """far.absorb of ring samples: their contacts, their ring stencils (7, k) and forces (k,) N."""
+        amounts = stencils[3:].T * forces[:, None]
+        self.far.absorb(contacts, stencils[0].astype(int).tolist(), stencils[1].astype(int).tolist(), amounts, weights)
 
     def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
         """Contact positions `samples` dt after the current time, linear from lag known_lag (speed or last two)."""
@@ -266,56 +285,67 @@ class RailStream:
         if not self._stale:
             return
         self._stale = False
+        if self.interval == 1:
+            self._refresh_current()
+            return
         lags = np.arange(min(self.interval, self.kernel.n_lags))
         fraction = (self.interval - lags) / self.interval  # 1 at lag 0
         slots = self._slots(lags)
-        for values, start, current in ((self.force, self.anchor[0], self.inputs[0]),
-                                       (self.position, self.anchor[1], self.inputs[1])):
-            values[:, slots] = start[:, None] + (current - start)[:, None] * fraction[None, :]
+        self._samples[:, :, slots] = self.anchor[:, :, None] + (self.inputs - self.anchor)[:, :, None] * fraction
         self._update_stencils(slots)
 
-    def _source_stencils(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.kernel.source_stencil(self.position[:, slots])
+    def _refresh_current(self) -> None:
+        """:meth:`_refresh_live` of a one-sample interval in Python numbers: lag 0 is the inputs (the same
+        arithmetic, fraction 1)."""
+        samples = [[start + (current - start) * 1.0 for start, current in zip(*pair)]
+                   for pair in zip(self.anchor.tolist(), self.inputs.tolist())]
+        self._samples[:, :, self.head] = samples
+        stencils = []
+        for x in samples[1]:
+            bay, first, *weights = self.kernel.point_stencil(x)
+            stencils.append([bay, first, self.kernel.source_keys(bay, first), *weights])
+        self._stencils[:, :, self.head] = list(zip(*stencils))
 
     def _update_stencils(self, slots: np.ndarray) -> None:
-        bay, first, weights = self._source_stencils(slots)
-        self._stencils[0][:, slots], self._stencils[1][:, slots], self._stencils[2][:, slots] = bay, first, weights
+        """The ring's source stencils of these slots, from their positions."""
+        bay, first, weights = self.kernel.source_stencil(self.position[:, slots])
+        rows = self._stencils
+        rows[0][:, slots], rows[1][:, slots], rows[2][:, slots] = bay, first, self.kernel.source_keys(bay, first)
+        rows[3:][:, :, slots] = np.moveaxis(weights, -1, 0)
+
+    def _window(self, start: int, stop: int) -> tuple[np.ndarray, ...]:
+        """(positions, forces, support keys, stencil weights) of the samples at stream lags start..stop - 1: views
+        of the rings, unless the lags wrap around the ring's end."""
+        m, first = self.kernel.n_lags, (self.head + start) % self.kernel.n_lags
+        cut = slice(first, first + stop - start) if first + stop - start <= m else np.arange(first, first + stop - start) % m
+        return self.position[:, cut], self.force[:, cut], self._stencils[2][:, cut], self._stencils[3:][:, :, cut]
 
     def _evaluate(self) -> np.ndarray:
         receivers = np.concatenate([self.inputs[1], self.observers])
+        stencils = self.kernel.point_stencils(receivers.tolist())
         if self.far is None:
-            return self._evaluate_at(receivers, np.arange(self.kernel.n_lags), lead=0)
-        far = self.far.values(np.arange(receivers.size), receivers)
-        return self._fast_evaluate(receivers, np.arange(self._near_end()), lead=0, far=far)
+            return self._evaluate_at(receivers, stencils, 0, self.kernel.n_lags, lead=0)
+        far = self.far.values(stencils)
+        return self._fast_evaluate(receivers, stencils, 0, self._near_end(), lead=0, far=far)
 
-    def _fast_evaluate(self, receivers: np.ndarray, lags: np.ndarray, lead: int, far: np.ndarray) -> np.ndarray:
-        """The fast method's sum over the given stream lags: kernel lag lag + lead < L from the table, the others
-        from the poles (live samples of a long interval, or a sample that will enter the far field), plus far."""
-        near = lags + lead < self.kernel.near_lags
-        poles = lags[~near]
-        if poles.size:
+    def _fast_evaluate(self, receivers: np.ndarray, stencils: Stencils, start: int, stop: int, lead: int,
+                       far: np.ndarray) -> np.ndarray:
+        """The fast method's sum over stream lags start..stop - 1: kernel lag lag + lead < L from the table, the
+        others from the poles (live samples of a long interval, or a sample that will enter the far field), plus far."""
+        split = min(max(self.kernel.near_lags - lead, start), stop)
+        if split < stop:
+            poles = np.arange(split, stop)
             slots = self._slots(poles)
             weights = self._pole_weights(poles, self._counts(poles, self.interval), lead)
             far = far + self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
-        return self._evaluate_at(receivers, lags[near], lead, far=far)
+        return self._evaluate_at(receivers, stencils, start, split, lead, far=far)
 
-    def _evaluate_at(self, receivers: np.ndarray, lags: np.ndarray, lead: int,
+    def _evaluate_at(self, receivers: np.ndarray, stencils: Stencils, start: int, stop: int, lead: int,
                      far: np.ndarray | None = None) -> np.ndarray:
-        """sum over sources and the given stream lags of K_{lag + lead}(receiver, source) F (lags past M dropped),
-        plus the far field's (receiver, source) contributions if given."""
-        lags = lags[(lags + lead < self.kernel.n_lags) & (lags + lead >= 0)]
-        slots = self._slots(lags)
-        bay_s, p0, wp = (a[:, slots] for a in self._stencils)  # (N, L[, 4])
-        xi, force = self.position[:, slots], self.force[:, slots]
-        bay_r, y0, wy = self.kernel.source_stencil(receivers)
-        shape = (receivers.size, self.n_contacts, lags.size)
-        kernel_lags = np.broadcast_to(lags + lead, shape)
-        values = self.kernel.combined(kernel_lags, bay_r[:, None, None] - bay_s[None],
-                                      np.broadcast_to(p0[None], shape), np.broadcast_to(wp[None], shape + (4,)),
-                                      np.broadcast_to(y0[:, None, None], shape),
-                                      np.broadcast_to(wy[:, None, None], shape + (4,)),
-                                      np.abs(receivers[:, None, None] - xi[None]))
-        contributions = np.einsum("rjl,jl->rj", values, force)
+        """sum over sources and stream lags start..stop - 1 of K_{lag + lead}(receiver, source) F (lags past M
+        dropped), plus the far field's (receiver, source) contributions if given."""
+        start, stop = max(start, -lead), min(stop, self.kernel.n_lags - lead)
+        contributions = self.kernel.window_sum(start + lead, receivers, stencils, *self._window(start, max(start, stop)))
         if far is not None:
             contributions += far
         if not self.cross_coupling:
@@ -335,10 +365,10 @@ class RailStream:
         """Continue from a :meth:`snapshot` (bit-identical outputs afterwards)."""
         if state["force"].shape != self.force.shape:
             raise ValueError(f"state has shape {state['force'].shape}, this stream {self.force.shape}")
-        self.force, self.position = state["force"].copy(), state["position"].copy()
+        self.force[:], self.position[:] = state["force"], state["position"]
         self.inputs, self.anchor = state["inputs"].copy(), state["anchor"].copy()
         self.head, self.interval, self._stale = int(state["head"]), int(state["interval"]), True
-        self._stencils = self._source_stencils(np.arange(self.kernel.n_lags))
+        self._update_stencils(np.arange(self.kernel.n_lags))
         if self.method == "fast":
             self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)
             self.far.load(state["far"])
