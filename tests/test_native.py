@@ -19,7 +19,7 @@ import pytest
 from fmu_runner import run
 
 from railgreen import paper_track
-from railgreen.kernel import KernelSettings
+from railgreen.kernel import GreenKernel, KernelSettings
 from railgreen.receptance import static_receptance
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,6 +27,7 @@ from railgreen.build import build_railtrack_fmu
 from railgreen.fmus.fmi.native import CFLAGS, SANITIZE_FLAGS, fmi_headers
 
 COARSE = KernelSettings(dt=1e-4)
+ODD_POLES = KernelSettings(dt=1e-4, far_modes=46)  # 23 poles: the vector loops' last lanes hold one pole, not two
 EQUAL = 1e-12  # relative to each output's largest value: the runtimes differ only in summation order
 OUTPUTS = ["w[1]", "w[2]", "w_obs[1]", "w_pred[1]", "w_pred[2]", "C0[1]", "C1[1]", "C0[2]", "C1[2]"]
 
@@ -97,6 +98,31 @@ def test_native_equals_python_runtime_with_the_default_kernel(default: dict[str,
     """25 us, 0.1 s memory (4000 lags), two contacts: the FMU a user builds by default."""
     difference = _relative_difference(default, inputs=_inputs(200, 2.5e-5), h=2.5e-5)
     assert np.all(difference <= EQUAL), dict(zip(OUTPUTS, difference))
+
+
+@pytest.fixture(scope="module")
+def odd_poles(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    tmp = tmp_path_factory.mktemp("native_odd_poles")
+    return {runtime: _build(tmp, ODD_POLES, runtime) for runtime in ("python", "native")}
+
+
+def test_avx2_and_sse2_loops_give_the_same_bits(odd_poles: dict[str, str], monkeypatch: pytest.MonkeyPatch,
+                                               tmp_path: Path) -> None:
+    """rail_simd.h: the hot loops, compiled for AVX2 and for SSE2, do the same lane-wise IEEE operations, so the
+    CPU changes no output bit; with an odd number of poles (half-filled last lanes) both equal the Python runtime."""
+    if "avx2" not in Path("/proc/cpuinfo").read_text():
+        pytest.skip("this CPU has no AVX2: only the SSE2 loops can run here")
+    with zipfile.ZipFile(odd_poles["native"]) as fmu:
+        fmu.extract("resources/kernel.bin", tmp_path)
+    assert GreenKernel.load(tmp_path / "resources" / "kernel.bin", fast_only=True).poles.size % 2 == 1
+    drive = dict(inputs=_inputs(300, COARSE.dt), h=COARSE.dt)
+    outputs = {}
+    for simd in ("avx2", "sse2"):
+        monkeypatch.setenv("RAILGREEN_SIMD", simd)
+        outputs[simd] = run("drive", fmu=odd_poles["native"], outputs=OUTPUTS, **drive)["outputs"]
+        difference = _relative_difference(odd_poles, **drive)
+        assert np.all(difference <= EQUAL), (simd, dict(zip(OUTPUTS, difference)))
+    assert outputs["avx2"] == outputs["sse2"]
 
 
 def test_a_state_serialized_by_one_runtime_continues_in_the_other(coarse: dict[str, str]) -> None:

@@ -107,7 +107,7 @@ def _fmi3_table(groups: list[Group]) -> list[str]:
 #: the FMI 2.0 layer, the saved states and the model API every native model shares (model_api.h)
 MODEL_LAYER = (FMI_DIR / "model_fmi2.c", FMI_DIR / "model_state.c", FMI_DIR / "model_api.h")
 #: C files a model takes from another model's native runtime: RailContact runs on RailTrack's stream
-ENGINE = {"RailContact": ("RailTrack", ("rail_kernel", "rail_stream", "rail_far"))}
+ENGINE = {"RailContact": ("RailTrack", ("rail_kernel", "rail_stream", "rail_far", "rail_simd"))}
 
 
 def model_sources(model_dir: Path, fmi_version: int = 2) -> list[Path]:

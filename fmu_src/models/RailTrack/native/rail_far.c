@@ -113,11 +113,20 @@ void rg_pole_power(const double *pole, double samples, double *power)
 
 /* cache[n2] (Q (re, im) pairs) times the factors, value by value as cmul: (a + ib)(c + id) = a (c, d) + b (-d, c),
  * whose lanes are a c + b (-d) = a c - b d and a d + b c exactly (turned: the factors' (-d, c)). */
-static void decay_values(double *cache, const double *factor, const double *turned, int64_t n2)
+RG_HOT void decay_lanes(double *cache, const double *factor, const double *turned, int full)
 {
-    for (int64_t q = 0; q < n2; q += 2) {
-        rg_v2d c = RG_LOAD2(cache + q);
-        RG_STORE2(cache + q, RG_RE2(c) * RG_LOAD2(factor + q) + RG_IM2(c) * RG_LOAD2(turned + q));
+    rg_v4d c = RG_LOADN(cache, full);
+    RG_STOREN(cache, RG_RE4(c) * RG_LOADN(factor, full) + RG_IM4(c) * RG_LOADN(turned, full), full);
+}
+
+RG_HOT void decay_values(double *cache, const double *factor, const double *turned, int64_t n2)
+{
+    int64_t q = 0;
+    for (; q + 4 <= n2; q += 4) {
+        decay_lanes(cache + q, factor + q, turned + q, 1);
+    }
+    if (q < n2) {
+        decay_lanes(cache + q, factor + q, turned + q, 0);
     }
 }
 
@@ -158,7 +167,7 @@ void rg_far_begin_decay(rg_far *far, double samples)
 }
 
 /* The pending decay of one source's caches (held keys; empty slots hold zeros). */
-static void settle_source(rg_far *far, int source)
+RG_HOT void settle_source_body(rg_far *far, int source)
 {
     if (!far->pending[source]) {
         return;
@@ -174,6 +183,8 @@ static void settle_source(rg_far *far, int source)
         }
     }
 }
+
+RG_DISPATCH(settle_source, (rg_far *far, int source), (far, source), far->kernel->wide)
 
 void rg_far_settle(rg_far *far)
 {
@@ -212,28 +223,46 @@ static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
                           (size_t)p) * (size_t)far->poles) * 2;
 }
 
-/* cache += sum_a amounts_a r_a (the sample's share at a receiver node, summed in a's order), after the step's decay
- * cache * factor when factor is not NULL: the numbers of decay_values and then the sum, in one pass. */
-static void add_sample(double *cache, const double amounts[4], const double *r0, const double *r1, const double *r2,
-                       const double *r3, const double *factor, const double *turned, int64_t n2)
+/* Lanes q..q+3 (two poles; full = 0: the last pole alone) of cache += sum_a amounts_a r_a (the sample's share at a
+ * receiver node, summed in a's order), after the step's decay cache * factor if `decaying`: the numbers of
+ * decay_lanes and then the sum, in one pass. */
+RG_HOT void add_sample_lanes(double *cache, const double amounts[4], const double *const r[4], int64_t q,
+                             const double *factor, const double *turned, int decaying, int full)
 {
-    rg_v2d a0 = RG_SPLAT2(amounts[0]), a1 = RG_SPLAT2(amounts[1]), a2 = RG_SPLAT2(amounts[2]);
-    rg_v2d a3 = RG_SPLAT2(amounts[3]);
-    if (factor != NULL) {
-        for (int64_t q = 0; q < n2; q += 2) {
-            rg_v2d c = RG_LOAD2(cache + q);
-            rg_v2d sum = a0 * RG_LOAD2(r0 + q) + a1 * RG_LOAD2(r1 + q) + a2 * RG_LOAD2(r2 + q) + a3 * RG_LOAD2(r3 + q);
-            RG_STORE2(cache + q, (RG_RE2(c) * RG_LOAD2(factor + q) + RG_IM2(c) * RG_LOAD2(turned + q)) + sum);
-        }
-        return;
+    rg_v4d sum = RG_SPLAT4(amounts[0]) * RG_LOADN(r[0] + q, full) + RG_SPLAT4(amounts[1]) * RG_LOADN(r[1] + q, full) +
+                 RG_SPLAT4(amounts[2]) * RG_LOADN(r[2] + q, full) + RG_SPLAT4(amounts[3]) * RG_LOADN(r[3] + q, full);
+    rg_v4d c = RG_LOADN(cache + q, full);
+    if (decaying) {
+        c = RG_RE4(c) * RG_LOADN(factor + q, full) + RG_IM4(c) * RG_LOADN(turned + q, full);
     }
-    for (int64_t q = 0; q < n2; q += 2) {
-        rg_v2d sum = a0 * RG_LOAD2(r0 + q) + a1 * RG_LOAD2(r1 + q) + a2 * RG_LOAD2(r2 + q) + a3 * RG_LOAD2(r3 + q);
-        RG_STORE2(cache + q, RG_LOAD2(cache + q) + sum);
+    RG_STOREN(cache + q, c + sum, full);
+}
+
+RG_HOT void add_sample_with(double *cache, const double amounts[4], const double *const r[4], const double *factor,
+                            const double *turned, int decaying, int64_t n2)
+{
+    int64_t q = 0;
+    for (; q + 4 <= n2; q += 4) {
+        add_sample_lanes(cache, amounts, r, q, factor, turned, decaying, 1);
+    }
+    if (q < n2) {
+        add_sample_lanes(cache, amounts, r, q, factor, turned, decaying, 0);
     }
 }
 
-void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight)
+/* cache += the sample's share (residue rows r, the source nodes' amounts), after the step's decay if factor is not
+ * NULL. */
+RG_HOT void add_sample(double *cache, const double amounts[4], const double *const r[4], const double *factor,
+                       const double *turned, int64_t n2)
+{
+    if (factor != NULL) {
+        add_sample_with(cache, amounts, r, factor, turned, 1, n2);
+    } else {
+        add_sample_with(cache, amounts, r, factor, turned, 0, n2);
+    }
+}
+
+RG_HOT void absorb_body(rg_far *far, int source, double position, double force, const double *weight)
 {
     int64_t bay, first, q_count = far->poles, nn = far->nodes, bays = far->kernel->bays;
     double stencil[4];
@@ -281,8 +310,8 @@ void rg_far_absorb(rg_far *far, int source, double position, double force, const
             const double *r0 = residues_at(far, offset, first, node), *r1 = residues_at(far, offset, first + 1, node);
             const double *r2 = residues_at(far, offset, first + 2, node), *r3 = residues_at(far, offset, first + 3, node);
             if (unit) {
-                add_sample(cache, amounts, r0, r1, r2, r3, decaying ? far->factor : NULL, far->turned_factor,
-                           2 * q_count);
+                const double *rows[4] = {r0, r1, r2, r3};
+                add_sample(cache, amounts, rows, decaying ? far->factor : NULL, far->turned_factor, 2 * q_count);
                 continue;
             }
             for (int64_t q = 0; q < q_count; q++) {
@@ -299,19 +328,36 @@ void rg_far_absorb(rg_far *far, int source, double position, double force, const
     }
 }
 
+RG_DISPATCH(absorb, (rg_far *far, int source, double position, double force, const double *weight),
+            (far, source, position, force, weight), far->kernel->wide)
+
+void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight)
+{
+    absorb(far, source, position, force, weight);
+}
+
 /* cache += residue * state, value by value as cmul and then the sum: with the residue (c, d) and the state
  * (a, b), a (c, d) + b (-d, c), whose lanes are a c - b d and a d + b c as cmul's c a - d b and c b + d a
  * (-d: a sign flip, exact). */
-static void add_products(double *cache, const double *residue, const double *state, int64_t n2)
+RG_HOT void add_products_lanes(double *cache, const double *residue, const double *state, int full)
 {
-    for (int64_t q = 0; q < n2; q += 2) {
-        rg_v2d s = RG_LOAD2(state + q), r = RG_LOAD2(residue + q), turned = {-residue[q + 1], residue[q]};
-        RG_STORE2(cache + q, RG_LOAD2(cache + q) + (RG_RE2(s) * r + RG_IM2(s) * turned));
+    rg_v4d s = RG_LOADN(state, full), r = RG_LOADN(residue, full), turned = {-r[1], r[0], -r[3], r[2]};
+    RG_STOREN(cache, RG_LOADN(cache, full) + (RG_RE4(s) * r + RG_IM4(s) * turned), full);
+}
+
+RG_HOT void add_products(double *cache, const double *residue, const double *state, int64_t n2)
+{
+    int64_t q = 0;
+    for (; q + 4 <= n2; q += 4) {
+        add_products_lanes(cache + q, residue + q, state + q, 1);
+    }
+    if (q < n2) {
+        add_products_lanes(cache + q, residue + q, state + q, 0);
     }
 }
 
 /* E of one receiver node (key) from the states of a source, into cache[Q][2]. */
-static void node_value(const rg_far *far, int source, int64_t key, double *cache)
+RG_HOT void node_value_body(const rg_far *far, int source, int64_t key, double *cache)
 {
     int64_t nn = far->nodes, q_count = far->poles, bays = far->kernel->bays;
     int64_t receiver_bay = floor_div(key, nn), node = key - receiver_bay * nn;
@@ -333,6 +379,9 @@ static void node_value(const rg_far *far, int source, int64_t key, double *cache
         cdiv(cache + 2 * q, far->scale + 2 * q, cache + 2 * q);
     }
 }
+
+RG_DISPATCH(node_value, (const rg_far *far, int source, int64_t key, double *cache), (far, source, key, cache),
+            far->kernel->wide)
 
 /* E at a receiver node of a sample at far lag L (entering or leaving the far field): share[Q][2]. */
 static void moving_share(const rg_far *far, int64_t receiver_bay, int64_t node, double position, double force,
@@ -381,8 +430,22 @@ double rg_far_direct(const rg_far *far, double receiver, double position, double
     return total * force;
 }
 
-void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
-                   const double *moving_force, double *out)
+/* The sum of the real parts of a row of n2 / 2 complex values, two at a time. */
+RG_HOT double real_sum(const double *values, int64_t n2)
+{
+    rg_v4d lanes = RG_SPLAT4(0.0);
+    int64_t q = 0;
+    for (; q + 4 <= n2; q += 4) {
+        lanes += RG_LOADN(values + q, 1);
+    }
+    if (q < n2) {
+        lanes += RG_LOADN(values + q, 0);
+    }
+    return lanes[0] + lanes[2];
+}
+
+RG_HOT void values_body(rg_far *far, int row, double position, int shift, const double *moving_position,
+                        const double *moving_force, double *out)
 {
     int64_t bay, first, q_count = far->poles, nn = far->nodes;
     double stencil[4];
@@ -411,11 +474,14 @@ void rg_far_values(rg_far *far, int row, double position, int shift, const doubl
                 moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
             }
             double sum = 0.0;
-            for (int64_t q = 0; q < q_count; q++) {
+            if (shift == 0) {
+                sum = real_sum(cache, 2 * q_count);
+            }
+            for (int64_t q = 0; q < q_count && shift != 0; q++) {
                 double value[2] = {cache[2 * q], cache[2 * q + 1]};
                 if (shift == 1) {
                     cmul(value, far->kernel->poles + 2 * q, value);
-                } else if (shift == -1) {
+                } else {
                     double reduced[2] = {value[0] - share[2 * q], value[1] - share[2 * q + 1]};
                     cdiv(reduced, far->kernel->poles + 2 * q, value);
                 }
@@ -425,4 +491,14 @@ void rg_far_values(rg_far *far, int row, double position, int shift, const doubl
         }
         out[source] = total;
     }
+}
+
+RG_DISPATCH(values, (rg_far *far, int row, double position, int shift, const double *moving_position,
+                     const double *moving_force, double *out),
+            (far, row, position, shift, moving_position, moving_force, out), far->kernel->wide)
+
+void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
+                   const double *moving_force, double *out)
+{
+    values(far, row, position, shift, moving_position, moving_force, out);
 }

@@ -208,6 +208,7 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     k->table_support = near_only ? k->near_support : k->support;
     k->table_reference = near_only ? k->near_reference : k->reference;
     k->table_lags = near_only ? s.near_lags : s.n_lags;
+    k->wide = rg_wide_vectors();
     const float *residues = payload + n_time + n_space + n_rtime + n_rspace;
     size_t pole_pairs = (size_t)(2 * s.poles), nn = (size_t)s.nodes;
     for (size_t n = 0; n < (size_t)s.offsets; n++) { /* [n][p][y] -> [n][y][p] */

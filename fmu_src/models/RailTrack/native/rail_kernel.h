@@ -16,6 +16,8 @@
 #include <stdint.h>
 #include <string.h>
 
+#include "rail_simd.h"
+
 #define RG_KERNEL_MAGIC "RGKERNEL"
 #define RG_KERNEL_VERSION 3u
 #define RG_HASH_LENGTH 64
@@ -34,6 +36,7 @@ typedef struct {
     double node_step;      /* d / J, m */
     int64_t n_poles;       /* Q: far-field poles */
     int64_t near_lags;     /* L: the first far-field lag */
+    int wide;              /* 1: the hot loops run on AVX2 (rail_simd.h), decided at load */
     char hash[RG_HASH_LENGTH + 1];
     double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N (NULL if loaded near-only) */
     double *reference;     /* [Jr+1][M], m/N (NULL if loaded near-only) */
@@ -46,19 +49,6 @@ typedef struct {
                             * receiver node outside the source node, so the far field's reads (all or 4 source nodes
                             * at one receiver node) are contiguous */
 } rg_kernel;
-
-/* Complex values (re, im) as 2-double GCC/Clang vectors (SSE2 on x86-64, plain code elsewhere) for the far
- * field's loops: only lane-wise IEEE operations, so the numbers are those of the scalar code. */
-typedef double rg_v2d __attribute__((vector_size(16)));
-#define RG_LOAD2(p) ((rg_v2d){(p)[0], (p)[1]})
-#define RG_STORE2(p, v)                                                            \
-    do {                                                                           \
-        rg_v2d stored_ = (v);                                                      \
-        memcpy((p), &stored_, sizeof stored_);                                     \
-    } while (0)
-#define RG_RE2(v) ((rg_v2d){(v)[0], (v)[0]}) /* (re, re) */
-#define RG_IM2(v) ((rg_v2d){(v)[1], (v)[1]}) /* (im, im) */
-#define RG_SPLAT2(x) ((rg_v2d){(x), (x)})
 
 /* Read and expand a kernel file (near_only: the tables of lags below L alone, for the fast method); 0 on
  * success, else -1 with a reason in `error`. */

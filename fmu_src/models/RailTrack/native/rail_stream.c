@@ -103,9 +103,17 @@ static int64_t near_end(const rg_stream *s)
 static void pole_weights(const rg_stream *s, int64_t lag, double count, double shift, double *weight)
 {
     const rg_kernel *k = s->kernel;
+    double power = (double)lag + shift - (double)k->near_lags;
+    if (power == 0.0 && count <= 1.0) { /* a sample entering the far field: weight 1 (the common case, cheaply) */
+        for (int64_t q = 0; q < k->n_poles; q++) {
+            weight[2 * q] = 1.0;
+            weight[2 * q + 1] = 0.0;
+        }
+        return;
+    }
     for (int64_t q = 0; q < k->n_poles; q++) {
         const double *pole = k->poles + 2 * q;
-        rg_pole_power(pole, (double)lag + shift - (double)k->near_lags, weight + 2 * q);
+        rg_pole_power(pole, power, weight + 2 * q);
         if (count > 1.0) {
             double rest[2] = {0.0, 0.0}, one_minus[2] = {1.0 - pole[0], -pole[1]};
             if (isfinite(count)) {
@@ -245,32 +253,23 @@ void rg_stream_advance(rg_stream *s, double n_samples)
     refresh_live(s);
 }
 
-/* The hot path (a source and a receiver over all lags) works on two lags at a time with GCC/Clang vector
- * types: SSE2 on x86-64, plain code elsewhere. Each lane does the same IEEE operations as the scalar
- * code, so only the order of the final sums differs from kernel.py's. */
-typedef double v2d __attribute__((vector_size(16)));
-
-static v2d load2(const double *p)
-{
-    v2d v;
-    memcpy(&v, p, sizeof v);
-    return v;
-}
-
+/* The hot path: one receiver and one source over the near lags, 4 lags at a time on rail_simd.h's vectors (each lane
+ * the IEEE operations of the scalar code, so only the order of the final sums differs from kernel.py's). */
 typedef struct {
     double x;            /* receiver position, m */
     int64_t bay, first;  /* receiver stencil */
     double weights[4];
 } receiver;
 
-/* A source's samples in consecutive ring slots (the lags l0.. in order): views into rg_stream, and the range
- * taper of each sample at the receiver (0 beyond the range). */
+/* A source's samples in consecutive ring slots (the lags l0.. in order): views into rg_stream, and per sample its
+ * distance from the receiver (m), its range taper there (0 beyond the range) and its force times the taper where
+ * the reference table reaches (N, 0 elsewhere). The buffers hold 4 zero samples more: whole vectors at the end. */
 #define SEGMENT_LAGS 256
 typedef struct {
-    const double *force, *position, *scaled;  /* scaled: [4][M] from the first sample */
+    const double *scaled;  /* [4][M] from the first sample: F wp_a, N */
     const int64_t *bay, *first;
-    int64_t l0, count;                        /* kernel lag of the first sample, number of samples */
-    double taper[SEGMENT_LAGS];
+    int64_t l0, count;     /* kernel lag of the first sample, number of samples */
+    double distance[SEGMENT_LAGS + 4], taper[SEGMENT_LAGS + 4], loaded[SEGMENT_LAGS + 4];
 } segment;
 
 /* The tables of lags 0..stride-1: the kernel's full ones, or the compact near ones (lags < L). */
@@ -279,75 +278,72 @@ typedef struct {
     int64_t stride;
 } lag_table;
 
-/* F g_ref(|x - xi|, lag) (tapered) of the segment's sample i. */
-static double reference_one(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g, int64_t i)
+/* The reference table's values column[c][lane] (lanes: 4 lags from lag i of the segment) at the 4 nodes from each
+ * lane's first node f[lane] (lanes past the segment's end: its last lag); rows copied whole where the lanes share
+ * their first node. */
+RG_HOT void reference_columns(const lag_table *t, const segment *g, int64_t i, const int64_t f[4], double column[4][4])
 {
-    double distance = fabs(r->x - g->position[i]);
-    if (!(g->taper[i] > 0.0 && distance <= (double)(k->ref_nodes - 1) * k->reference_step)) {
-        return 0.0;
+    int64_t m = t->stride;
+    const double *base = t->reference + g->l0;
+    if (f[0] == f[1] && f[0] == f[2] && f[0] == f[3] && i + 4 <= g->count) {
+        for (int c = 0; c < 4; c++) {
+            memcpy(column[c], base + (f[0] + c) * m + i, 4 * sizeof(double));
+        }
+        return;
     }
-    int64_t r0;
-    double wr[4];
-    rg_stencil(distance / k->reference_step, k->ref_nodes - 1, &r0, wr);
-    const double *column = t->reference + r0 * t->stride + g->l0 + i;
-    double value = wr[0] * column[0] + wr[1] * column[t->stride] + wr[2] * column[2 * t->stride] +
-                   wr[3] * column[3 * t->stride];
-    return g->force[i] * g->taper[i] * value;
+    for (int lane = 0; lane < 4; lane++) {
+        const double *values = base + f[lane] * m + (i + lane < g->count ? i + lane : g->count - 1);
+        for (int c = 0; c < 4; c++) {
+            column[c][lane] = values[c * m];
+        }
+    }
 }
 
-/* sum over the segment of F g_ref(|x - xi|, lag) (tapered), two lags at a time where they share a stencil. */
-static double reference_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
+/* sum over the segment of F g_ref(|x - xi|, lag) (tapered): 4 lags at a time, each on its own stencil (lanes past
+ * the end read the last lag's column and weigh nothing). */
+RG_HOT double reference_sum(const rg_kernel *k, const lag_table *t, const segment *g)
 {
-    int64_t m = t->stride, last = k->ref_nodes - 1, i = 0;
-    double step = k->reference_step, limit = (double)last * step, total = 0.0;
-    v2d paired = {0.0, 0.0};
-    for (; i + 2 <= g->count; i += 2) {
-        double d0 = fabs(r->x - g->position[i]), d1 = fabs(r->x - g->position[i + 1]);
-        if (d0 <= limit && d1 <= limit && g->taper[i] > 0.0 && g->taper[i + 1] > 0.0) {
-            v2d u = (v2d){d0, d1} / (v2d){step, step};
-            int64_t f = rg_stencil_first(u[0], last);
-            if (f == rg_stencil_first(u[1], last)) {
-                v2d s = u - (v2d){(double)f, (double)f}, w[4];
-                LAGRANGE_WEIGHTS(s, w);
-                const double *column = t->reference + f * m + g->l0 + i;
-                paired += load2(g->force + i) * load2(g->taper + i) *
-                          (w[0] * load2(column) + w[1] * load2(column + m) + w[2] * load2(column + 2 * m) +
-                           w[3] * load2(column + 3 * m));
-                continue;
-            }
-        }
-        total += reference_one(k, t, r, g, i) + reference_one(k, t, r, g, i + 1);
+    int64_t last = k->ref_nodes - 1;
+    rg_v4d total = RG_SPLAT4(0.0), step = RG_SPLAT4(k->reference_step);
+    for (int64_t i = 0; i < g->count; i += 4) {
+        rg_v4d u = RG_LOAD4(g->distance + i) / step, w[4];
+        int64_t f[4] = {rg_stencil_first(u[0], last), rg_stencil_first(u[1], last), rg_stencil_first(u[2], last),
+                        rg_stencil_first(u[3], last)};
+        double column[4][4];
+        reference_columns(t, g, i, f, column);
+        rg_v4d s = u - (rg_v4d){(double)f[0], (double)f[1], (double)f[2], (double)f[3]};
+        LAGRANGE_WEIGHTS(s, w);
+        total += RG_LOAD4(g->loaded + i) * (w[0] * RG_LOAD4(column[0]) + w[1] * RG_LOAD4(column[1]) +
+                                            w[2] * RG_LOAD4(column[2]) + w[3] * RG_LOAD4(column[3]));
     }
-    for (; i < g->count; i++) {
-        total += reference_one(k, t, r, g, i);
-    }
-    return total + paired[0] + paired[1];
+    return RG_SUM4(total);
 }
 
 /* Support part of `len` lags on one source stencil from `block` (the table at its first node pair and
  * first lag): sum_l taper(l) sum_a (F wp_a)(l) sum_b wy_b T[a][b][l]. */
-static double run_support(const rg_kernel *k, const lag_table *t, const double *block, const double *scaled,
+RG_HOT double run_support(const rg_kernel *k, const lag_table *t, const double *block, const double *scaled,
                           const double *taper, int64_t len, const double wy[4])
 {
     int64_t m = t->stride, nn = k->nodes, ring = k->n_lags; /* table rows m apart, scaled rows a ring apart */
-    v2d w0 = {wy[0], wy[0]}, w1 = {wy[1], wy[1]}, w2 = {wy[2], wy[2]}, w3 = {wy[3], wy[3]}, paired = {0.0, 0.0};
+    rg_v4d w0 = RG_SPLAT4(wy[0]), w1 = RG_SPLAT4(wy[1]), w2 = RG_SPLAT4(wy[2]), w3 = RG_SPLAT4(wy[3]);
+    rg_v4d lanes = RG_SPLAT4(0.0);
     double tail = 0.0;
     for (int a = 0; a < 4; a++) {
         const double *r0 = block + a * nn * m, *r1 = r0 + m, *r2 = r1 + m, *r3 = r2 + m, *f = scaled + a * ring;
         int64_t i = 0;
-        for (; i + 2 <= len; i += 2) {
-            paired += load2(f + i) * load2(taper + i) *
-                      (w0 * load2(r0 + i) + w1 * load2(r1 + i) + w2 * load2(r2 + i) + w3 * load2(r3 + i));
+        for (; i + 4 <= len; i += 4) {
+            lanes += RG_LOAD4(f + i) * RG_LOAD4(taper + i) *
+                     (w0 * RG_LOAD4(r0 + i) + w1 * RG_LOAD4(r1 + i) + w2 * RG_LOAD4(r2 + i) + w3 * RG_LOAD4(r3 + i));
         }
         for (; i < len; i++) {
             tail += f[i] * taper[i] * (wy[0] * r0[i] + wy[1] * r1[i] + wy[2] * r2[i] + wy[3] * r3[i]);
         }
     }
-    return paired[0] + paired[1] + tail;
+    return RG_SUM4(lanes) + tail;
 }
 
 /* sum over the segment of the support part, in runs of lags whose source stays on one stencil in range. */
-static double support_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
+RG_HOT double support_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
 {
     double total = 0.0;
     for (int64_t i = 0; i < g->count;) {
@@ -371,8 +367,50 @@ static double support_sum(const rg_kernel *k, const lag_table *t, const receiver
     return total;
 }
 
-/* sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source. */
-static double pair_sum(const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t lead)
+/* The segment of `count` samples of source j from ring slot `slot` (kernel lag l0 first) seen from receiver r; 0 if
+ * none of them is in range (the buffers then left unwritten). */
+RG_HOT int fill_segment(const rg_stream *s, int j, const receiver *r, int64_t slot, int64_t l0, int64_t count,
+                        segment *g)
+{
+    const rg_kernel *k = s->kernel;
+    int64_t m = k->n_lags;
+    const double *force = s->force + j * m + slot, *position = s->position + j * m + slot;
+    double reach = (double)(k->ref_nodes - 1) * k->reference_step, nearest = INFINITY, farthest = 0.0;
+    for (int64_t i = 0; i < count; i++) {
+        double distance = fabs(r->x - position[i]);
+        g->distance[i] = distance;
+        nearest = distance < nearest ? distance : nearest;
+        farthest = distance > farthest ? distance : farthest;
+    }
+    if (!(nearest <= k->influence_range)) {
+        return 0;
+    }
+    if (farthest <= k->influence_range - k->taper && farthest <= reach) { /* the common case: all inside, taper 1 */
+        for (int64_t i = 0; i < count; i++) {
+            g->taper[i] = 1.0;
+            g->loaded[i] = force[i]; /* (times the taper 1: exact) */
+        }
+    } else {
+        for (int64_t i = 0; i < count; i++) {
+            double distance = g->distance[i];
+            g->taper[i] = distance <= k->influence_range ? rg_range_taper(k, distance) : 0.0;
+            g->loaded[i] = distance <= reach ? force[i] * g->taper[i] : 0.0;
+        }
+    }
+    for (int64_t i = count; i < count + 4; i++) {
+        g->distance[i] = g->taper[i] = g->loaded[i] = 0.0;
+    }
+    g->scaled = s->scaled + 4 * j * m + slot;
+    g->bay = s->bay + j * m + slot;
+    g->first = s->first + j * m + slot;
+    g->l0 = l0;
+    g->count = count;
+    return 1;
+}
+
+/* *total = sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source. */
+RG_HOT void pair_sum_body(const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t lead,
+                          double *total)
 {
     const rg_kernel *k = s->kernel;
     int64_t m = k->n_lags;
@@ -380,27 +418,20 @@ static double pair_sum(const rg_stream *s, int j, const receiver *r, int64_t lo,
     if (hi + lead <= k->near_lags) { /* only near lags: the compact tables */
         t = (lag_table){k->near_support, k->near_reference, k->near_lags};
     }
-    double total = 0.0;
+    *total = 0.0;
     segment g;
     for (int64_t lag = lo; lag < hi;) {  /* lags run through the ring in order, in segments that do not wrap */
         int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag;
         count = count < SEGMENT_LAGS ? count : SEGMENT_LAGS;
-        g.force = s->force + j * m + slot; /* (field by field: the taper buffer needs no clearing) */
-        g.position = s->position + j * m + slot;
-        g.scaled = s->scaled + 4 * j * m + slot;
-        g.bay = s->bay + j * m + slot;
-        g.first = s->first + j * m + slot;
-        g.l0 = lag + lead;
-        g.count = count;
-        for (int64_t i = 0; i < count; i++) {
-            double distance = fabs(r->x - g.position[i]);
-            g.taper[i] = distance <= k->influence_range ? rg_range_taper(k, distance) : 0.0;
+        if (fill_segment(s, j, r, slot, lag + lead, count, &g)) {
+            *total += reference_sum(k, &t, &g) + support_sum(k, &t, r, &g);
         }
-        total += reference_sum(k, &t, r, &g) + support_sum(k, &t, r, &g);
         lag += count;
     }
-    return total;
 }
+
+RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t lead, double *total),
+            (s, j, r, lo, hi, lead, total), s->kernel->wide)
 
 /* out[r] = sum over sources and stream lags lo..hi-1 of K_{lag + lead}(receiver r, source) F: with the fast
  * method the kernel lags >= L from the poles, plus the far field shifted by `shift` samples, the sample at
@@ -430,7 +461,9 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
         out[r] = 0.0;
         for (int j = 0; j < s->n; j++) {
             if (s->cross_coupling || r >= s->n || r == j) {
-                double total = pair_sum(s, j, &at_r, lo, table_hi, lead) + (s->fast ? far[j] : 0.0);
+                double near;
+                pair_sum(s, j, &at_r, lo, table_hi, lead, &near);
+                double total = near + (s->fast ? far[j] : 0.0);
                 for (int64_t lag = pole_lo; lag < hi; lag++) {
                     pole_weights(s, lag, sample_count(s, lag, (double)s->interval), (double)lead, weight);
                     int64_t at = j * m + slot_of(s, lag);
