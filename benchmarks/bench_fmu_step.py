@@ -6,7 +6,8 @@ Each step is doStep + setReal(F, x) + getReal(w), the co-simulation pattern, wit
 moving at 40 m/s and a 772 Hz force, dt = 25 us. Steady state only: every run first moves the contacts
 for one memory length untimed (a history that still holds the static start is cheaper for the exact
 method). Masters: a loop in C linked with the FMU's sources/ (benchmarks/native_step.c: the runtime's own
-cost), and fmpy's FMU2Slave (Python, ctypes), beside a trivial pythonfmu FMU (fmpy's own cost). The peer
+cost; "SSE2 loops": the same binary with RAILGREEN_SIMD=sse2, as on a CPU without AVX2), and fmpy's FMU2Slave
+(Python, ctypes), beside a trivial pythonfmu FMU (fmpy's own cost). The peer
 is a Newmark step of the time-domain FE model of the same track (benchmarks/fe_newmark.py, ~30 000 DOFs,
 banded Cholesky). Everything is built and timed in this one run: read the ratios, absolute times drift
 with the machine's load (the fast method's C-loop times are the least of three runs). --no-long skips the 1 s memory builds (a few minutes of kernel build the first
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import subprocess
 import tempfile
 import time
@@ -72,18 +74,21 @@ def fmpy_us_per_step(fmu: Path, n: int | None, warmup: int, steps: int) -> float
     return elapsed / steps * 1e6
 
 
-def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1) -> float:
-    """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone): the least of `repeats` runs."""
+def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1, simd: str = "") -> float:
+    """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone): the least of `repeats` runs.
+    simd "sse2": the hot loops' SSE2 compilation even where the CPU has AVX2 (RAILGREEN_SIMD, rail_simd.h)."""
     folder = tmp / (fmu.stem + "_src")
-    with zipfile.ZipFile(fmu) as archive:
-        archive.extractall(folder)
     program = folder / "native_step"
-    sources = [str(ROOT / "benchmarks" / "native_step.c"), *map(str, sorted((folder / "sources").glob("*.c")))]
-    subprocess.run(["cc", *(f for f in CFLAGS if f != "-fPIC"), f"-I{fmi_headers()}", f"-I{folder / 'sources'}",
-                    *sources, "-o", str(program), "-lm", "-lpthread"], check=True)
+    if not program.exists():
+        with zipfile.ZipFile(fmu) as archive:
+            archive.extractall(folder)
+        sources = [str(ROOT / "benchmarks" / "native_step.c"), *map(str, sorted((folder / "sources").glob("*.c")))]
+        subprocess.run(["cc", *(f for f in CFLAGS if f != "-fPIC"), f"-I{fmi_headers()}", f"-I{folder / 'sources'}",
+                        *sources, "-o", str(program), "-lm", "-lpthread"], check=True)
     command = [str(program), str(folder / "resources"), repr(DT), str(warmup), str(steps), repr(SPEED), repr(SPACING),
                repr(FREQUENCY)]
-    return min(float(subprocess.run(command, check=True, capture_output=True, text=True).stdout.split()[0])
+    environment = {**os.environ, "RAILGREEN_SIMD": simd}
+    return min(float(subprocess.run(command, check=True, capture_output=True, text=True, env=environment).stdout.split()[0])
                for _ in range(repeats))
 
 
@@ -100,11 +105,11 @@ class Bench:
             build_railtrack_fmu(contacts=n, out=out, progress=False, runtime=runtime, method=method, settings=settings)
         return out
 
-    def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
+    def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "") -> float:
         """The C loop; the fast method's few microseconds are the least of 3 runs (the exact one's: one run)."""
         warmup = int(round(memory / DT))
         return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, self.steps,
-                             repeats=3 if method == "fast" else 1)
+                             repeats=3 if method == "fast" else 1, simd=simd)
 
     def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
         steps = self.steps if runtime == "native" else self.python_steps
@@ -132,7 +137,9 @@ def main() -> None:
         print("us per step (dt = 25 us: real time needs <= 25); memory 0.1 s, range 6 m unless said")
         print(f"{'':<34}" + "".join(f"{h:>13}" for h in ("fast", "exact", "exact/fast", "FE/fast")))
         for n in (1, 2, 4):
-            for label, measure in (("native, C loop", bench.native), ("native, fmpy", lambda m, k: bench.fmpy("native", m, k)),
+            for label, measure in (("native, C loop", bench.native),
+                                   ("native, C loop, SSE2 loops", lambda m, k: bench.native(m, k, simd="sse2")),
+                                   ("native, fmpy", lambda m, k: bench.fmpy("native", m, k)),
                                    ("Python, fmpy", lambda m, k: bench.fmpy("python", m, k))):
                 fast, exact = measure("fast", n), measure("exact", n)
                 print(_row(f"N = {n}, {label}", [fast, exact, exact / fast, fe / fast]))
