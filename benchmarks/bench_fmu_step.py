@@ -1,6 +1,6 @@
 """Per-step cost of the RailTrack FMU: fast vs exact method, both runtimes, N = 1, 2, 4, memory and range, the FE peer.
 
-    python benchmarks/bench_fmu_step.py [--steps 4000] [--python-steps 1000] [--no-long]
+    python benchmarks/bench_fmu_step.py [--steps 4000] [--python-steps 1000] [--no-long] [--instructions]
 
 Each step is doStep + setReal(F, x) + getReal(w), the co-simulation pattern, with the contacts 2.5 m apart
 moving at 40 m/s and a 772 Hz force, dt = 25 us. Steady state only: every run first moves the contacts
@@ -19,6 +19,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
+import shutil
 import subprocess
 import tempfile
 import time
@@ -74,9 +76,8 @@ def fmpy_us_per_step(fmu: Path, n: int | None, warmup: int, steps: int) -> float
     return elapsed / steps * 1e6
 
 
-def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1, simd: str = "") -> float:
-    """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone): the least of `repeats` runs.
-    simd "sse2": the hot loops' SSE2 compilation even where the CPU has AVX2 (RAILGREEN_SIMD, rail_simd.h)."""
+def c_program(fmu: Path, tmp: Path) -> Path:
+    """benchmarks/native_step.c compiled with the FMU's sources/ (once per FMU), beside its unpacked resources/."""
     folder = tmp / (fmu.stem + "_src")
     program = folder / "native_step"
     if not program.exists():
@@ -85,11 +86,34 @@ def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 
         sources = [str(ROOT / "benchmarks" / "native_step.c"), *map(str, sorted((folder / "sources").glob("*.c")))]
         subprocess.run(["cc", *(f for f in CFLAGS if f != "-fPIC"), f"-I{fmi_headers()}", f"-I{folder / 'sources'}",
                         *sources, "-o", str(program), "-lm", "-lpthread"], check=True)
-    command = [str(program), str(folder / "resources"), repr(DT), str(warmup), str(steps), repr(SPEED), repr(SPACING),
-               repr(FREQUENCY)]
-    environment = {**os.environ, "RAILGREEN_SIMD": simd}
+    return program
+
+
+def _loop_command(program: Path, warmup: int, steps: int) -> list[str]:
+    return [str(program), str(program.parent / "resources"), repr(DT), str(warmup), str(steps), repr(SPEED),
+            repr(SPACING), repr(FREQUENCY)]
+
+
+def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1, simd: str = "") -> float:
+    """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone): the least of `repeats` runs.
+    simd "sse2": the hot loops' SSE2 compilation even where the CPU has AVX2 (RAILGREEN_SIMD, rail_simd.h)."""
+    command, environment = _loop_command(c_program(fmu, tmp), warmup, steps), {**os.environ, "RAILGREEN_SIMD": simd}
     return min(float(subprocess.run(command, check=True, capture_output=True, text=True, env=environment).stdout.split()[0])
                for _ in range(repeats))
+
+
+def c_instructions_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, simd: str = "") -> float:
+    """Instructions per steady step of the C loop counted by valgrind's callgrind (the same count on any idle or
+    busy machine of one instruction set): the difference of a run of warmup + steps and one of warmup + 1 steps."""
+    environment = {**os.environ, "RAILGREEN_SIMD": simd}
+
+    def counted(n: int) -> int:
+        command = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+                   *_loop_command(c_program(fmu, tmp), warmup, n)]
+        log = subprocess.run(command, check=True, capture_output=True, text=True, env=environment).stderr
+        return int(re.search(r"Collected : (\d+)", log).group(1))
+
+    return (counted(steps + 1) - counted(1)) / steps
 
 
 class Bench:
@@ -120,11 +144,25 @@ def _row(label: str, values: list[float | None], width: int = 13) -> str:
     return f"{label:<34}" + "".join(f"{'-' if v is None else f'{v:.2f}':>{width}}" for v in values)
 
 
+def print_instructions(bench: Bench) -> None:
+    """Instructions per steady step of the native C loop, fast method, both compilations of the hot loops."""
+    if shutil.which("valgrind") is None:
+        print("\n(no valgrind: instruction counts skipped)")
+        return
+    print("\ninstructions per step, native C loop, fast method (valgrind callgrind, 1000 steady steps):")
+    for n in (1, 2, 4):
+        fmu, warmup = bench.fmu("native", "fast", n, 0.1, 6.0), int(round(0.1 / DT))
+        wide, plain = (c_instructions_per_step(fmu, bench.tmp, warmup, 1000, simd) for simd in ("", "sse2"))
+        print(f"N = {n}: {wide:9.0f} (AVX2 loops where the CPU has them)   {plain:9.0f} (SSE2 loops)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000, help="timed steps (native)")
     parser.add_argument("--python-steps", type=int, default=1000, help="timed steps (Python runtime)")
     parser.add_argument("--no-long", action="store_true", help="skip the 1 s memory configurations")
+    parser.add_argument("--instructions", action="store_true",
+                        help="also count the native C loop's instructions per step with valgrind (machine-independent)")
     args = parser.parse_args()
     track = TrackParameters.from_toml(default_track_path())
     with tempfile.TemporaryDirectory() as folder:
@@ -143,6 +181,8 @@ def main() -> None:
                                    ("Python, fmpy", lambda m, k: bench.fmpy("python", m, k))):
                 fast, exact = measure("fast", n), measure("exact", n)
                 print(_row(f"N = {n}, {label}", [fast, exact, exact / fast, fe / fast]))
+        if args.instructions:
+            print_instructions(bench)
         print("\nindependence of memory and range (native C loop, N = 2):")
         base = bench.native("fast", 2)
         cases = [("range 20 m", dict(span=20.0))] + ([] if args.no_long else [("memory 1.0 s", dict(memory=1.0))])
