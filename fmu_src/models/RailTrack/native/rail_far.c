@@ -121,13 +121,7 @@ RG_HOT void decay_lanes(double *cache, const double *factor, const double *turne
 
 RG_HOT void decay_values(double *cache, const double *factor, const double *turned, int64_t n2)
 {
-    int64_t q = 0;
-    for (; q + 4 <= n2; q += 4) {
-        decay_lanes(cache + q, factor + q, turned + q, 1);
-    }
-    if (q < n2) {
-        decay_lanes(cache + q, factor + q, turned + q, 0);
-    }
+    RG_EACH_LANES(n2, decay_lanes(cache + q_, factor + q_, turned + q_, full_));
 }
 
 void rg_far_begin_decay(rg_far *far, double samples)
@@ -241,13 +235,7 @@ RG_HOT void add_sample_lanes(double *cache, const double amounts[4], const doubl
 RG_HOT void add_sample_with(double *cache, const double amounts[4], const double *const r[4], const double *factor,
                             const double *turned, int decaying, int64_t n2)
 {
-    int64_t q = 0;
-    for (; q + 4 <= n2; q += 4) {
-        add_sample_lanes(cache, amounts, r, q, factor, turned, decaying, 1);
-    }
-    if (q < n2) {
-        add_sample_lanes(cache, amounts, r, q, factor, turned, decaying, 0);
-    }
+    RG_EACH_LANES(n2, add_sample_lanes(cache, amounts, r, q_, factor, turned, decaying, full_));
 }
 
 /* cache += the sample's share (residue rows r, the source nodes' amounts), after the step's decay if factor is not
@@ -347,13 +335,7 @@ RG_HOT void add_products_lanes(double *cache, const double *residue, const doubl
 
 RG_HOT void add_products(double *cache, const double *residue, const double *state, int64_t n2)
 {
-    int64_t q = 0;
-    for (; q + 4 <= n2; q += 4) {
-        add_products_lanes(cache + q, residue + q, state + q, 1);
-    }
-    if (q < n2) {
-        add_products_lanes(cache + q, residue + q, state + q, 0);
-    }
+    RG_EACH_LANES(n2, add_products_lanes(cache + q_, residue + q_, state + q_, full_));
 }
 
 /* E of one receiver node (key) from the states of a source, into cache[Q][2]. */
@@ -434,13 +416,7 @@ double rg_far_direct(const rg_far *far, double receiver, double position, double
 RG_HOT double real_sum(const double *values, int64_t n2)
 {
     rg_v4d lanes = RG_SPLAT4(0.0);
-    int64_t q = 0;
-    for (; q + 4 <= n2; q += 4) {
-        lanes += RG_LOADN(values + q, 1);
-    }
-    if (q < n2) {
-        lanes += RG_LOADN(values + q, 0);
-    }
+    RG_EACH_LANES(n2, lanes += RG_LOADN(values + q_, full_));
     return lanes[0] + lanes[2];
 }
 

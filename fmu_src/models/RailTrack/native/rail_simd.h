@@ -12,6 +12,7 @@
 #ifndef RAIL_SIMD_H
 #define RAIL_SIMD_H
 
+#include <stdint.h>
 #include <string.h>
 
 typedef double rg_v4d __attribute__((vector_size(32)));
@@ -33,6 +34,20 @@ typedef double rg_v4d __attribute__((vector_size(32)));
     do {                                                                           \
         rg_v4d stored_ = (v);                                                      \
         memcpy((p), &stored_, (full) ? sizeof stored_ : 2 * sizeof(double));       \
+    } while (0)
+/* `call` for each group of lanes of a row of n2 doubles (complex pairs): q_ its first lane, full_ 1 for the groups of
+ * 4, then 0 for a last group of 2 (an odd number of complex values). */
+#define RG_EACH_LANES(n2, call)                                                    \
+    do {                                                                           \
+        int64_t q_ = 0;                                                            \
+        for (; q_ + 4 <= (n2); q_ += 4) {                                          \
+            const int full_ = 1;                                                   \
+            call;                                                                  \
+        }                                                                          \
+        if (q_ < (n2)) {                                                           \
+            const int full_ = 0;                                                   \
+            call;                                                                  \
+        }                                                                          \
     } while (0)
 
 /* A hot body: inlined into both entry points, so that each is compiled for its own instruction set. */
