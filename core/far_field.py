@@ -53,6 +53,7 @@ class FarField:
         self._residue_rows = np.concatenate([rows, np.zeros((1, self.poles.size))]).view(np.float64)
         self._growth = float(np.log(np.max(1.0 / np.abs(self.poles) ** 2))) + 1e-12  # >= log |scale|^2 growth/sample
         self._decay_memo: tuple[float, np.ndarray] | None = None  # (samples, lambda^samples) of the last decay
+        self._slots_memo: tuple[tuple, tuple] = ((), ())  # (first keys, their (rows, cache slots)) of values
         self.reset()
 
     def reset(self) -> None:
@@ -70,6 +71,7 @@ class FarField:
         the last batch) and bound |scale|^2 anew."""
         self._filled: list[int | None] = [None] * self.receivers  # per cache row: the first key it was filled for
         self._rows_memo: tuple[tuple, np.ndarray] | None = None  # (batch, its residue rows), see _residue_index
+        self._claimed: tuple[list[int], list[int]] | None = None  # (sources, bays) of the last batch, all kept
         self._scale_bound = float(np.max(self.scale.real**2 + self.scale.imag**2))  # >= every |scale_q|^2
 
     # ---- time -------------------------------------------------------------------------------------
@@ -94,12 +96,12 @@ class FarField:
         """Add samples, oldest first: source index, their stencils' bay and first node, amounts (k, 4) (force
         times stencil weights, N), pole weights (k, Q) lambda^(lag - L) (None: all exactly 1)."""
         slot = [b % self.bay_slots for b in bay]
-        for source, s, b in zip(sources, slot, bay):  # claim the bays in order: a newer bay takes a slot over,
-            if self.tags[source, s] != b:  # older loads lost
-                self.tags[source, s] = b
-                self.state[source, s] = 0.0
-        kept = [self.tags[source, s] == b for source, s, b in zip(sources, slot, bay)]
         unique = len(set(sources)) == len(sources)  # one sample per source
+        if unique and self._claimed == (sources, bay):  # the last batch's bays: claimed and kept already
+            kept = [True] * len(sources)
+        else:
+            kept = self._claim(sources, slot, bay)
+            self._claimed = (sources, bay) if unique else None
         scaled = self.scale if weights is None else weights * self.scale
         loads = amounts[:, :, None] * scaled[..., None, :]  # (k, 4 nodes, Q)
         if unique:
@@ -111,6 +113,15 @@ class FarField:
             kept = np.array(kept)
             np.add.at(self.state, (np.array(sources)[kept, None], np.array(slot)[kept, None], nodes[kept]), loads[kept])
         self._update_caches(sources, bay, first, amounts, weights, unique)
+
+    def _claim(self, sources: list[int], slot: list[int], bay: list[int]) -> list[bool]:
+        """Claim the bay slots of samples in order (a newer bay takes a slot over, older loads lost): whether each
+        sample's bay still holds its slot."""
+        for source, s, b in zip(sources, slot, bay):
+            if self.tags[source, s] != b:
+                self.tags[source, s] = b
+                self.state[source, s] = 0.0
+        return [self.tags[source, s] == b for source, s, b in zip(sources, slot, bay)]
 
     def _update_caches(self, sources: list[int], bay: list[int], first: list[int], amounts: np.ndarray,
                        weights: np.ndarray | None, unique: bool) -> None:
@@ -151,12 +162,14 @@ class FarField:
         `moving` (positions, forces per source: the sample now at lag L) entered: (E - its share) / lambda.
         """
         n = len(stencils.bay)
-        firsts = [bay * self.nodes + first for bay, first in zip(stencils.bay, stencils.first)]
+        firsts = tuple(bay * self.nodes + first for bay, first in zip(stencils.bay, stencils.first))
         for row, key in enumerate(firsts):
             if self._filled[row] != key:
                 self._fill(row, key)
-        slots = [[(key + a) % CACHE_SLOTS for a in range(4)] for key in firsts]
-        nodes = self.cache.view(np.float64)[np.arange(n)[:, None], :, slots]  # (R, 4 y, S, 2Q)
+        if self._slots_memo[0] != firsts:  # the cache slots of the receivers' stencils (they move slowly)
+            self._slots_memo = (firsts, (np.arange(n)[:, None], np.add.outer(firsts, np.arange(4)) % CACHE_SLOTS))
+        rows, slots = self._slots_memo[1]
+        nodes = self.cache.view(np.float64)[rows, :, slots]  # (R, 4 y, S, 2Q)
         e = np.matmul(stencils.weights[:, None, :], nodes.reshape(n, 4, -1))  # E: (R, 1, S 2Q)
         e = e.reshape(n, self.sources, -1).view(complex)
         if shift == 1:
@@ -164,7 +177,7 @@ class FarField:
         elif shift == -1:
             share = self._share(np.array(stencils.bay), np.array(stencils.first), *moving)
             e = (e - np.einsum("ra,rsaq->rsq", stencils.weights, share)) / self.poles
-        return e.real.sum(axis=-1)
+        return np.add.reduce(e.real, axis=-1)
 
     def direct(self, receivers: np.ndarray, positions: np.ndarray, forces: np.ndarray,
                weights: np.ndarray) -> np.ndarray:

@@ -195,10 +195,10 @@ class GreenKernel:
         lags, bays, nodes, _ = self.support.shape
         self._nodes, self._node_step = nodes, self.spacing / (nodes - 1)
         self._tables = _joint_tables(self.support, self.reference)
-        self._support_lag_rows = np.arange(lags) * (bays * nodes * nodes)
-        self._reference_lag_rows = np.arange(self.reference.shape[0]) * self.reference.shape[1] + self.support.size
-        self._block = (np.arange(4)[:, None] * nodes + np.arange(4)).reshape(16, 1, 1, 1)  # p node a, y node b
-        self._four = np.arange(4).reshape(4, 1, 1, 1)  # the reference stencil's nodes
+        block = (np.arange(4)[:, None] * nodes + np.arange(4)).reshape(16, 1)  # p node a, y node b
+        self._support_rows = block + np.arange(lags) * (bays * nodes * nodes)  # (16, lags): flat index of lag, block
+        reference_lags, reference_nodes = self.reference.shape
+        self._reference_rows = np.arange(4)[:, None] + np.arange(reference_lags) * reference_nodes + self.support.size
         self._untapered = self.influence_range - self.taper  # distances (m) the range taper leaves at 1
 
     @property
@@ -248,48 +248,38 @@ class GreenKernel:
         return first * self._nodes - bay * self._nodes**2
 
     def window_sum(self, lag: int, receivers: np.ndarray, stencils: Stencils, xi: np.ndarray, force: np.ndarray,
-                   keys: np.ndarray, weights: np.ndarray) -> np.ndarray:
+                   keys: np.ndarray, amounts: np.ndarray) -> np.ndarray:
         """sum_l K_{lag + l}(receiver r, xi[j, l]) force[j, l] (m) for every (r, j): (R, N), over a window of W
-        consecutive kernel lags (below ``tabulated_lags``). receivers (R,) m, their :meth:`point_stencils`;
-        xi, force (N, W) m, N; the sources' :meth:`source_keys` (N, W) and stencil weights (4, N, W).
+        consecutive kernel lags (below ``tabulated_lags``); :meth:`combined`'s numbers up to rounding. receivers
+        (R,) m, their :meth:`point_stencils`; xi, force (N, W) m, N; the sources' :meth:`source_keys` (N, W) and
+        stencil weights times force (4, N, W) N.
 
-        Where every distance is inside the untapered range (the taper is 1 exactly, every bay offset within B),
-        one gather of the support blocks and one of the reference stencils; else :meth:`combined`."""
+        Per (receiver, source, lag) the 16 support-block entries and the 4 reference-stencil entries are gathered
+        at once from the joint table and contracted with their weights (force and range taper included). The
+        small axes lead: numpy's inner loops run over the lags."""
+        n_r, (n, width) = receivers.size, xi.shape
+        if width == 0:
+            return np.zeros((n_r, n))
         distance = np.abs(receivers[:, None, None] - xi)
-        if xi.shape[1] == 0 or distance.max() > self._untapered:
-            bay_s, p0, wp = self.source_stencil(xi)
-            bay_r, y0, wy = self.source_stencil(receivers)
-            shape = distance.shape
-            values = self.combined(np.broadcast_to(lag + np.arange(shape[2]), shape), bay_r[:, None, None] - bay_s,
-                                   np.broadcast_to(p0, shape), np.broadcast_to(wp, shape + (4,)),
-                                   np.broadcast_to(y0[:, None, None], shape),
-                                   np.broadcast_to(wy[:, None, None], shape + (4,)), distance)
-            return np.einsum("rjl,jl->rj", values, force)
-        return self._untapered_window(lag, stencils, distance, force, keys, weights)
-
-    def _untapered_window(self, lag: int, stencils: Stencils, distance: np.ndarray, force: np.ndarray,
-                          keys: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        """:meth:`window_sum` where the taper is 1 and every bay offset within B: per (receiver, source, lag) the
-        16 support-block entries and the 4 reference-stencil entries, gathered at once from the joint table and
-        contracted with their weights (force included). The small axes lead: numpy's inner loops run over lags."""
-        n_r, n, width = distance.shape
-        index, factors = np.empty((20, n_r, n, width), np.int64), np.empty((20, n_r, n, width))
+        index, factors = np.empty((20, n_r, n, width), np.int64), np.empty((24, n_r, n, width))
         receiver_keys = [(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)]
-        rows = keys + self._support_lag_rows[lag: lag + width]  # (N, W), exact in float64
-        rows = (rows + np.array(receiver_keys, float)[:, None, None]).astype(np.int64)  # (R, N, W)
-        np.add(rows, self._block, out=index[:16])  # 16 = 4 p x 4 y
-        np.multiply((weights * force)[:, None, None], stencils.weights.T[None, :, :, None, None],
-                    out=factors[:16].reshape(4, 4, n_r, n, width))
+        np.add(keys + np.array(receiver_keys, float)[:, None, None], self._support_rows[:, None, None, lag: lag + width],
+               out=index[:16], casting="unsafe")  # exact integers in float64
+        np.multiply(amounts[:, None, None], stencils.weights.T[None, :, :, None, None],
+                    out=factors[:16].reshape(4, 4, n_r, n, width))  # 16 = 4 p x 4 y
         u = distance / self.reference_step
-        first = (u - 1.0).astype(np.int64)  # max(floor(u) - 1, 0), as _stencil (never near the table's end here)
+        first = (u - 1.0).astype(np.int64)  # max(floor(u) - 1, 0), as _stencil (inside the range: far from its end)
         s = u - first
-        np.add(first + self._reference_lag_rows[lag: lag + width], self._four, out=index[16:])
-        powers = np.empty((4, n_r, n, width))  # force s^k: with LAGRANGE_POWERS the weights, force included
+        np.add(first, self._reference_rows[:, None, None, lag: lag + width], out=index[16:])
+        powers = factors[20:]  # force s^k: with LAGRANGE_POWERS the weights, force included
         powers[0] = force
         for k in (1, 2, 3):
             np.multiply(powers[k - 1], s, out=powers[k])
-        np.dot(LAGRANGE_POWERS.T, powers.reshape(4, -1), out=factors[16:].reshape(4, -1))
-        return np.einsum("krjl,krjl->rj", self._tables.take(index), factors)
+        np.dot(LAGRANGE_POWERS.T, powers.reshape(4, -1), out=factors[16:20].reshape(4, -1))
+        if np.maximum.reduce(distance, axis=None) > self._untapered:  # else the taper is 1 exactly
+            factors[:20] *= range_taper(distance, self.influence_range, self.taper)
+            index *= distance <= self.influence_range  # beyond: taper 0, bays and nodes outside the tables
+        return np.einsum("krjl,krjl->rj", self._tables.take(index), factors[:20])
 
     def evaluate(self, x: np.ndarray, xi: np.ndarray, lag: np.ndarray) -> np.ndarray:
         """K_lag(x, xi), m/N, for broadcastable arrays of receivers x (m), sources xi (m), lags (int)."""

@@ -71,6 +71,11 @@ def samples_of_step(pending: str, current_time: float, step_size: float, dt: flo
         raise Refused(str(refusal)) from None
 
 
+def _why(value: float, limit: float) -> str:
+    """Why a value beyond its limit is refused (the messages' wording)."""
+    return "is not finite" if not np.isfinite(value) else f"is beyond +-{format_real(limit)}"
+
+
 def kernel_hash_bytes(kernel: GreenKernel) -> bytes:
     """The kernel's hash as a state header carries it: 64 bytes, zero-padded."""
     return str(kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]
@@ -109,13 +114,11 @@ class RailTrackModel:
     # ---- variables ----------------------------------------------------------------------------------
     def set_real(self, attribute: str, index: int, value: float) -> None:
         """Set F, x, v (inputs) or x_obs (fixed parameter) element index; Refused if not accepted."""
-        name = f"{attribute}[{index + 1}]"
         if attribute == "x_obs" and self.initialized:
-            raise Refused(f"{name} is a fixed parameter: it can be set only before initialization ends")
+            raise Refused(f"{attribute}[{index + 1}] is a fixed parameter: it can be set only before initialization ends")
         limit = LIMITS[attribute]
         if not abs(value) <= limit:
-            why = "is not finite" if not np.isfinite(value) else f"is beyond +-{format_real(limit)}"
-            self.problem = f"{name} = {format_real(value)} {why}; the last valid value is kept"
+            self.problem = f"{attribute}[{index + 1}] = {format_real(value)} {_why(value, limit)}; the last valid value is kept"
             raise ValueKept(self.problem)
         self.values[attribute][index] = float(value)
         self._outputs = self._coupling = None
@@ -201,18 +204,17 @@ class RailTrackModel:
         """F, x, v at the end of a step of step_size s: each held, or moved by its given derivative times the
         step; x without a derivative moves at v (v = 0: not at all). Refused if one is not finite or beyond
         its limit."""
-        ahead = {}
+        ahead, speeds = {}, self.values["v"]
         for name in INPUTS:
-            ahead[name] = list(self.values[name])
+            values, rates, given, limit = self.values[name], self.derivatives[name], self.given[name], LIMITS[name]
+            moved = ahead[name] = list(values)
             for i in range(self.contacts):
-                rate = self.derivatives[name][i] if self.given[name][i] else (self.values["v"][i] if name == "x" else 0.0)
+                rate = rates[i] if given[i] else (speeds[i] if name == "x" else 0.0)
                 if rate != 0.0:
-                    ahead[name][i] = self.values[name][i] + rate * step_size
-                if not abs(ahead[name][i]) <= LIMITS[name]:
-                    value = ahead[name][i]
-                    why = "is not finite" if not np.isfinite(value) else f"is beyond +-{format_real(LIMITS[name])}"
+                    moved[i] = values[i] + rate * step_size
+                if not abs(moved[i]) <= limit:
                     raise Refused(f"step at t = {format_real(current_time)} refused: extrapolated over the step, "
-                                  f"{name}[{i + 1}] = {format_real(value)} {why}")
+                                  f"{name}[{i + 1}] = {format_real(moved[i])} {_why(moved[i], limit)}")
         return ahead
 
     def _current(self) -> np.ndarray:

@@ -81,10 +81,10 @@ class RailStream:
         self.observers = np.asarray(observers, dtype=float).reshape(-1)
         self.cross_coupling = bool(cross_coupling)
         m, n = kernel.n_lags, self.n_contacts
-        self._samples = np.zeros((2, n, m))  # the rings: (force N, position m) of each contact's samples
-        self.force, self.position = self._samples
-        #: per ring sample, the source stencil of its position: bay, first node, support key, 4 weights
-        self._stencils = np.zeros((7, n, m))
+        #: the rings, per contact and slot: force (N) and position (m) of each sample, then the source stencil of its
+        #: position: bay, first node, support key (kernel.source_keys), 4 weights times the force (N)
+        self._ring = np.zeros((9, n, m))
+        self.force, self.position = self._ring[0], self._ring[1]
         self.head = 0  # ring slot of lag 0 (the current time); slots ascend with the lag
         self.interval = 1  # samples since the last communication point (lags 0..interval-1 are live)
         self.inputs = np.zeros((2, n))  # current (force, position)
@@ -235,8 +235,7 @@ class RailStream:
                 weights = np.repeat(self._pole_weights(lags, self._counts(lags, span), shift), n, axis=0)
             else:  # a single sample of weight lambda^0: exactly 1
                 weights = None
-            stencils = self._stencils[:, :, slot]  # (7, N)
-            self._absorb_samples(list(range(n)), stencils, self.force[:, slot], weights)
+            self._absorb_samples(list(range(n)), self._ring[2:, :, slot], weights)
             return
         if stop <= start:
             return
@@ -251,14 +250,12 @@ class RailStream:
             contacts += [contact] * firsts.size
             chosen += slots[firsts][oldest_first].tolist()
             weights.append(self._pole_weights(lags[firsts], np.add.reduceat(counts, firsts), shift)[oldest_first])
-        self._absorb_samples(contacts, self._stencils[:, contacts, chosen], self.force[contacts, chosen],
-                             np.concatenate(weights))
+        self._absorb_samples(contacts, self._ring[2:, contacts, chosen], np.concatenate(weights))
 
-    def _absorb_samples(self, contacts: list[int], stencils: np.ndarray, forces: np.ndarray,
-                        weights: np.ndarray | None) -> None:
-        """far.absorb of ring samples: their contacts, their ring stencils (7, k) and forces (k,) N."""
-        amounts = stencils[3:].T * forces[:, None]
-        self.far.absorb(contacts, stencils[0].astype(int).tolist(), stencils[1].astype(int).tolist(), amounts, weights)
+    def _absorb_samples(self, contacts: list[int], stencils: np.ndarray, weights: np.ndarray | None) -> None:
+        """far.absorb of ring samples: their contacts and ring stencils (7, k): bay, first, key, amounts."""
+        bay, first = [int(b) for b in stencils[0].tolist()], [int(f) for f in stencils[1].tolist()]
+        self.far.absorb(contacts, bay, first, stencils[3:].T, weights)
 
     def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
         """Contact positions `samples` dt after the current time, linear from lag known_lag (speed or last two)."""
@@ -269,10 +266,10 @@ class RailStream:
         return known + (samples + known_lag) * per_sample
 
     def _checked(self, forces: np.ndarray, positions: np.ndarray) -> np.ndarray:
-        values = np.array([np.asarray(forces, float).reshape(-1), np.asarray(positions, float).reshape(-1)])
+        values = np.array([np.ravel(forces), np.ravel(positions)], float)
         if values.shape != (2, self.n_contacts):
             raise ValueError(f"expected {self.n_contacts} forces and positions, got shape {values.shape}")
-        if not np.all(np.isfinite(values)):
+        if not all(map(math.isfinite, values.flat)):
             raise ValueError(f"forces and positions must be finite, got F={values[0]}, x={values[1]}")
         return values
 
@@ -291,37 +288,36 @@ class RailStream:
         lags = np.arange(min(self.interval, self.kernel.n_lags))
         fraction = (self.interval - lags) / self.interval  # 1 at lag 0
         slots = self._slots(lags)
-        self._samples[:, :, slots] = self.anchor[:, :, None] + (self.inputs - self.anchor)[:, :, None] * fraction
+        self._ring[:2, :, slots] = self.anchor[:, :, None] + (self.inputs - self.anchor)[:, :, None] * fraction
         self._update_stencils(slots)
 
     def _refresh_current(self) -> None:
         """:meth:`_refresh_live` of a one-sample interval in Python numbers: lag 0 is the inputs (the same
         arithmetic, fraction 1)."""
-        samples = [[start + (current - start) * 1.0 for start, current in zip(*pair)]
-                   for pair in zip(self.anchor.tolist(), self.inputs.tolist())]
-        self._samples[:, :, self.head] = samples
-        stencils = []
-        for x in samples[1]:
+        forces, positions = ([start + (current - start) * 1.0 for start, current in zip(*pair)]
+                             for pair in zip(self.anchor.tolist(), self.inputs.tolist()))
+        rows = []
+        for force, x in zip(forces, positions):
             bay, first, *weights = self.kernel.point_stencil(x)
-            stencils.append([bay, first, self.kernel.source_keys(bay, first), *weights])
-        self._stencils[:, :, self.head] = list(zip(*stencils))
+            rows.append([force, x, bay, first, self.kernel.source_keys(bay, first), *(w * force for w in weights)])
+        self._ring[:, :, self.head] = np.array(rows).T
 
     def _update_stencils(self, slots: np.ndarray) -> None:
-        """The ring's source stencils of these slots, from their positions."""
+        """The ring's source stencils of these slots, from their positions and forces."""
         bay, first, weights = self.kernel.source_stencil(self.position[:, slots])
-        rows = self._stencils
-        rows[0][:, slots], rows[1][:, slots], rows[2][:, slots] = bay, first, self.kernel.source_keys(bay, first)
-        rows[3:][:, :, slots] = np.moveaxis(weights, -1, 0)
+        ring = self._ring
+        ring[2][:, slots], ring[3][:, slots], ring[4][:, slots] = bay, first, self.kernel.source_keys(bay, first)
+        ring[5:][:, :, slots] = np.moveaxis(weights * self.force[:, slots, None], -1, 0)
 
     def _window(self, start: int, stop: int) -> tuple[np.ndarray, ...]:
         """(positions, forces, support keys, stencil weights) of the samples at stream lags start..stop - 1: views
         of the rings, unless the lags wrap around the ring's end."""
         m, first = self.kernel.n_lags, (self.head + start) % self.kernel.n_lags
         cut = slice(first, first + stop - start) if first + stop - start <= m else np.arange(first, first + stop - start) % m
-        return self.position[:, cut], self.force[:, cut], self._stencils[2][:, cut], self._stencils[3:][:, :, cut]
+        return self.position[:, cut], self.force[:, cut], self._ring[4][:, cut], self._ring[5:][:, :, cut]
 
     def _evaluate(self) -> np.ndarray:
-        receivers = np.concatenate([self.inputs[1], self.observers])
+        receivers = np.concatenate([self.inputs[1], self.observers]) if self.observers.size else self.inputs[1]
         stencils = self.kernel.point_stencils(receivers.tolist())
         if self.far is None:
             return self._evaluate_at(receivers, stencils, 0, self.kernel.n_lags, lead=0)
@@ -350,7 +346,7 @@ class RailStream:
             contributions += far
         if not self.cross_coupling:
             contributions[: self.n_contacts] *= np.eye(self.n_contacts)
-        return contributions.sum(axis=1)
+        return np.add.reduce(contributions, axis=1)
 
     # ---- state ------------------------------------------------------------------------------------
     def snapshot(self) -> dict:

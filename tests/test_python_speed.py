@@ -1,0 +1,81 @@
+"""The Python runtime's fast paths give the general paths' numbers: the one-gather near-field window, stencils in
+Python floats, the far field's batch of one sample per source, the bounded rescale check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from railgreen import TrackParameters
+from railgreen.far_field import LARGEST_SCALE, FarField
+from railgreen.kernel import KernelSettings
+from railgreen.kernel_build import build_kernel
+from railgreen.streaming import RailStream
+
+
+@pytest.fixture(scope="module")
+def kernel(track: TrackParameters):
+    return build_kernel(track, KernelSettings(dt=2e-4, memory=0.1))[0]
+
+
+def test_point_stencils_are_the_numpy_stencils(kernel) -> None:
+    xs = np.concatenate([np.random.default_rng(1).uniform(-50.0, 50.0, 200), kernel.spacing * np.arange(-3, 4) / 2])
+    bay, first, weights = kernel.source_stencil(xs)
+    stencils = kernel.point_stencils(xs.tolist())
+    assert stencils.bay == bay.tolist() and stencils.first == first.tolist()
+    assert np.array_equal(stencils.weights, weights)  # bit for bit: the same operations
+
+
+@pytest.mark.parametrize("spread", [1.0, 5.5])  # all untapered (one gather), some in the taper (combined)
+def test_window_sum_is_the_sum_of_kernel_values(kernel, spread: float) -> None:
+    rng = np.random.default_rng(2)
+    receivers, xi, force = rng.uniform(-spread, spread, 3), rng.uniform(-spread, spread, (2, 7)), rng.uniform(1, 2, (2, 7))
+    bay, first, weights = kernel.source_stencil(xi)
+    amounts = np.moveaxis(weights * force[..., None], -1, 0)
+    lag = 2
+    total = kernel.window_sum(lag, receivers, kernel.point_stencils(receivers.tolist()), xi, force,
+                              kernel.source_keys(bay, first).astype(float), amounts)
+    direct = np.einsum("rjl,jl->rj", kernel.evaluate(receivers[:, None, None], xi[None], lag + np.arange(7)), force)
+    np.testing.assert_allclose(total, direct, rtol=1e-13, atol=1e-13 * np.abs(direct).max())
+
+
+def test_the_current_sample_is_written_as_the_general_refresh_writes_it(kernel) -> None:
+    stream = RailStream(kernel, 2)
+    stream.start([1e5, 2e5], [0.3, -2.2], speeds=np.array([40.0, 40.0]))
+    stream.set_inputs([1.5e5, 0.5e5], [0.31, -2.19])
+    stream.displacements()  # the one-sample interval: lag 0 written in Python floats
+    written = stream._ring[:, :, stream.head].copy()
+    stream._update_stencils(np.array([stream.head]))  # numpy, from the written position and force
+    assert np.array_equal(stream._ring[:, :, stream.head], written)
+
+
+def test_a_batch_of_one_sample_per_source_adds_as_the_general_batch(kernel) -> None:
+    fields = [FarField(kernel, 2, 3) for _ in range(2)]
+    rng = np.random.default_rng(3)
+    for step in range(30):
+        bay, first = [3, -2], [2 + step % 5, 7 - step % 4]
+        amounts, weights = rng.uniform(0.0, 1.0, (2, 4)), np.exp(1j * rng.uniform(0, 1, (2, kernel.poles.size)))
+        for field in fields:
+            field.values(kernel.point_stencils([0.1 + 0.01 * step, -1.9, 2.5]))  # keys held, as a stream holds them
+            field.decay(1)
+        fields[0].absorb([0, 1], bay, first, amounts, weights)  # unique sources: per-sample slices
+        fields[1].absorb([0, 1, 0, 1], bay * 2, first * 2, np.vstack([amounts / 2] * 2),  # repeated: np.add.at
+                         np.vstack([weights] * 2))
+    for a, b in zip(*(field.arrays() for field in fields)):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
+
+
+def test_the_bounded_rescale_check_rescales_when_the_exact_check_does(kernel) -> None:
+    fields = [FarField(kernel, 1, 1) for _ in range(2)]
+    for field in fields:
+        field.state[:] = 1.0
+    rescaled = False
+    for _ in range(4000):
+        fields[1]._scale_bound = np.inf  # always the exact check
+        for field in fields:
+            field.decay(7)
+        rescaled |= bool(np.all(fields[0].scale == 1.0))
+        assert np.max(np.abs(fields[0].scale)) <= LARGEST_SCALE
+    assert rescaled
+    for a, b in zip(*(field.arrays() for field in fields)):
+        assert np.array_equal(a, b)
