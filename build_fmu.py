@@ -1,7 +1,7 @@
 """Build the RailTrack FMU (FMI 2.0 co-simulation) from a track file: kernel (cached) -> FMU -> validated.
 
     python build_fmu.py [--track FILE.toml] [--contacts N] [--observers X,...] [--out PATH.fmu]
-                        [--dt S] [--memory S] [--range M] [--grid-step M] [--cache-dir DIR]
+                        [--dt S] [--memory S] [--range M] [--grid-step M] [--near-time S] [--cache-dir DIR]
                         [--runtime native|python] [--platforms linux64[,win64]] [--fmi 2|3]
                         [--system rail|one_wheel|bogie] [--model railtrack|wheel]
                         [--contact suspension|wheel|hertz] [--roughness FILE.csv]
@@ -51,6 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--memory", type=float, default=defaults.memory, help="kernel memory, s")
     parser.add_argument("--range", type=float, default=defaults.influence_range, help="influence range, m")
     parser.add_argument("--grid-step", type=float, default=defaults.grid_step, help="kernel grid step in a bay, m")
+    parser.add_argument("--near-time", type=float, default=defaults.near_time,
+                        help="fast method: the lags convolved from the table, s (the older ones from the poles); "
+                             "shorter is cheaper and less accurate (0.8e-3: ~17 %% fewer instructions a step, "
+                             "fast-vs-exact error up to 3.5e-4 of the peak instead of 2.6e-4)")
     parser.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "kernels", help="kernel cache")
     parser.add_argument("--system", choices=sorted({*SYSTEMS, *VEHICLE_SYSTEMS}),
                         help="also pack an SSP system (--out then names the .ssp); vehicle_<contract>: a RailContact FMU "
@@ -78,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, unit, default, text in WHEEL_PARAMETERS:
         parser.add_argument(f"--{name.replace('_', '-')}", type=float, default=default, help=f"wheel {text}, {unit}")
     args = parser.parse_args(argv)
-    settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step)
+    settings = KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.range, grid_step=args.grid_step,
+                              near_time=args.near_time)
     if args.platforms is not None and (args.model == "wheel" or args.system in ("one_wheel", "bogie")):
         parser.error("--platforms applies to the RailTrack FMU alone (--model railtrack, --system rail or none)")
     if args.system in VEHICLE_SYSTEMS:
