@@ -245,12 +245,12 @@ class RailTrackModel:
         dv/dt) and whether each was given (1.0 or 0.0), then the far field."""
         if not self.initialized:
             self.exit_initialization()
-        s = self.stream
+        s = self.stream.snapshot()  # the live samples written, as the native runtime keeps them
         header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, self.contacts, len(self.start_observers), self._fast(),
-                                   self.kernel.n_lags, s.head, s.interval, self.steps_done,
+                                   self.kernel.n_lags, s["head"], s["interval"], self.steps_done,
                                    *(int(self.flags[f]) for f in FLAGS), 0, kernel_hash_bytes(self.kernel))
-        far = [] if s.far is None else [a.ravel() for a in s.far.arrays()]
-        values = np.concatenate([s.force.ravel(), s.position.ravel(), s.inputs.ravel(), s.anchor.ravel(),
+        far = [] if s["far"] is None else [s["far"]]
+        values = np.concatenate([s["force"].ravel(), s["position"].ravel(), s["inputs"].ravel(), s["anchor"].ravel(),
                                  self._current(), self.values["x_obs"], self.started_with,
                                  *(self.derivatives[name] for name in INPUTS), *(self.given[name] for name in INPUTS),
                                  *far])
