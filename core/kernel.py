@@ -38,7 +38,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import struct
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -343,8 +342,7 @@ class GreenKernel:
         header = FILE_HEADER.pack(FILE_MAGIC, FILE_VERSION, len(meta), *shape, self.spacing, self.dt,
                                   self.reference_step, self.influence_range, self.taper, kernel_hash,
                                   file_checksum(body))
-        partial = path.with_name(f"{path.name}.{os.getpid()}.partial")  # one per writer: concurrent builds of one
-        # kernel (parallel test workers, two builds) each replace the file whole, never with a mix of both
+        partial = path.with_name(path.name + ".partial")
         partial.write_bytes(header + body)
         partial.replace(path)
 

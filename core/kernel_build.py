@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 
@@ -212,17 +215,32 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     }
 
 
+@contextmanager
+def _exclusive(lock: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the file `lock` (POSIX flock; on Windows msvcrt's lock of its first byte)."""
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a+b") as handle:
+        if os.name == "nt":
+            import msvcrt
+            msvcrt.locking(handle.fileno(), msvcrt.LK_LOCK, 1)
+        else:
+            import fcntl
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        yield  # released when the file closes
+
+
 def cached_kernel(track: TrackParameters, settings: KernelSettings, cache_dir: Path,
                   progress: bool = False) -> tuple[GreenKernel, Path]:
-    """The kernel from ``cache_dir/<kernel hash>.bin``, built and stored there if missing or unreadable."""
+    """The kernel from ``cache_dir/<kernel hash>.bin``, built and stored there if missing or unreadable. Processes
+    asking for one kernel at once (parallel test workers, two builds) build it once: the others wait for it."""
     key = settings.content_hash(track.content_hash())
     path = Path(cache_dir) / f"{key}.bin"
-    if path.exists():
-        try:
-            return GreenKernel.load(path, expected_hash=key), path
-        except ValueError:
-            path.unlink()  # corrupt or foreign: rebuild
-    kernel, arrays = build_kernel(track, settings, progress)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    kernel.save(path, arrays)
-    return GreenKernel.load(path, expected_hash=key), path
+    with _exclusive(path.with_name(f"{key}.lock")):
+        if path.exists():
+            try:
+                return GreenKernel.load(path, expected_hash=key), path
+            except ValueError:
+                path.unlink()  # corrupt or foreign: rebuild
+        kernel, arrays = build_kernel(track, settings, progress)
+        kernel.save(path, arrays)
+        return GreenKernel.load(path, expected_hash=key), path

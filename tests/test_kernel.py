@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +104,30 @@ def test_cache_reuses_and_repairs(track: TrackParameters, tmp_path: Path) -> Non
     path.write_bytes(b"garbage")  # a damaged cache entry is rebuilt, not trusted
     repaired, _ = cached_kernel(track, settings, tmp_path)
     np.testing.assert_array_equal(repaired.support, first.support)
+
+
+BUILD_ONE = """
+import sys
+from pathlib import Path
+import railgreen.kernel_build as kb
+from railgreen.kernel import KernelSettings
+from railgreen.track import TrackParameters, default_track_path
+built = []
+original = kb.build_kernel
+kb.build_kernel = lambda *a, **k: (built.append(1), original(*a, **k))[1]
+kb.cached_kernel(TrackParameters.from_toml(default_track_path()), KernelSettings(dt=4e-4, memory=0.04, grid_step=0.1),
+                 Path(sys.argv[1]))
+print("built" if built else "loaded")
+"""
+
+
+def test_processes_asking_for_one_kernel_at_once_build_it_once(tmp_path: Path) -> None:
+    """Parallel test workers or two builds: the second waits for the first's kernel instead of building it too."""
+    runs = [subprocess.Popen([sys.executable, "-c", BUILD_ONE, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+            for _ in range(2)]
+    outcomes = sorted(run.communicate(timeout=300)[0].strip() for run in runs)
+    assert outcomes == ["built", "loaded"]
+    assert len(list(tmp_path.glob("*.bin"))) == 1
 
 
 def test_settings_are_validated() -> None:
