@@ -25,7 +25,7 @@ import numpy as np
 
 from .contact import CONTRACT_INPUTS, CONTRACTS, ContactParameters, ContactRail, Exchange, Roughness, Unsprung
 from .kernel import GreenKernel
-from .railtrack import Refused, ValueKept, kernel_hash_bytes, samples_of_step
+from .railtrack import Refused, ValueKept, kernel_hash_bytes, limit_reason, samples_of_step
 from .streaming import format_real
 
 LIMITS = {"F": 1e12, "S": 1e12, "x": 1e9, "v": 1e6, "z": 1.0, "za": 1.0, "vz": 1e3, "vza": 1e3, "r_wheel": 0.1}
@@ -73,8 +73,7 @@ class ContactRailModel:
             return
         name, limit = f"{attribute}[{index + 1}]", LIMITS[attribute]
         if not abs(value) <= limit:
-            why = "is not finite" if not math.isfinite(value) else f"is beyond +-{format_real(limit)}"
-            self.problem = f"{name} = {format_real(value)} {why}; the last valid value is kept"
+            self.problem = f"{name} = {format_real(value)} {limit_reason(value, limit)}; the last valid value is kept"
             raise ValueKept(self.problem)
         self.inputs[attribute][index] = float(value)
         if not self.initialized:

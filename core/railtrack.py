@@ -71,8 +71,8 @@ def samples_of_step(pending: str, current_time: float, step_size: float, dt: flo
         raise Refused(str(refusal)) from None
 
 
-def _why(value: float, limit: float) -> str:
-    """Why a value beyond its limit is refused (the messages' wording)."""
+def limit_reason(value: float, limit: float) -> str:
+    """Why a value beyond its limit is refused (the wording of every model's messages)."""
     return "is not finite" if not np.isfinite(value) else f"is beyond +-{format_real(limit)}"
 
 
@@ -118,7 +118,8 @@ class RailTrackModel:
             raise Refused(f"{attribute}[{index + 1}] is a fixed parameter: it can be set only before initialization ends")
         limit = LIMITS[attribute]
         if not abs(value) <= limit:
-            self.problem = f"{attribute}[{index + 1}] = {format_real(value)} {_why(value, limit)}; the last valid value is kept"
+            self.problem = (f"{attribute}[{index + 1}] = {format_real(value)} {limit_reason(value, limit)}; "
+                            "the last valid value is kept")
             raise ValueKept(self.problem)
         self.values[attribute][index] = float(value)
         self._outputs = self._coupling = None
@@ -214,7 +215,7 @@ class RailTrackModel:
                     moved[i] = values[i] + rate * step_size
                 if not abs(moved[i]) <= limit:
                     raise Refused(f"step at t = {format_real(current_time)} refused: extrapolated over the step, "
-                                  f"{name}[{i + 1}] = {format_real(moved[i])} {_why(moved[i], limit)}")
+                                  f"{name}[{i + 1}] = {format_real(moved[i])} {limit_reason(moved[i], limit)}")
         return ahead
 
     def _current(self) -> np.ndarray:

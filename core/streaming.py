@@ -155,7 +155,7 @@ class RailStream:
         (the current, still unknown sample left out): the delayed coupling mode's w. The oldest sample
         of then has been overwritten by the step, so its static tail (about 1e-4 of w) is missing."""
         self._refresh_live()
-        receivers = np.concatenate([self.position[:, (self.head + 1) % self.kernel.n_lags], self.observers])
+        receivers = np.concatenate([self.position[:, self._slots(1)], self.observers])
         stencils = self.kernel.point_stencils(receivers.tolist())
         if self.far is None:
             return self._evaluate_at(receivers, stencils, 1, self.kernel.n_lags, lead=-1)
@@ -220,7 +220,7 @@ class RailStream:
 
     def _sample(self, lag: int) -> tuple[np.ndarray, np.ndarray]:
         """(positions, forces) of the contacts' sample at a stream lag."""
-        slot = (self.head + lag) % self.kernel.n_lags
+        slot = self._slots(lag)
         return self.position[:, slot], self.force[:, slot]
 
     def _absorb(self, start: int, stop: int, shift: float, span: float) -> None:
@@ -229,7 +229,7 @@ class RailStream:
         contact (a standing load, the static start) goes in as one sample with the run's summed weight."""
         n, last = self.n_contacts, self.kernel.n_lags - 1
         if stop - start == 1:  # one sample per contact (the steady step): no runs to look for
-            slot = (self.head + start) % self.kernel.n_lags
+            slot = self._slots(start)
             if start == last and span > last + 1 or start + shift != self.kernel.near_lags:
                 lags = np.array([start])
                 weights = np.repeat(self._pole_weights(lags, self._counts(lags, span), shift), n, axis=0)
@@ -273,8 +273,8 @@ class RailStream:
             raise ValueError(f"forces and positions must be finite, got F={values[0]}, x={values[1]}")
         return values
 
-    def _slots(self, lags: np.ndarray) -> np.ndarray:
-        """Ring slots of stream lags: lag l sits in slot head + l (the native runtime's layout)."""
+    def _slots(self, lags: np.ndarray | int) -> np.ndarray | int:
+        """Ring slots of stream lags (an array or one lag): lag l sits in slot head + l (the native runtime's layout)."""
         return (self.head + lags) % self.kernel.n_lags
 
     def _refresh_live(self) -> None:
@@ -312,7 +312,7 @@ class RailStream:
     def _window(self, start: int, stop: int) -> tuple[np.ndarray, ...]:
         """(positions, forces, support keys, stencil weights) of the samples at stream lags start..stop - 1: views
         of the rings, unless the lags wrap around the ring's end."""
-        m, first = self.kernel.n_lags, (self.head + start) % self.kernel.n_lags
+        m, first = self.kernel.n_lags, self._slots(start)
         cut = slice(first, first + stop - start) if first + stop - start <= m else np.arange(first, first + stop - start) % m
         return self.position[:, cut], self.force[:, cut], self._ring[4][:, cut], self._ring[5:][:, :, cut]
 
