@@ -420,6 +420,27 @@ RG_HOT double real_sum(const double *values, int64_t n2)
     return lanes[0] + lanes[2];
 }
 
+/* Re sum_q E_q of a cache row seen `shift` samples later: 0 the row itself, 1 E lambda (no sample entering), -1
+ * (E - share) / lambda (before the sample whose E is `share` entered). */
+RG_HOT double shifted_real_sum(const rg_far *far, const double *cache, const double *share, int shift)
+{
+    if (shift == 0) {
+        return real_sum(cache, 2 * far->poles);
+    }
+    double sum = 0.0;
+    for (int64_t q = 0; q < far->poles; q++) {
+        double value[2] = {cache[2 * q], cache[2 * q + 1]};
+        if (shift == 1) {
+            cmul(value, far->kernel->poles + 2 * q, value);
+        } else {
+            double reduced[2] = {value[0] - share[2 * q], value[1] - share[2 * q + 1]};
+            cdiv(reduced, far->kernel->poles + 2 * q, value);
+        }
+        sum += value[0];
+    }
+    return sum;
+}
+
 RG_HOT void values_body(rg_far *far, int row, double position, int shift, const double *moving_position,
                         const double *moving_force, double *out)
 {
@@ -449,21 +470,7 @@ RG_HOT void values_body(rg_far *far, int row, double position, int shift, const 
             if (shift == -1) {
                 moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
             }
-            double sum = 0.0;
-            if (shift == 0) {
-                sum = real_sum(cache, 2 * q_count);
-            }
-            for (int64_t q = 0; q < q_count && shift != 0; q++) {
-                double value[2] = {cache[2 * q], cache[2 * q + 1]};
-                if (shift == 1) {
-                    cmul(value, far->kernel->poles + 2 * q, value);
-                } else {
-                    double reduced[2] = {value[0] - share[2 * q], value[1] - share[2 * q + 1]};
-                    cdiv(reduced, far->kernel->poles + 2 * q, value);
-                }
-                sum += value[0];
-            }
-            total += stencil[a] * sum;
+            total += stencil[a] * shifted_real_sum(far, cache, share, shift);
         }
         out[source] = total;
     }
