@@ -52,6 +52,12 @@ static void expand_rows(const float *time, const float *space, int64_t rank, int
 
 /* Support table of lags 0..m-1 (stride m): stored sources p_j, j < half, and their mirror
  * g(p, y, n) = g(d - p, d - y, -n). */
+/* A table of `count` doubles and RG_TABLE_PADDING zeros after it (the hot loops read whole vectors past a row). */
+static double *padded_table(size_t count)
+{
+    return calloc(count + RG_TABLE_PADDING, sizeof(double));
+}
+
 static void expand_support(double *table, int64_t m, const file_shape *s, const float *time, const float *space,
                            double *rows)
 {
@@ -184,13 +190,13 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     int64_t widest = s.offsets * s.half * s.nodes > s.ref_nodes ? s.offsets * s.half * s.nodes : s.ref_nodes;
     double *rows = malloc((size_t)(EXPAND_BLOCK * widest) * sizeof(double));
     if (!near_only) {
-        k->support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.n_lags) * sizeof(double));
-        k->reference = malloc((size_t)(s.ref_nodes * s.n_lags) * sizeof(double));
+        k->support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * s.n_lags));
+        k->reference = padded_table((size_t)(s.ref_nodes * s.n_lags));
     }
     k->residues = malloc(n_residues * sizeof(double));
     k->poles = malloc((size_t)(2 * s.poles) * sizeof(double));
-    k->near_support = malloc((size_t)(s.offsets * s.nodes * s.nodes * s.near_lags) * sizeof(double));
-    k->near_reference = malloc((size_t)(s.ref_nodes * s.near_lags) * sizeof(double));
+    k->near_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * s.near_lags));
+    k->near_reference = padded_table((size_t)(s.ref_nodes * s.near_lags));
     if (rows == NULL || (!near_only && (k->support == NULL || k->reference == NULL)) || k->residues == NULL ||
         k->poles == NULL || k->near_support == NULL || k->near_reference == NULL) {
         free(payload);

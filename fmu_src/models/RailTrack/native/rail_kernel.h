@@ -22,6 +22,7 @@
 #define RG_KERNEL_VERSION 3u
 #define RG_HASH_LENGTH 64
 #define RG_MAX_POLES 1024 /* far-field poles a kernel file may hold (the runtime's pole buffers are this size) */
+#define RG_TABLE_PADDING 4 /* zeros after each expanded table: a whole vector may be read past its last row */
 
 typedef struct {
     int64_t n_lags;        /* M: lags 0..M-1, one per kernel dt */

@@ -22,11 +22,30 @@ static void update_stencil(rg_stream *s, int j, int64_t slot)
     }
 }
 
-/* Write the live samples: linear from the last communication point (lag `interval`) to the inputs. */
+/* The run of the sample in `slot`, from its older neighbour's (which must be up to date). */
+static void update_run(rg_stream *s, int j, int64_t slot)
+{
+    int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot;
+    int same = slot + 1 < m && s->bay[at + 1] == s->bay[at] && s->first[at + 1] == s->first[at];
+    s->run[at] = same ? s->run[at + 1] + 1 : 1;
+}
+
+/* Every sample's run, the oldest first. */
+static void update_runs(rg_stream *s)
+{
+    for (int64_t lag = s->kernel->n_lags - 1; lag >= 0; lag--) {
+        for (int j = 0; j < s->n; j++) {
+            update_run(s, j, slot_of(s, lag));
+        }
+    }
+}
+
+/* Write the live samples: linear from the last communication point (lag `interval`) to the inputs; the oldest
+ * first, so that each run is counted on from an up-to-date neighbour. */
 static void refresh_live(rg_stream *s)
 {
     int64_t m = s->kernel->n_lags, live = s->interval < m ? s->interval : m;
-    for (int64_t lag = 0; lag < live; lag++) {
+    for (int64_t lag = live - 1; lag >= 0; lag--) {
         double fraction = (double)(s->interval - lag) / (double)s->interval;
         int64_t slot = slot_of(s, lag);
         for (int j = 0; j < s->n; j++) {
@@ -36,12 +55,12 @@ static void refresh_live(rg_stream *s)
                 sample[q] = start + (current - start) * fraction;
             }
             double *force = s->force + j * m + slot, *position = s->position + j * m + slot;
-            if (memcmp(force, &sample[0], sizeof(double)) == 0 && memcmp(position, &sample[1], sizeof(double)) == 0) {
-                continue; /* the same bits (one of several inputs set): the stencil is up to date */
+            if (memcmp(force, &sample[0], sizeof(double)) != 0 || memcmp(position, &sample[1], sizeof(double)) != 0) {
+                *force = sample[0]; /* (the same bits when one of several inputs was set: the stencil is up to date) */
+                *position = sample[1];
+                update_stencil(s, j, slot);
             }
-            *force = sample[0];
-            *position = sample[1];
-            update_stencil(s, j, slot);
+            update_run(s, j, slot);
         }
     }
 }
@@ -60,11 +79,12 @@ int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, cons
     s->position = calloc(ring, sizeof(double));
     s->bay = calloc(ring, sizeof(int64_t));
     s->first = calloc(ring, sizeof(int64_t));
-    s->scaled = calloc(4 * ring, sizeof(double));
+    s->run = calloc(ring, sizeof(int64_t));
+    s->scaled = calloc(4 * ring + RG_TABLE_PADDING, sizeof(double)); /* (whole vectors are read past a run's end) */
     s->inputs = calloc(2 * (size_t)n, sizeof(double));
     s->anchor = calloc(2 * (size_t)n, sizeof(double));
     s->fast = fast;
-    if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->scaled || !s->inputs ||
+    if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->run || !s->scaled || !s->inputs ||
         !s->anchor || (fast && rg_far_init(&s->far, kernel, n, n + n_obs) != 0)) {
         rg_stream_free(s);
         return -1;
@@ -83,6 +103,7 @@ void rg_stream_free(rg_stream *s)
     free(s->position);
     free(s->bay);
     free(s->first);
+    free(s->run);
     free(s->scaled);
     free(s->inputs);
     free(s->anchor);
@@ -180,6 +201,7 @@ void rg_stream_start(rg_stream *s, const double *forces, const double *positions
     }
     s->head = 0;
     s->interval = 1;
+    update_runs(s);
     refresh_live(s);
     if (s->fast) {
         rg_far_reset(&s->far);
@@ -267,8 +289,9 @@ typedef struct {
 #define SEGMENT_LAGS 256
 typedef struct {
     const double *scaled;  /* [4][M] from the first sample: F wp_a, N */
-    const int64_t *bay, *first;
+    const int64_t *bay, *first, *run;
     int64_t l0, count;     /* kernel lag of the first sample, number of samples */
+    int untapered;         /* 1: every sample within the untapered range (taper 1) */
     double distance[SEGMENT_LAGS + 4], taper[SEGMENT_LAGS + 4], loaded[SEGMENT_LAGS + 4];
 } segment;
 
@@ -319,49 +342,67 @@ RG_HOT double reference_sum(const rg_kernel *k, const lag_table *t, const segmen
     return RG_SUM4(total);
 }
 
+/* Lane masks: all four lanes, then the first 1, 2, 3 (the last vector of a run of len lags: lane_masks[len % 4]). */
+static const double lane_masks[4][4] = {{1.0, 1.0, 1.0, 1.0}, {1.0, 0.0, 0.0, 0.0}, {1.0, 1.0, 0.0, 0.0},
+                                        {1.0, 1.0, 1.0, 0.0}};
+
 /* Support part of `len` lags on one source stencil from `block` (the table at its first node pair and
- * first lag): sum_l taper(l) sum_a (F wp_a)(l) sum_b wy_b T[a][b][l]. */
+ * first lag): sum_l taper(l) sum_a (F wp_a)(l) sum_b wy_b T[a][b][l] (taper NULL: 1). Whole vectors: the last one
+ * reads up to 3 lags past the run (finite values of the ring, the table, or their zero padding) and masks them. */
 RG_HOT double run_support(const rg_kernel *k, const lag_table *t, const double *block, const double *scaled,
                           const double *taper, int64_t len, const double wy[4])
 {
     int64_t m = t->stride, nn = k->nodes, ring = k->n_lags; /* table rows m apart, scaled rows a ring apart */
     rg_v4d w0 = RG_SPLAT4(wy[0]), w1 = RG_SPLAT4(wy[1]), w2 = RG_SPLAT4(wy[2]), w3 = RG_SPLAT4(wy[3]);
-    rg_v4d lanes = RG_SPLAT4(0.0);
-    double tail = 0.0;
+    rg_v4d lanes = RG_SPLAT4(0.0), last = RG_LOAD4(lane_masks[len % 4]);
     for (int a = 0; a < 4; a++) {
         const double *r0 = block + a * nn * m, *r1 = r0 + m, *r2 = r1 + m, *r3 = r2 + m, *f = scaled + a * ring;
-        int64_t i = 0;
-        for (; i + 4 <= len; i += 4) {
-            lanes += RG_LOAD4(f + i) * RG_LOAD4(taper + i) *
-                     (w0 * RG_LOAD4(r0 + i) + w1 * RG_LOAD4(r1 + i) + w2 * RG_LOAD4(r2 + i) + w3 * RG_LOAD4(r3 + i));
-        }
-        for (; i < len; i++) {
-            tail += f[i] * taper[i] * (wy[0] * r0[i] + wy[1] * r1[i] + wy[2] * r2[i] + wy[3] * r3[i]);
+        for (int64_t i = 0; i < len; i += 4) {
+            rg_v4d loads = RG_LOAD4(f + i);
+            if (taper != NULL) {
+                loads *= RG_LOAD4(taper + i);
+            }
+            if (i + 4 > len) {
+                loads *= last;
+            }
+            lanes += loads * (w0 * RG_LOAD4(r0 + i) + w1 * RG_LOAD4(r1 + i) + w2 * RG_LOAD4(r2 + i) +
+                              w3 * RG_LOAD4(r3 + i));
         }
     }
-    return RG_SUM4(lanes) + tail;
+    return RG_SUM4(lanes);
 }
 
-/* sum over the segment of the support part, in runs of lags whose source stays on one stencil in range. */
+/* The support part of the segment's lags i..end-1, on one source stencil in range. */
+RG_HOT double run_total(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g, int64_t i,
+                        int64_t end)
+{
+    int64_t offset = r->bay - g->bay[i];
+    if (offset < -k->bays || offset > k->bays) {
+        return 0.0;
+    }
+    const double *block = t->support + (((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first) * t->stride +
+                          g->l0 + i;
+    return run_support(k, t, block, g->scaled + i, g->untapered ? NULL : g->taper + i, end - i, r->weights);
+}
+
+/* sum over the segment of the support part, in runs of lags whose source stays on one stencil in range: the
+ * stream's runs where every sample is untapered, else found here (the same runs where both apply). */
 RG_HOT double support_sum(const rg_kernel *k, const lag_table *t, const receiver *r, const segment *g)
 {
     double total = 0.0;
     for (int64_t i = 0; i < g->count;) {
-        if (!(g->taper[i] > 0.0)) {
+        int64_t end = i + 1;
+        if (g->untapered) {
+            end = i + (g->run[i] < g->count - i ? g->run[i] : g->count - i);
+        } else if (!(g->taper[i] > 0.0)) {
             i++;
             continue;
+        } else {
+            while (end < g->count && g->bay[end] == g->bay[i] && g->first[end] == g->first[i] && g->taper[end] > 0.0) {
+                end++;
+            }
         }
-        int64_t end = i + 1;
-        while (end < g->count && g->bay[end] == g->bay[i] && g->first[end] == g->first[i] && g->taper[end] > 0.0) {
-            end++;
-        }
-        int64_t offset = r->bay - g->bay[i];
-        if (offset >= -k->bays && offset <= k->bays) {
-            const double *block = t->support +
-                                  (((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first) * t->stride +
-                                  g->l0 + i;
-            total += run_support(k, t, block, g->scaled + i, g->taper + i, end - i, r->weights);
-        }
+        total += run_total(k, t, r, g, i, end);
         i = end;
     }
     return total;
@@ -385,7 +426,8 @@ RG_HOT int fill_segment(const rg_stream *s, int j, const receiver *r, int64_t sl
     if (!(nearest <= k->influence_range)) {
         return 0;
     }
-    if (farthest <= k->influence_range - k->taper && farthest <= reach) { /* the common case: all inside, taper 1 */
+    g->untapered = farthest <= k->influence_range - k->taper && farthest <= reach;
+    if (g->untapered) { /* the common case: all inside, taper 1 */
         for (int64_t i = 0; i < count; i++) {
             g->taper[i] = 1.0;
             g->loaded[i] = force[i]; /* (times the taper 1: exact) */
@@ -403,6 +445,7 @@ RG_HOT int fill_segment(const rg_stream *s, int j, const receiver *r, int64_t sl
     g->scaled = s->scaled + 4 * j * m + slot;
     g->bay = s->bay + j * m + slot;
     g->first = s->first + j * m + slot;
+    g->run = s->run + j * m + slot;
     g->l0 = l0;
     g->count = count;
     return 1;
@@ -556,4 +599,5 @@ void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval)
             update_stencil(s, j, slot);
         }
     }
+    update_runs(s);
 }

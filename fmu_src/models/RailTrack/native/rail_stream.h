@@ -25,6 +25,7 @@ typedef struct {
     double *position;      /* ring [n][M], m */
     int64_t *bay;          /* ring [n][M]: source stencil of each sample: bay, first node, */
     int64_t *first;        /* ring [n][M] */
+    int64_t *run;          /* ring [n][M]: samples on that stencil from each slot on toward older lags (to the ring's end) */
     double *scaled;        /* ring [n][4][M]: and force x weights, per weight contiguous in lag */
     int64_t head;          /* ring slot of lag 0 (the current time); lag l sits in slot head + l */
     int64_t interval;      /* samples since the last communication point (at most RG_LONGEST_RAMP) */
