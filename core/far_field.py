@@ -13,9 +13,10 @@ Two kinds of state, per source (contact):
   scale_q = lambda_q^-(steps since it was last 1), so a step touches only the 4 nodes it loads; bays
   live in a ring of :attr:`FarField.bay_slots` slots (the bay of a slot is its ``tag``), so a source
   keeps the history of the last bay_slots / 2 bays or more behind it (>= twice the influence range);
-* ``cache`` (receiver, source, slot, q): E_q at the receiver nodes of :data:`CACHE_SLOTS` slots, keyed
-  by bay * (J + 1) + y (slot = key mod CACHE_SLOTS, so any 8 consecutive nodes fit); a new key is
-  filled from ``state`` (sum over the bays in range), then updated with every sample absorbed.
+* ``cache`` (receiver, slot, q): E_q at the receiver nodes of :data:`CACHE_SLOTS` slots, summed over the
+  sources the receiver sees (all of them with cross coupling; else a contact sees its own, an observer all),
+  keyed by bay * (J + 1) + y (slot = key mod CACHE_SLOTS, so any 8 consecutive nodes fit); a new key is
+  filled from ``state`` (sum over the sources and bays in range), then updated with every sample absorbed.
 
 The runtime's twin is the far-field part of rail_stream.c; both follow this arithmetic in this order.
 """
@@ -28,7 +29,7 @@ import numpy as np
 
 from .kernel import GreenKernel, Stencils, complex_pairs, from_pairs
 
-CACHE_SLOTS = 8  # receiver nodes whose E is kept per (receiver, source): a stencil now and one sample ahead
+CACHE_SLOTS = 8  # receiver nodes whose E is kept per receiver: a stencil now and one sample ahead
 HELD_BEHIND, HELD_AHEAD = 2, 5  # keys kept around a stencil's first key k0: k0 - 2 .. k0 + 5 (others dropped)
 EMPTY = -(2.0**62)  # tag / key of an unused slot (exact in float64: states serialise as float64)
 LARGEST_SCALE = 1e100  # past this |scale| the lazy states are rescaled to scale 1
@@ -40,10 +41,16 @@ def bay_slots(kernel: GreenKernel) -> int:
 
 
 class FarField:
-    """Pole states of the samples older than the near lags, for S sources and R receivers (see module doc)."""
+    """Pole states of the samples older than the near lags, for S sources and R receivers (see module doc): the
+    first S receivers are the contacts, which see only their own source without cross coupling."""
 
-    def __init__(self, kernel: GreenKernel, sources: int, receivers: int) -> None:
+    def __init__(self, kernel: GreenKernel, sources: int, receivers: int, cross_coupling: bool = True) -> None:
         self.kernel, self.sources, self.receivers = kernel, int(sources), int(receivers)
+        rows = np.arange(self.receivers)[:, None]
+        #: (R, S): whether a receiver's far field counts a source's samples
+        self.seen = cross_coupling | (rows >= self.sources) | (rows == np.arange(self.sources)[None, :])
+        self._rows_seeing = [slice(None) if self.seen[:, s].all() else np.flatnonzero(self.seen[:, s])
+                             for s in range(self.sources)]
         self.poles, self.residues = kernel.poles, kernel.residues
         self.nodes = self.residues.shape[1]
         self.bays = (self.residues.shape[0] - 1) // 2
@@ -62,8 +69,8 @@ class FarField:
         self.tags = np.full((self.sources, self.bay_slots), EMPTY)
         self.state = np.zeros((self.sources, self.bay_slots, self.nodes, q), complex)
         self.scale = np.ones(q, complex)
-        self.keys = np.full((self.receivers, self.sources, CACHE_SLOTS), EMPTY)
-        self.cache = np.zeros((self.receivers, self.sources, CACHE_SLOTS, q), complex)
+        self.keys = np.full((self.receivers, CACHE_SLOTS), EMPTY)
+        self.cache = np.zeros((self.receivers, CACHE_SLOTS, q), complex)
         self._forget_derived()
 
     def _forget_derived(self) -> None:
@@ -133,9 +140,11 @@ class FarField:
             sums *= weights[:, None, None, :]
         if unique:
             for k, source in enumerate(sources):
-                self.cache[:, source] += sums[k]
-        else:
-            np.add.at(self.cache.swapaxes(0, 1), np.array(sources), sums)
+                rows = self._rows_seeing[source]
+                self.cache[rows] += sums[k, rows]
+        else:  # in order, sample by sample (as the native runtime adds them)
+            sample, row = np.nonzero(self.seen[:, sources].T)
+            np.add.at(self.cache, row, sums[sample, row])
 
     def _residue_index(self, sources: list[int], bay: list[int], first: list[int]) -> np.ndarray:
         """Residue rows (k, 4 nodes, R, slots) of C(held key's bay - bay, first + a, held key's node) per sample:
@@ -143,20 +152,20 @@ class FarField:
         stay on the same nodes for several steps)."""
         batch = (tuple(sources), tuple(bay), tuple(first))
         if self._rows_memo is None or self._rows_memo[0] != batch:
-            keys = self.keys[:, sources].swapaxes(0, 1)  # (k, R, slots)
-            offset = np.floor_divide(keys, self.nodes) - np.array(bay, float)[:, None, None]
+            keys = self.keys[None]  # (1, R, slots)
+            offset = np.floor_divide(keys, self.nodes) - np.array(bay, float)[:, None, None]  # (k, R, slots)
             rows = (offset + self.bays) * self.nodes**2 + np.mod(keys, self.nodes)
             rows = rows[:, None] + (np.array(first, float) * self.nodes)[:, None, None, None] \
                 + (np.arange(4) * self.nodes)[:, None, None]
-            live = (keys != EMPTY) & (np.abs(offset) <= self.bays)
+            live = (keys != EMPTY) & (np.abs(offset) <= self.bays)  # (k, R, slots)
             self._rows_memo = (batch, np.where(live[:, None], rows, len(self._residue_rows) - 1).astype(np.int64))
         return self._rows_memo[1]
 
     # ---- values -----------------------------------------------------------------------------------
     def values(self, stencils: Stencils, shift: int = 0,
                moving: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-        """Far-field w (m) from each source at the receivers of the first cache rows, their stencils given:
-        (receivers, S).
+        """Far-field w (m) from the sources they see at the receivers of the first cache rows, their stencils
+        given: (receivers,).
 
         shift +1: one sample later with no sample entering (E lambda); -1: one sample earlier, before
         `moving` (positions, forces per source: the sample now at lag L) entered: (E - its share) / lambda.
@@ -169,14 +178,13 @@ class FarField:
         if self._slots_memo[0] != firsts:  # the cache slots of the receivers' stencils (they move slowly)
             self._slots_memo = (firsts, (np.arange(n)[:, None], np.add.outer(firsts, np.arange(4)) % CACHE_SLOTS))
         rows, slots = self._slots_memo[1]
-        nodes = self.cache.view(np.float64)[rows, :, slots]  # (R, 4 y, S, 2Q)
-        e = np.matmul(stencils.weights[:, None, :], nodes.reshape(n, 4, -1))  # E: (R, 1, S 2Q)
-        e = e.reshape(n, self.sources, -1).view(complex)
+        nodes = self.cache.view(np.float64)[rows, slots]  # (R, 4 y, 2Q)
+        e = np.matmul(stencils.weights[:, None, :], nodes)[:, 0].view(complex)  # E: (R, Q)
         if shift == 1:
             e = e * self.poles
         elif shift == -1:
             share = self._share(np.array(stencils.bay), np.array(stencils.first), *moving)
-            e = (e - np.einsum("ra,rsaq->rsq", stencils.weights, share)) / self.poles
+            e = (e - np.einsum("ra,rs,rsaq->rq", stencils.weights, self.seen[:n], share)) / self.poles
         return np.add.reduce(e.real, axis=-1)
 
     def direct(self, receivers: np.ndarray, positions: np.ndarray, forces: np.ndarray,
@@ -211,25 +219,26 @@ class FarField:
     def _fill(self, row: int, first: int) -> None:
         """Compute E for the cache keys first .. first + 3 of a row that are not held yet (from the source states)
         and drop the held keys far from them (a moving receiver leaves its old nodes: no more updates for them)."""
-        held = self.keys[row]  # (S, slots), a view
+        held = self.keys[row]  # (slots,), a view
         far = (held != EMPTY) & ((held < first - HELD_BEHIND) | (held > first + HELD_AHEAD))
         if far.any():
             held[far] = EMPTY
             self.cache[row][far] = 0.0
         keys = first + np.arange(4)
         slots = keys % CACHE_SLOTS
-        for source, a in zip(*np.nonzero(held[:, slots] != keys)):
-            held[source, slots[a]] = keys[a]
-            self.cache[row, source, slots[a]] = self._node_value(source, int(keys[a]))
+        for a in np.flatnonzero(held[slots] != keys):
+            held[slots[a]] = keys[a]
+            self.cache[row, slots[a]] = self._node_value(row, int(keys[a]))
         self._rows_memo = None
         self._filled[row] = first
 
-    def _node_value(self, source: int, key: int) -> np.ndarray:
+    def _node_value(self, row: int, key: int) -> np.ndarray:
+        """E (Q,) at one receiver node (key) of a row, from the states of the sources it sees."""
         receiver_bay, node = divmod(key, self.nodes)
-        offset = receiver_bay - self.tags[source]
-        live = (self.tags[source] != EMPTY) & (np.abs(offset) <= self.bays)
-        blocks = self.residues[offset[live].astype(np.int64) + self.bays, :, node]  # (bays, p, Q)
-        return np.einsum("bpq,bpq->q", blocks, self.state[source, live]) / self.scale
+        offset = receiver_bay - self.tags  # (S, bay slots)
+        live = (self.tags != EMPTY) & (np.abs(offset) <= self.bays) & self.seen[row][:, None]
+        blocks = self.residues[offset[live].astype(np.int64) + self.bays, :, node]  # (source bays, p, Q)
+        return np.einsum("bpq,bpq->q", blocks, self.state[live]) / self.scale
 
     # ---- state ------------------------------------------------------------------------------------
     def arrays(self) -> list[np.ndarray]:

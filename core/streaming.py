@@ -112,7 +112,7 @@ class RailStream:
         self._update_stencils(lags)
         self._refresh_live()
         if self.method == "fast":
-            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)
+            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size, self.cross_coupling)
             self._absorb(self.kernel.near_lags, self.kernel.n_lags, shift=0, span=math.inf)
         self._cache = None
 
@@ -329,21 +329,22 @@ class RailStream:
         """The fast method's sum over stream lags start..stop - 1: kernel lag lag + lead < L from the table, the
         others from the poles (live samples of a long interval, or a sample that will enter the far field), plus far."""
         split = min(max(self.kernel.near_lags - lead, start), stop)
+        direct = None
         if split < stop:
             poles = np.arange(split, stop)
             slots = self._slots(poles)
             weights = self._pole_weights(poles, self._counts(poles, self.interval), lead)
-            far = far + self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
-        return self._evaluate_at(receivers, stencils, start, split, lead, far=far)
+            direct = self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
+        return far + self._evaluate_at(receivers, stencils, start, split, lead, pairs=direct)
 
     def _evaluate_at(self, receivers: np.ndarray, stencils: Stencils, start: int, stop: int, lead: int,
-                     far: np.ndarray | None = None) -> np.ndarray:
+                     pairs: np.ndarray | None = None) -> np.ndarray:
         """sum over sources and stream lags start..stop - 1 of K_{lag + lead}(receiver, source) F (lags past M
-        dropped), plus the far field's (receiver, source) contributions if given."""
+        dropped), plus further (receiver, source) contributions if given."""
         start, stop = max(start, -lead), min(stop, self.kernel.n_lags - lead)
         contributions = self.kernel.window_sum(start + lead, receivers, stencils, *self._window(start, max(start, stop)))
-        if far is not None:
-            contributions += far
+        if pairs is not None:
+            contributions += pairs
         if not self.cross_coupling:
             contributions[: self.n_contacts] *= np.eye(self.n_contacts)
         return np.add.reduce(contributions, axis=1)
@@ -366,6 +367,6 @@ class RailStream:
         self.head, self.interval, self._stale = int(state["head"]), int(state["interval"]), True
         self._update_stencils(np.arange(self.kernel.n_lags))
         if self.method == "fast":
-            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size)
+            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size, self.cross_coupling)
             self.far.load(state["far"])
         self._cache = None

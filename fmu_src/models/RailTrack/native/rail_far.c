@@ -40,23 +40,23 @@ size_t rg_far_count(const rg_kernel *kernel, int sources, int receivers)
 {
     size_t w = (size_t)rg_far_bay_slots(kernel), q = (size_t)kernel->n_poles, s = (size_t)sources;
     size_t r = (size_t)receivers;
-    return s * w + s * w * (size_t)kernel->nodes * q * 2 + 2 * q + r * s * RG_CACHE_SLOTS +
-           r * s * RG_CACHE_SLOTS * q * 2;
+    return s * w + s * w * (size_t)kernel->nodes * q * 2 + 2 * q + r * RG_CACHE_SLOTS + r * RG_CACHE_SLOTS * q * 2;
 }
 
-int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers)
+int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers, int cross_coupling)
 {
     memset(far, 0, sizeof *far);
     far->kernel = kernel;
     far->sources = sources;
     far->receivers = receivers;
+    far->cross_coupling = cross_coupling;
     far->bay_slots = rg_far_bay_slots(kernel);
     far->poles = kernel->n_poles;
     far->nodes = kernel->nodes;
     far->count = rg_far_count(kernel, sources, receivers);
     far->values = malloc(far->count * sizeof(double));
     far->factor = malloc((size_t)(4 * far->poles) * sizeof(double));
-    far->pending = calloc((size_t)sources + 1, 1);
+    far->pending = calloc((size_t)receivers + 1, 1);
     if (far->values == NULL || far->factor == NULL || far->pending == NULL) {
         rg_far_free(far);
         return -1;
@@ -67,7 +67,7 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
     far->state = far->tags + s * w;
     far->scale = far->state + s * w * (size_t)far->nodes * q * 2;
     far->keys = far->scale + 2 * q;
-    far->cache = far->keys + (size_t)receivers * s * RG_CACHE_SLOTS;
+    far->cache = far->keys + (size_t)receivers * RG_CACHE_SLOTS;
     rg_far_reset(far);
     return 0;
 }
@@ -85,7 +85,7 @@ void rg_far_free(rg_far *far)
 void rg_far_reset(rg_far *far)
 {
     memset(far->values, 0, far->count * sizeof(double));
-    memset(far->pending, 0, (size_t)far->sources);
+    memset(far->pending, 0, (size_t)far->receivers);
     size_t w = (size_t)far->bay_slots, s = (size_t)far->sources, r = (size_t)far->receivers;
     for (size_t i = 0; i < s * w; i++) {
         far->tags[i] = RG_EMPTY;
@@ -93,7 +93,7 @@ void rg_far_reset(rg_far *far)
     for (int64_t q = 0; q < far->poles; q++) {
         far->scale[2 * q] = 1.0;
     }
-    for (size_t i = 0; i < r * s * RG_CACHE_SLOTS; i++) {
+    for (size_t i = 0; i < r * RG_CACHE_SLOTS; i++) {
         far->keys[i] = RG_EMPTY;
     }
 }
@@ -138,7 +138,7 @@ void rg_far_begin_decay(rg_far *far, double samples)
         double squared = scale[2 * q] * scale[2 * q] + scale[2 * q + 1] * scale[2 * q + 1];
         keep = keep && squared <= RG_LARGEST_SCALE * RG_LARGEST_SCALE; /* false for inf and NaN too */
     }
-    memset(far->pending, 1, (size_t)far->sources);
+    memset(far->pending, 1, (size_t)far->receivers);
     if (keep) {
         memcpy(far->scale, scale, (size_t)(2 * q_count) * sizeof(double));
         return;
@@ -160,31 +160,34 @@ void rg_far_begin_decay(rg_far *far, double samples)
     }
 }
 
-/* The pending decay of one source's caches (held keys; empty slots hold zeros). */
-RG_HOT void settle_source_body(rg_far *far, int source)
+/* The pending decay of one receiver's caches (held keys; empty slots hold zeros). */
+RG_HOT void settle_row_body(rg_far *far, int row)
 {
-    if (!far->pending[source]) {
+    if (!far->pending[row]) {
         return;
     }
-    far->pending[source] = 0;
+    far->pending[row] = 0;
     int64_t n2 = 2 * far->poles;
-    for (int row = 0; row < far->receivers; row++) {
-        size_t entry = ((size_t)row * (size_t)far->sources + (size_t)source) * RG_CACHE_SLOTS;
-        for (size_t e = entry; e < entry + RG_CACHE_SLOTS; e++) {
-            if (far->keys[e] != RG_EMPTY) {
-                decay_values(far->cache + e * (size_t)n2, far->factor, far->turned_factor, n2);
-            }
+    for (size_t e = (size_t)row * RG_CACHE_SLOTS; e < (size_t)(row + 1) * RG_CACHE_SLOTS; e++) {
+        if (far->keys[e] != RG_EMPTY) {
+            decay_values(far->cache + e * (size_t)n2, far->factor, far->turned_factor, n2);
         }
     }
 }
 
-RG_DISPATCH(settle_source, (rg_far *far, int source), (far, source), far->kernel->wide)
+RG_DISPATCH(settle_row, (rg_far *far, int row), (far, row), far->kernel->wide)
 
 void rg_far_settle(rg_far *far)
 {
-    for (int source = 0; source < far->sources; source++) {
-        settle_source(far, source);
+    for (int row = 0; row < far->receivers; row++) {
+        settle_row(far, row);
     }
+}
+
+/* 1 if receiver row sees the source: with cross coupling every row, else a contact only its own (observers all). */
+static int sees(const rg_far *far, int row, int source)
+{
+    return far->cross_coupling || row >= far->sources || row == source;
 }
 
 void rg_far_decay(rg_far *far, double samples)
@@ -200,15 +203,14 @@ static inline const double *residues_at(const rg_far *far, int64_t offset, int64
     return far->kernel->residues + ((((offset + far->kernel->bays) * nn + y) * nn + p) * far->poles) * 2;
 }
 
-static double *cache_at(const rg_far *far, int row, int source, int64_t slot)
+static double *cache_at(const rg_far *far, int row, int64_t slot)
 {
-    return far->cache + ((((size_t)row * (size_t)far->sources + (size_t)source) * RG_CACHE_SLOTS + (size_t)slot) *
-                         (size_t)far->poles) * 2;
+    return far->cache + (((size_t)row * RG_CACHE_SLOTS + (size_t)slot) * (size_t)far->poles) * 2;
 }
 
-static double *key_at(const rg_far *far, int row, int source, int64_t slot)
+static double *key_at(const rg_far *far, int row, int64_t slot)
 {
-    return far->keys + ((size_t)row * (size_t)far->sources + (size_t)source) * RG_CACHE_SLOTS + (size_t)slot;
+    return far->keys + (size_t)row * RG_CACHE_SLOTS + (size_t)slot;
 }
 
 static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
@@ -274,19 +276,22 @@ RG_HOT void absorb_body(rg_far *far, int source, double position, double force, 
             state[q] += amounts[a] * scaled_weight[q];
         }
     }
-    int decaying = far->pending[source]; /* the step's decay goes with this sample (first of the step) */
-    if (decaying && !unit) {
-        settle_source(far, source);
-        decaying = 0;
-    }
-    far->pending[source] = 0;
     for (int row = 0; row < far->receivers; row++) {
+        if (!sees(far, row, source)) {
+            continue;
+        }
+        int decaying = far->pending[row]; /* the step's decay goes with the row's first sample of the step */
+        if (decaying && !unit) {
+            settle_row(far, row);
+            decaying = 0;
+        }
+        far->pending[row] = 0;
         for (int64_t s = 0; s < RG_CACHE_SLOTS; s++) {
-            double key = *key_at(far, row, source, s);
+            double key = *key_at(far, row, s);
             if (key == RG_EMPTY) {
                 continue;
             }
-            double *cache = cache_at(far, row, source, s);
+            double *cache = cache_at(far, row, s);
             int64_t node_key = (int64_t)key, receiver_bay = floor_div(node_key, nn), offset = receiver_bay - bay;
             if (offset < -bays || offset > bays) {
                 if (decaying) {
@@ -338,23 +343,28 @@ RG_HOT void add_products(double *cache, const double *residue, const double *sta
     RG_EACH_LANES(n2, add_products_lanes(cache + q_, residue + q_, state + q_, full_));
 }
 
-/* E of one receiver node (key) from the states of a source, into cache[Q][2]. */
-RG_HOT void node_value_body(const rg_far *far, int source, int64_t key, double *cache)
+/* E of one receiver node (key) of a row from the states of the sources it sees, into cache[Q][2]. */
+RG_HOT void node_value_body(const rg_far *far, int row, int64_t key, double *cache)
 {
     int64_t nn = far->nodes, q_count = far->poles, bays = far->kernel->bays;
     int64_t receiver_bay = floor_div(key, nn), node = key - receiver_bay * nn;
     memset(cache, 0, (size_t)(2 * q_count) * sizeof(double));
-    for (int64_t slot = 0; slot < far->bay_slots; slot++) {
-        double tag = far->tags[(size_t)source * (size_t)far->bay_slots + (size_t)slot];
-        if (tag == RG_EMPTY) {
+    for (int source = 0; source < far->sources; source++) {
+        if (!sees(far, row, source)) {
             continue;
         }
-        int64_t offset = receiver_bay - (int64_t)tag;
-        if (offset < -bays || offset > bays) {
-            continue;
-        }
-        for (int64_t p = 0; p < nn; p++) {
-            add_products(cache, residues_at(far, offset, p, node), state_at(far, source, slot, p), 2 * q_count);
+        for (int64_t slot = 0; slot < far->bay_slots; slot++) {
+            double tag = far->tags[(size_t)source * (size_t)far->bay_slots + (size_t)slot];
+            if (tag == RG_EMPTY) {
+                continue;
+            }
+            int64_t offset = receiver_bay - (int64_t)tag;
+            if (offset < -bays || offset > bays) {
+                continue;
+            }
+            for (int64_t p = 0; p < nn; p++) {
+                add_products(cache, residues_at(far, offset, p, node), state_at(far, source, slot, p), 2 * q_count);
+            }
         }
     }
     for (int64_t q = 0; q < q_count; q++) {
@@ -362,17 +372,16 @@ RG_HOT void node_value_body(const rg_far *far, int source, int64_t key, double *
     }
 }
 
-RG_DISPATCH(node_value, (const rg_far *far, int source, int64_t key, double *cache), (far, source, key, cache),
+RG_DISPATCH(node_value, (const rg_far *far, int row, int64_t key, double *cache), (far, row, key, cache),
             far->kernel->wide)
 
-/* E at a receiver node of a sample at far lag L (entering or leaving the far field): share[Q][2]. */
-static void moving_share(const rg_far *far, int64_t receiver_bay, int64_t node, double position, double force,
-                          double *share)
+/* share[Q][2] += E at a receiver node of a sample at far lag L (entering or leaving the far field). */
+static void add_moving_share(const rg_far *far, int64_t receiver_bay, int64_t node, double position, double force,
+                             double *share)
 {
     int64_t bay, first, q_count = far->poles, bays = far->kernel->bays;
     double stencil[4];
     rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
-    memset(share, 0, (size_t)(2 * q_count) * sizeof(double));
     int64_t offset = receiver_bay - bay;
     if (offset < -bays || offset > bays) {
         return;
@@ -449,39 +458,44 @@ RG_HOT void values_body(rg_far *far, int row, double position, int shift, const 
     rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
     int64_t first_key = bay * nn + first;
     rg_far_settle(far);
-    for (int source = 0; source < far->sources; source++) {
-        for (int64_t slot = 0; slot < RG_CACHE_SLOTS; slot++) { /* drop the keys a moving receiver left */
-            double *held = key_at(far, row, source, slot);
-            if (*held != RG_EMPTY && (*held < (double)(first_key - RG_HELD_BEHIND) ||
-                                      *held > (double)(first_key + RG_HELD_AHEAD))) {
-                *held = RG_EMPTY;
-                memset(cache_at(far, row, source, slot), 0, (size_t)(2 * q_count) * sizeof(double));
-            }
+    for (int64_t slot = 0; slot < RG_CACHE_SLOTS; slot++) { /* drop the keys a moving receiver left */
+        double *held = key_at(far, row, slot);
+        if (*held != RG_EMPTY && (*held < (double)(first_key - RG_HELD_BEHIND) ||
+                                  *held > (double)(first_key + RG_HELD_AHEAD))) {
+            *held = RG_EMPTY;
+            memset(cache_at(far, row, slot), 0, (size_t)(2 * q_count) * sizeof(double));
         }
-        double total = 0.0;
-        for (int a = 0; a < 4; a++) {
-            int64_t key = bay * nn + first + a, slot = ((key % RG_CACHE_SLOTS) + RG_CACHE_SLOTS) % RG_CACHE_SLOTS;
-            double *stored = key_at(far, row, source, slot), *cache = cache_at(far, row, source, slot);
-            if (*stored != (double)key) {
-                *stored = (double)key;
-                node_value(far, source, key, cache);
-            }
-            double share[2 * RG_MAX_POLES];
-            if (shift == -1) {
-                moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
-            }
-            total += stencil[a] * shifted_real_sum(far, cache, share, shift);
-        }
-        out[source] = total;
     }
+    double total = 0.0;
+    for (int a = 0; a < 4; a++) {
+        int64_t key = bay * nn + first + a, slot = ((key % RG_CACHE_SLOTS) + RG_CACHE_SLOTS) % RG_CACHE_SLOTS;
+        double *stored = key_at(far, row, slot), *cache = cache_at(far, row, slot);
+        if (*stored != (double)key) {
+            *stored = (double)key;
+            node_value(far, row, key, cache);
+        }
+        double share[2 * RG_MAX_POLES];
+        if (shift == -1) {
+            memset(share, 0, (size_t)(2 * q_count) * sizeof(double));
+            for (int source = 0; source < far->sources; source++) {
+                if (sees(far, row, source)) {
+                    add_moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
+                }
+            }
+        }
+        total += stencil[a] * shifted_real_sum(far, cache, share, shift);
+    }
+    *out = total;
 }
 
 RG_DISPATCH(values, (rg_far *far, int row, double position, int shift, const double *moving_position,
                      const double *moving_force, double *out),
             (far, row, position, shift, moving_position, moving_force, out), far->kernel->wide)
 
-void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
-                   const double *moving_force, double *out)
+double rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
+                     const double *moving_force)
 {
-    values(far, row, position, shift, moving_position, moving_force, out);
+    double total;
+    values(far, row, position, shift, moving_position, moving_force, &total);
+    return total;
 }

@@ -1,9 +1,9 @@
 /*
  * railgreen native runtime: the far field of the fast method, the C twin of core/far_field.py (FarField):
  * the samples older than the near lags as decaying pole states on track-fixed nodes, lazily scaled node
- * loads per source and bay slot, and E_q at the receiver nodes of 8 cache slots per (receiver, source).
- * All of it lives in one float64 array in the order the state is serialised: tags [S][W], state
- * [S][W][J+1][Q][2], scale [Q][2], keys [R][S][8], cache [R][S][8][Q][2] (complex values as re, im).
+ * loads per source and bay slot, and E_q at the receiver nodes of 8 cache slots per receiver (summed over the
+ * sources it sees). All of it lives in one float64 array in the order the state is serialised: tags [S][W], state
+ * [S][W][J+1][Q][2], scale [Q][2], keys [R][8], cache [R][8][Q][2] (complex values as re, im).
  */
 #ifndef RAIL_FAR_H
 #define RAIL_FAR_H
@@ -19,12 +19,14 @@
 typedef struct {
     const rg_kernel *kernel;
     int sources, receivers;
+    int cross_coupling; /* 0: a contact's row sees only its own source (observers see all); the stream's flag, set
+                         * by it at each start and resume */
     int64_t bay_slots, poles, nodes;
     double *values;  /* the whole state, serialised order */
     double *tags, *state, *scale, *keys, *cache; /* views into values */
     size_t count;    /* doubles in values */
-    /* not state: the last decay's factors lambda^samples as (re, im) and turned by i (-im, re), and per source
-     * whether its caches still wait for that decay (rg_far_begin_decay: applied with its next sample) */
+    /* not state: the last decay's factors lambda^samples as (re, im) and turned by i (-im, re), and per receiver
+     * whether its caches still wait for that decay (rg_far_begin_decay: applied with its first sample) */
     double *factor, *turned_factor;
     unsigned char *pending;
 } rg_far;
@@ -33,24 +35,24 @@ typedef struct {
 int64_t rg_far_bay_slots(const rg_kernel *kernel);
 /* float64 values of the far state of S sources and R receivers. */
 size_t rg_far_count(const rg_kernel *kernel, int sources, int receivers);
-int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers);
+int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers, int cross_coupling);
 void rg_far_free(rg_far *far);
 /* No history: zero states, empty slots. */
 void rg_far_reset(rg_far *far);
 /* Time moves on by samples kernel steps (a whole number >= 1). */
 void rg_far_decay(rg_far *far, double samples);
-/* The same in two parts, for a step that absorbs samples: the states now, each source's caches with its first
- * rg_far_absorb (in the same pass over them), and those of sources that absorbed none in rg_far_settle, which
+/* The same in two parts, for a step that absorbs samples: the states now, each receiver's caches with the first
+ * rg_far_absorb it sees (in the same pass over them), and those that saw none in rg_far_settle, which
  * must follow before anything else reads or writes the far field. Same numbers as rg_far_decay. */
 void rg_far_begin_decay(rg_far *far, double samples);
 void rg_far_settle(rg_far *far);
 /* Add one sample of a source: position (m), force (N), pole weights weight[Q][2] (lambda^(lag - L)). */
 void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight);
-/* Far-field w (m) at a receiver (cache row, position m) from each source: out[S]. shift +1: one sample
+/* Far-field w (m) at a receiver (cache row, position m) from the sources it sees. shift +1: one sample
  * later with no sample entering (E lambda); -1: one sample earlier, before the samples (moving_position[S],
  * moving_force[S]) now at lag L entered ((E - share) / lambda); 0: now. */
-void rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
-                   const double *moving_force, double *out);
+double rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
+                     const double *moving_force);
 /* Re sum_q weight_q C_q(receiver, source) F (m) of one sample (position m, force N) that is not in the
  * states, at a receiver position (m): the fast method's live samples older than L. */
 double rg_far_direct(const rg_far *far, double receiver, double position, double force, const double *weight);

@@ -85,7 +85,7 @@ int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, cons
     s->anchor = calloc(2 * (size_t)n, sizeof(double));
     s->fast = fast;
     if (!s->observers || !s->force || !s->position || !s->bay || !s->first || !s->run || !s->scaled || !s->inputs ||
-        !s->anchor || (fast && rg_far_init(&s->far, kernel, n, n + n_obs) != 0)) {
+        !s->anchor || (fast && rg_far_init(&s->far, kernel, n, n + n_obs, cross_coupling) != 0)) {
         rg_stream_free(s);
         return -1;
     }
@@ -204,6 +204,7 @@ void rg_stream_start(rg_stream *s, const double *forces, const double *positions
     update_runs(s);
     refresh_live(s);
     if (s->fast) {
+        s->far.cross_coupling = s->cross_coupling; /* (which sources each receiver's far field counts) */
         rg_far_reset(&s->far);
         absorb_lags(s, s->kernel->near_lags, m, 0.0, INFINITY);
     }
@@ -483,7 +484,7 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
                         int64_t lead, int shift, int64_t moving, double *out)
 {
     int64_t m = s->kernel->n_lags, slot = slot_of(s, moving);
-    double far[s->n], moving_position[s->n], moving_force[s->n];
+    double moving_position[s->n], moving_force[s->n];
     for (int j = 0; j < s->n; j++) {
         moving_position[j] = s->position[j * m + slot];
         moving_force[j] = s->force[j * m + slot];
@@ -498,15 +499,11 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
     for (int r = 0; r < n_receivers; r++) {
         receiver at_r = {.x = receivers[r]}; /* its stencil, once for all sources */
         rg_bay_stencil(s->kernel, at_r.x, &at_r.bay, &at_r.first, at_r.weights);
-        if (s->fast) {
-            rg_far_values(&s->far, r, receivers[r], shift, moving_position, moving_force, far);
-        }
-        out[r] = 0.0;
+        out[r] = s->fast ? rg_far_values(&s->far, r, receivers[r], shift, moving_position, moving_force) : 0.0;
         for (int j = 0; j < s->n; j++) {
             if (s->cross_coupling || r >= s->n || r == j) {
-                double near;
-                pair_sum(s, j, &at_r, lo, table_hi, lead, &near);
-                double total = near + (s->fast ? far[j] : 0.0);
+                double total;
+                pair_sum(s, j, &at_r, lo, table_hi, lead, &total);
                 for (int64_t lag = pole_lo; lag < hi; lag++) {
                     pole_weights(s, lag, sample_count(s, lag, (double)s->interval), (double)lead, weight);
                     int64_t at = j * m + slot_of(s, lag);
@@ -594,6 +591,7 @@ void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval)
     int64_t m = s->kernel->n_lags;
     s->head = head;
     s->interval = interval;
+    s->far.cross_coupling = s->cross_coupling;
     for (int j = 0; j < s->n; j++) {
         for (int64_t slot = 0; slot < m; slot++) {
             update_stencil(s, j, slot);
