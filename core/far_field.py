@@ -16,9 +16,12 @@ Two kinds of state, per source (contact):
 * ``cache`` (receiver, slot, q): E_q at the receiver nodes of :data:`CACHE_SLOTS` slots, summed over the
   sources the receiver sees (all of them with cross coupling; else a contact sees its own, an observer all),
   keyed by bay * (J + 1) + y (slot = key mod CACHE_SLOTS, so any 8 consecutive nodes fit); a new key is
-  filled from ``state`` (sum over the sources and bays in range), then updated with every sample absorbed.
+  filled from ``state`` (sum over the sources and bays in range), then updated with every batch absorbed.
 
-The runtime's twin is the far-field part of rail_stream.c; both follow this arithmetic in this order.
+Both hold the far field at its own time: the stream moves it on every FAR_BATCH samples and hands it the
+samples that crossed lag L meanwhile, one source's at a time (:meth:`FarField.absorb`: their loads summed on the
+nodes they touch, so a held node takes a batch once, not every sample); the receivers read it ``later`` samples
+on (:meth:`FarField.values`). The runtime's twin is rail_far.c; both follow this arithmetic in this order.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import math
 
 import numpy as np
 
-from .kernel import GreenKernel, Stencils, complex_pairs, from_pairs
+from .kernel import FAR_BATCH, GreenKernel, Stencils, complex_pairs, from_pairs
 
 CACHE_SLOTS = 8  # receiver nodes whose E is kept per receiver: a stencil now and one sample ahead
 HELD_BEHIND, HELD_AHEAD = 2, 5  # keys kept around a stencil's first key k0: k0 - 2 .. k0 + 5 (others dropped)
@@ -55,11 +58,10 @@ class FarField:
         self.nodes = self.residues.shape[1]
         self.bays = (self.residues.shape[0] - 1) // 2
         self.bay_slots = bay_slots(kernel)
-        #: residue rows [(n + B) (J+1) + p] (J+1) + y of Q complex values as 2Q floats (re, im), then a zero row
-        rows = np.ascontiguousarray(self.residues).reshape(-1, self.poles.size)
-        self._residue_rows = np.concatenate([rows, np.zeros((1, self.poles.size))]).view(np.float64)
         self._growth = float(np.log(np.max(1.0 / np.abs(self.poles) ** 2))) + 1e-12  # >= log |scale|^2 growth/sample
         self._decay_memo: tuple[float, np.ndarray] | None = None  # (samples, lambda^samples) of the last decay
+        #: lambda^k for k = -1 .. FAR_BATCH (row k + 1): a batch's pole weights, the far field seen k samples later
+        self._powers = np.array([1.0 / self.poles] + [self.poles ** k for k in range(FAR_BATCH + 1)])
         self._slots_memo: tuple[tuple, tuple] = ((), ())  # (first keys, their (rows, cache slots)) of values
         self.reset()
 
@@ -74,18 +76,17 @@ class FarField:
         self._forget_derived()
 
     def _forget_derived(self) -> None:
-        """After a reset or load: forget what was derived from the keys (the rows filled, the residue rows of
-        the last batch) and bound |scale|^2 anew."""
+        """After a reset or load: forget what was derived from the keys (the rows filled) and bound |scale|^2
+        anew."""
         self._filled: list[int | None] = [None] * self.receivers  # per cache row: the first key it was filled for
-        self._rows_memo: tuple[tuple, np.ndarray] | None = None  # (batch, its residue rows), see _residue_index
-        self._claimed: tuple[list[int], list[int]] | None = None  # (sources, bays) of the last batch, all kept
         self._scale_bound = float(np.max(self.scale.real**2 + self.scale.imag**2))  # >= every |scale_q|^2
 
     # ---- time -------------------------------------------------------------------------------------
     def decay(self, samples: float) -> None:
         """Move time on by `samples` kernel steps (a whole number >= 1, any size)."""
         if self._decay_memo is None or self._decay_memo[0] != samples:
-            self._decay_memo = (samples, self.poles ** samples)
+            tabled = samples <= FAR_BATCH  # (a batch: the table's lambda^k, as the native runtime's)
+            self._decay_memo = (samples, self._powers[int(samples) + 1] if tabled else self.poles ** samples)
         factor = self._decay_memo[1]
         self.cache *= factor  # (empty slots hold zeros)
         scale = self.scale / factor
@@ -101,74 +102,62 @@ class FarField:
     def absorb(self, sources: list[int], bay: list[int], first: list[int], amounts: np.ndarray,
                weights: np.ndarray | None) -> None:
         """Add samples, oldest first: source index, their stencils' bay and first node, amounts (k, 4) (force
-        times stencil weights, N), pole weights (k, Q) lambda^(lag - L) (None: all exactly 1)."""
-        slot = [b % self.bay_slots for b in bay]
-        unique = len(set(sources)) == len(sources)  # one sample per source
-        if unique and self._claimed == (sources, bay):  # the last batch's bays: claimed and kept already
-            kept = [True] * len(sources)
-        else:
-            kept = self._claim(sources, slot, bay)
-            self._claimed = (sources, bay) if unique else None
-        scaled = self.scale if weights is None else weights * self.scale
-        loads = amounts[:, :, None] * scaled[..., None, :]  # (k, 4 nodes, Q)
-        if unique:
-            for k, (source, s, p) in enumerate(zip(sources, slot, first)):
-                if kept[k]:
-                    self.state[source, s, p: p + 4] += loads[k]
-        else:
-            nodes = np.array(first)[:, None] + np.arange(4)
-            kept = np.array(kept)
-            np.add.at(self.state, (np.array(sources)[kept, None], np.array(slot)[kept, None], nodes[kept]), loads[kept])
-        self._update_caches(sources, bay, first, amounts, weights, unique)
+        times stencil weights, N), pole weights (k, Q) lambda^(lag - L) at the far field's time (None: all 1).
 
-    def _claim(self, sources: list[int], slot: list[int], bay: list[int]) -> list[bool]:
-        """Claim the bay slots of samples in order (a newer bay takes a slot over, older loads lost): whether each
-        sample's bay still holds its slot."""
-        for source, s, b in zip(sources, slot, bay):
+        They go in as the native runtime takes them, in batches: the consecutive samples of one source, their
+        loads summed on the nodes they touch, into the states and the caches once (a batch ends early where a
+        sample's bay takes over a bay slot the batch has loaded: that slot's older loads are lost after it)."""
+        weights = np.ones((len(sources), self.poles.size), complex) if weights is None else weights
+        start = 0
+        for end in range(1, len(sources) + 1):
+            if end == len(sources) or sources[end] != sources[start] or self._takes_over(sources[start: end + 1],
+                                                                                         bay[start: end + 1]):
+                self._absorb_batch(sources[start], bay[start:end], first[start:end], amounts[start:end],
+                                   weights[start:end])
+                start = end
+
+    def _takes_over(self, sources: list[int], bay: list[int]) -> bool:
+        """Whether the last sample's bay takes over a bay slot that the others (one source's) load."""
+        slot = bay[-1] % self.bay_slots
+        return self.tags[sources[-1], slot] != bay[-1] and any(b % self.bay_slots == slot for b in bay[:-1])
+
+    def _absorb_batch(self, source: int, bay: list[int], first: list[int], amounts: np.ndarray,
+                      weights: np.ndarray) -> None:
+        """One source's samples: the bay slots claimed in order, the loads on the touched (slot, node) entries into
+        the states (times the scale) and into the held caches of the receivers that see the source."""
+        slots = np.array(bay) % self.bay_slots
+        for s, b in zip(slots.tolist(), bay):
             if self.tags[source, s] != b:
                 self.tags[source, s] = b
                 self.state[source, s] = 0.0
-        return [self.tags[source, s] == b for source, s, b in zip(sources, slot, bay)]
+        entries = (slots * self.nodes + np.array(first))[:, None] + np.arange(4)  # (k, 4)
+        touched, index = np.unique(entries, return_inverse=True)
+        loads = np.zeros((touched.size, self.poles.size), complex)
+        np.add.at(loads, index.ravel(), (amounts[:, :, None] * weights[:, None, :]).reshape(-1, self.poles.size))
+        self.state[source].reshape(-1, self.poles.size)[touched] += loads * self.scale
+        rows = self._rows_seeing[source]
+        keys = self.keys[rows]  # (R', slots)
+        receiver_bay = np.floor_divide(keys, self.nodes)
+        offset = receiver_bay[..., None] - self.tags[source, touched // self.nodes]  # (R', slots, E)
+        live = (keys != EMPTY)[..., None] & (np.abs(offset) <= self.bays)
+        node = (keys - receiver_bay * self.nodes).astype(np.int64)
+        residues = self.residues[np.where(live, offset + self.bays, 0).astype(np.int64), (touched % self.nodes),
+                                 node[..., None]]  # (R', slots, E, Q)
+        self.cache[rows] += np.einsum("rse,rseq,eq->rsq", live, residues, loads)
 
-    def _update_caches(self, sources: list[int], bay: list[int], first: list[int], amounts: np.ndarray,
-                       weights: np.ndarray | None, unique: bool) -> None:
-        """E += weight * sum_a C(offset, p_a, y) amount_a at every held receiver node in range."""
-        blocks = self._residue_rows.take(self._residue_index(sources, bay, first), axis=0)  # (k, 4, R, slots, 2Q)
-        sums = np.matmul(amounts[:, None, :], blocks.reshape(len(sources), 4, -1))  # (k, 1, R slots 2Q)
-        sums = sums.reshape(len(sources), self.receivers, CACHE_SLOTS, -1).view(complex)  # (k, R, slots, Q)
-        if weights is not None:
-            sums *= weights[:, None, None, :]
-        if unique:
-            for k, source in enumerate(sources):
-                rows = self._rows_seeing[source]
-                self.cache[rows] += sums[k, rows]
-        else:  # in order, sample by sample (as the native runtime adds them)
-            sample, row = np.nonzero(self.seen[:, sources].T)
-            np.add.at(self.cache, row, sums[sample, row])
-
-    def _residue_index(self, sources: list[int], bay: list[int], first: list[int]) -> np.ndarray:
-        """Residue rows (k, 4 nodes, R, slots) of C(held key's bay - bay, first + a, held key's node) per sample:
-        the zero row where a key is empty or out of range. The last batch's are kept (a steady step's samples
-        stay on the same nodes for several steps)."""
-        batch = (tuple(sources), tuple(bay), tuple(first))
-        if self._rows_memo is None or self._rows_memo[0] != batch:
-            keys = self.keys[None]  # (1, R, slots)
-            offset = np.floor_divide(keys, self.nodes) - np.array(bay, float)[:, None, None]  # (k, R, slots)
-            rows = (offset + self.bays) * self.nodes**2 + np.mod(keys, self.nodes)
-            rows = rows[:, None] + (np.array(first, float) * self.nodes)[:, None, None, None] \
-                + (np.arange(4) * self.nodes)[:, None, None]
-            live = (keys != EMPTY) & (np.abs(offset) <= self.bays)  # (k, R, slots)
-            self._rows_memo = (batch, np.where(live[:, None], rows, len(self._residue_rows) - 1).astype(np.int64))
-        return self._rows_memo[1]
+    def powers(self, exponents: np.ndarray) -> np.ndarray | None:
+        """lambda^k (len, Q) from the table if every exponent is a whole number in -1 .. FAR_BATCH, else None."""
+        if np.all((exponents >= -1) & (exponents <= FAR_BATCH) & (exponents == np.floor(exponents))):
+            return self._powers[exponents.astype(np.int64) + 1]
+        return None
 
     # ---- values -----------------------------------------------------------------------------------
-    def values(self, stencils: Stencils, shift: int = 0,
-               moving: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    def values(self, stencils: Stencils, later: int = 0,
+               leaving: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Far-field w (m) from the sources they see at the receivers of the first cache rows, their stencils
-        given: (receivers,).
-
-        shift +1: one sample later with no sample entering (E lambda); -1: one sample earlier, before
-        `moving` (positions, forces per source: the sample now at lag L) entered: (E - its share) / lambda.
+        given, `later` samples after the far field's time (-1 .. FAR_BATCH) with no sample entering: Re sum_q
+        E lambda^later, (receivers,); with `leaving` (positions, forces per source: samples at lag L at the far
+        field's time), before those entered: (E - their share) lambda^later.
         """
         n = len(stencils.bay)
         firsts = tuple(bay * self.nodes + first for bay, first in zip(stencils.bay, stencils.first))
@@ -180,11 +169,11 @@ class FarField:
         rows, slots = self._slots_memo[1]
         nodes = self.cache.view(np.float64)[rows, slots]  # (R, 4 y, 2Q)
         e = np.matmul(stencils.weights[:, None, :], nodes)[:, 0].view(complex)  # E: (R, Q)
-        if shift == 1:
-            e = e * self.poles
-        elif shift == -1:
-            share = self._share(np.array(stencils.bay), np.array(stencils.first), *moving)
-            e = (e - np.einsum("ra,rs,rsaq->rq", stencils.weights, self.seen[:n], share)) / self.poles
+        if leaving is not None:
+            share = self._share(np.array(stencils.bay), np.array(stencils.first), *leaving)
+            e = e - np.einsum("ra,rs,rsaq->rq", stencils.weights, self.seen[:n], share)
+        if later != 0 or leaving is not None:
+            e = e * self._powers[later + 1]
         return np.add.reduce(e.real, axis=-1)
 
     def direct(self, receivers: np.ndarray, positions: np.ndarray, forces: np.ndarray,
@@ -229,7 +218,6 @@ class FarField:
         for a in np.flatnonzero(held[slots] != keys):
             held[slots[a]] = keys[a]
             self.cache[row, slots[a]] = self._node_value(row, int(keys[a]))
-        self._rows_memo = None
         self._filled[row] = first
 
     def _node_value(self, row: int, key: int) -> np.ndarray:

@@ -23,7 +23,9 @@ Tabulation (the track is periodic in d, so a source bay suffices):
   track-fixed nodes of source and receiver is a sum of common decaying poles,
   K_l(node p of bay b, node y of bay b + n) = Re sum_q C_q(n, p, y) lambda_q^(l - L)  for l >= L,
   fitted by ESPRIT on the compressed time functions, with the residues' static sums constrained to the
-  exact static flexibility; the series runs on for ever (no memory cut-off) and decays by itself.
+  exact static flexibility; the series runs on for ever (no memory cut-off) and decays by itself. The far
+  field takes samples in batches of :data:`FAR_BATCH`, so the fast method reads the tables up to lag
+  L + FAR_BATCH (``near_span``).
 * storage: the mirror x -> -x halves the sources (p <= d/2); the support part's time axis is
   compressed by a truncated SVD (the measured error is in the metadata). One file format, read by
   both runtimes (the native one in rail_kernel.c): ``kernel.bin``, little-endian, a fixed header
@@ -46,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT_VERSION = 4  # bump whenever tabulation or layout changes: it is part of the cache key
+FAR_BATCH = 8  # samples the far field takes in at a time (rail_kernel.h's RG_FAR_BATCH; far_field.py)
 FILE_MAGIC = b"RGKERNEL"
 FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
 #: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1, poles Q, near lags L), d, dt,
@@ -176,7 +179,7 @@ class GreenKernel:
     reference: (M, Jr+1) over (lag, r node), m/N.
     poles: (Q,) complex lambda_q (|lambda| < 1, per kernel dt); residues: (2B+1, J+1, J+1, Q) complex C_q, m/N;
     near_lags: L, the first far-field lag; n_lags: M. A kernel loaded for the fast method alone tabulates only
-    the lags below L (``tabulated_lags``), so its memory does not grow with M.
+    the lags below L + FAR_BATCH (``near_span``, ``tabulated_lags``), so its memory does not grow with M.
     """
 
     spacing: float
@@ -200,11 +203,17 @@ class GreenKernel:
         reference_lags, reference_nodes = self.reference.shape
         self._reference_rows = np.arange(4)[:, None] + np.arange(reference_lags) * reference_nodes + self.support.size
         self._untapered = self.influence_range - self.taper  # distances (m) the range taper leaves at 1
+        self._poles_tabled: tuple[np.ndarray, np.ndarray] | None = None  # see _pole_table (built when first read)
 
     @property
     def tabulated_lags(self) -> int:
-        """Lags in the tables: M, or L for a kernel loaded with ``fast_only``."""
+        """Lags in the tables: M, or ``near_span`` for a kernel loaded with ``fast_only``."""
         return self.support.shape[0]
+
+    @property
+    def near_span(self) -> int:
+        """L + FAR_BATCH (at most M): the lags the fast method takes from the tables (rail_kernel.c's near_span)."""
+        return min(self.near_lags + FAR_BATCH, self.n_lags)
 
     @property
     def influence_range(self) -> float:
@@ -281,6 +290,33 @@ class GreenKernel:
             index *= distance <= self.influence_range  # beyond: taper 0, bays and nodes outside the tables
         return np.einsum("krjl,krjl->rj", self._tables.take(index), factors[:20])
 
+    def pole_window_sum(self, lag: int, receivers: np.ndarray, stencils: Stencils, keys: np.ndarray,
+                        amounts: np.ndarray) -> np.ndarray:
+        """:meth:`window_sum` of kernel lags from L on (lag >= L, below ``near_span``) as the far field has them:
+        Re sum_q C_q lambda_q^(l - L) between the stencils' nodes (no reference part, no range taper, every bay
+        offset -B..B), from the pole table: (R, N) m. The fast method's samples waiting for the far field's batch."""
+        n_r, (n, width) = receivers.size, keys.shape
+        if width == 0:
+            return np.zeros((n_r, n))
+        table, rows = self._pole_table()
+        receiver_keys = [(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)]
+        corner = keys + np.array(receiver_keys, float)[:, None, None]  # (R, N, W): offset, p0, y0 in the lag's block
+        inside = (corner >= 0) & (corner < (2 * self.bays + 1) * self._nodes**2)  # bay offset -B..B
+        index = np.where(inside, corner, 0).astype(np.int64) + rows[:, None, None, lag - self.near_lags:
+                                                                      lag - self.near_lags + width]
+        factors = (amounts[:, None, None] * stencils.weights.T[None, :, :, None, None]).reshape(16, n_r, n, width)
+        return np.einsum("krjl,krjl->rj", table.take(index), factors * inside)
+
+    def _pole_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """The pole table, flat (lags L .. near_span - 1 on the support layout), and its (16, lags) block rows."""
+        if self._poles_tabled is None:
+            lags = self.near_span - self.near_lags
+            powers = self.poles[None, :] ** np.arange(lags)[:, None]  # (l, Q)
+            table = np.einsum("npyq,lq->lnpy", self.residues, powers).real  # (l, 2B+1, J+1 p, J+1 y)
+            block = (np.arange(4)[:, None] * self._nodes + np.arange(4)).reshape(16, 1)
+            self._poles_tabled = (table.ravel(), block + np.arange(lags) * table[0].size)
+        return self._poles_tabled
+
     def evaluate(self, x: np.ndarray, xi: np.ndarray, lag: np.ndarray) -> np.ndarray:
         """K_lag(x, xi), m/N, for broadcastable arrays of receivers x (m), sources xi (m), lags (int)."""
         x, xi, lag = np.broadcast_arrays(np.asarray(x, float), np.asarray(xi, float), np.asarray(lag))
@@ -349,7 +385,7 @@ class GreenKernel:
     @classmethod
     def load(cls, path: str | Path, expected_hash: str | None = None, fast_only: bool = False) -> GreenKernel:
         """Load a kernel file; a corrupt, foreign-format or mismatched file raises KernelFileError.
-        fast_only: tabulate the lags below L only (what the fast method reads)."""
+        fast_only: tabulate the lags below L + FAR_BATCH only (what the fast method reads)."""
         path = Path(path)
         try:
             data = path.read_bytes()
@@ -383,7 +419,8 @@ class GreenKernel:
         arrays = {name: words[a:b].reshape(shape)
                   for name, a, b, shape in zip(STORED + ("residues",), bounds, bounds[1:], shapes)}
         if fast_only:
-            arrays["time_basis"], arrays["reference_time"] = arrays["time_basis"][:near], arrays["reference_time"][:near]
+            span = min(near + FAR_BATCH, m)
+            arrays["time_basis"], arrays["reference_time"] = arrays["time_basis"][:span], arrays["reference_time"][:span]
         support, reference = expand_arrays(arrays)
         residues = arrays["residues"].astype(float)
         poles = np.frombuffer(body, dtype="<f8", count=2 * n_poles, offset=4 * bounds[-1]).reshape(-1, 2)

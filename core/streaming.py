@@ -15,10 +15,12 @@ Time discretisation (chosen for FMI co-simulation, where inputs arrive at commun
 
 Two methods, one kernel file: ``exact`` convolves all M lags of the table (its last lag carries the static
 tail); ``fast`` (the default) takes a sample at kernel lag k < L (``kernel.near_lags``) from the table and at
-k >= L from the poles, Re sum_q C_q lambda_q^(k - L) (no memory cut-off: they decay by themselves). A sample
-enters the pole states of :class:`~railgreen.far_field.FarField` once it is committed and at least L lags
-old, so a step costs L lags plus a few far-field nodes whatever the memory; only the samples of a live
-interval longer than L are summed one by one. The ring holds M samples: a live interval longer than M is
+k >= L from the poles, Re sum_q C_q lambda_q^(k - L) (no memory cut-off: they decay by themselves). The samples
+enter the pole states of :class:`~railgreen.far_field.FarField` once committed and at least L lags old, in
+batches: the far field's time moves on every FAR_BATCH samples (``_far_behind``), and the samples L .. L +
+behind - 1 lags old wait in the table's part. So a step costs L to L + FAR_BATCH - 1 lags and a few far-field
+nodes whatever the memory, and a batch's updates of the held far-field nodes come once per FAR_BATCH samples;
+only the samples of a live interval longer than the table's lags are summed one by one. The ring holds M samples: a live interval longer than M is
 taken as its oldest ring sample before that (at the start: for ever, as the exact method's static tail).
 
 State (forces, positions, counters) is a handful of arrays; :meth:`snapshot` / :meth:`restore`
@@ -32,7 +34,7 @@ import math
 import numpy as np
 
 from .far_field import FarField
-from .kernel import GreenKernel, Stencils
+from .kernel import FAR_BATCH, GreenKernel, Stencils
 
 STEP_TOLERANCE = 1e-9  # relative tolerance on "a step is an integer multiple of dt"
 LONGEST_RAMP = 2.0**53  # samples: a longer step interpolates its inputs as over 2^53 samples (< 1e-11 apart)
@@ -134,12 +136,16 @@ class RailStream:
         if not (n_samples >= 1 and n_samples == math.floor(n_samples)):
             raise ValueError(f"a step must advance at least one sample (a whole number), got {n_samples}")
         self._refresh_live()
-        if self.far is not None:  # the samples that are L or more lags old after the step, read before it
-            self.far.decay(n_samples)
-            oldest_new = max(self.kernel.near_lags, n_samples) - n_samples  # their lags now, up to the first held
-            self._absorb(int(max(0.0, oldest_new)), self._near_end(), shift=n_samples, span=self.interval)
+        head = (self.head - int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
+        if self.far is not None:  # its time moves on to its last batch time; the samples far after the step go in
+            behind, behind_after = self._far_behind(self.head), self._far_behind(head)
+            moved = n_samples + behind - behind_after  # >= 0; 0: no batch time passed
+            if moved > 0:
+                self.far.decay(moved)
+            first = self._far_start(behind_after, n_samples) - n_samples  # its stream lag now
+            self._absorb(int(max(0.0, first)), self._near_end(), shift=n_samples - behind_after, span=self.interval)
         self.anchor = self.inputs.copy()
-        self.head = (self.head - int(math.fmod(n_samples, self.kernel.n_lags))) % self.kernel.n_lags
+        self.head = head
         self.interval = int(min(n_samples, LONGEST_RAMP))
         self._cache, self._stale = None, True
 
@@ -159,9 +165,12 @@ class RailStream:
         stencils = self.kernel.point_stencils(receivers.tolist())
         if self.far is None:
             return self._evaluate_at(receivers, stencils, 1, self.kernel.n_lags, lead=-1)
-        end = min(self._near_end(), self.kernel.n_lags - 1)
-        far = self.far.values(stencils, shift=-1, moving=self._sample(end))
-        return self._fast_evaluate(receivers, stencils, 1, end + 1, lead=-1, far=far)
+        # one sample back, the far field's newest sample leaves it if it was at lag L at its time: the far field is
+        # not behind and no live interval reaches past L (else all its samples were far then too)
+        end, behind = self._near_end(), self._far_behind(self.head)
+        leaving = behind == 0 and end == self.kernel.near_lags
+        far = self.far.values(stencils, later=behind - 1, leaving=self._sample(end) if leaving else None)
+        return self._fast_evaluate(receivers, stencils, 1, end + 1 if leaving else end, lead=-1, far=far)
 
     def predicted(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> np.ndarray:
         """Displacement at the contacts one sample ahead, counting the samples of stream lag >= 1 only.
@@ -176,7 +185,7 @@ class RailStream:
         stencils = self.kernel.point_stencils(ahead.tolist())
         if self.far is None:
             return self._evaluate_at(ahead, stencils, 1, self.kernel.n_lags, lead=1)
-        far = self.far.values(stencils, shift=1)
+        far = self.far.values(stencils, later=self._far_behind(self.head) + 1)
         return self._fast_evaluate(ahead, stencils, 1, self._near_end(), lead=1, far=far)
 
     def compliances(self, known_lag: int = 0, velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -196,15 +205,27 @@ class RailStream:
         return matrices if self.cross_coupling else tuple(m * np.eye(self.n_contacts) for m in matrices)
 
     # ---- internals --------------------------------------------------------------------------------
+    def _far_behind(self, head: int) -> int:
+        """Samples the far field's time is behind the stream's with the ring head at `head`: it moves on in batches,
+        at the times whose samples since the start (mod M) are a multiple of FAR_BATCH (derived, not stored)."""
+        m = self.kernel.n_lags
+        return (m - head) % m % FAR_BATCH
+
+    def _far_start(self, behind: int, interval: float) -> int:
+        """First stream lag held by the far field, `behind` samples behind, with a live interval of `interval`
+        samples: L + behind, or the live interval if longer (at most M)."""
+        return int(min(max(self.kernel.near_lags + behind, interval), self.kernel.n_lags))
+
     def _near_end(self) -> int:
-        """First stream lag held by the far field: L, or the live interval if longer (at most M)."""
-        return min(max(self.kernel.near_lags, self.interval), self.kernel.n_lags)
+        """First stream lag held by the far field now."""
+        return self._far_start(self._far_behind(self.head), self.interval)
 
     def _pole_weights(self, lags: np.ndarray, counts: np.ndarray, shift: float) -> np.ndarray:
         """(n, Q) pole weights, seen `shift` samples later, of ring samples that each stand for `counts` equal
         samples from their stream lag on: sum_{j < count} lambda^(lag + j + shift - L) (count inf: for ever)."""
-        poles, near = self.kernel.poles, self.kernel.near_lags
-        weights = poles[None, :] ** (lags + shift - near)[:, None]
+        poles, exponents = self.kernel.poles, lags + shift - self.kernel.near_lags
+        tabled = None if self.far is None else self.far.powers(exponents)  # (a batch's, as the native runtime's)
+        weights = poles[None, :] ** exponents[:, None] if tabled is None else tabled
         runs = counts > 1  # (a single sample keeps its plain power: lambda^0 stays exactly 1)
         if np.any(runs):
             endless = np.isinf(counts[runs])[:, None]
@@ -321,21 +342,24 @@ class RailStream:
         stencils = self.kernel.point_stencils(receivers.tolist())
         if self.far is None:
             return self._evaluate_at(receivers, stencils, 0, self.kernel.n_lags, lead=0)
-        far = self.far.values(stencils)
+        far = self.far.values(stencils, later=self._far_behind(self.head))
         return self._fast_evaluate(receivers, stencils, 0, self._near_end(), lead=0, far=far)
 
     def _fast_evaluate(self, receivers: np.ndarray, stencils: Stencils, start: int, stop: int, lead: int,
                        far: np.ndarray) -> np.ndarray:
         """The fast method's sum over stream lags start..stop - 1: kernel lag lag + lead < L from the table, the
-        others from the poles (live samples of a long interval, or a sample that will enter the far field), plus far."""
-        split = min(max(self.kernel.near_lags - lead, start), stop)
-        direct = None
-        if split < stop:
-            poles = np.arange(split, stop)
+        others from the poles (as the far field has them: from the pole table, the batch waiting for the far field or a
+        sample that will enter it; one by one, live samples of a long interval), plus far."""
+        split = min(max(self.kernel.near_lags - lead, start), stop)  # kernel lags below L: the table
+        tabled = min(max(self.kernel.near_span - lead, split), stop)  # L .. near_span - 1: the pole table
+        _, _, keys, amounts = self._window(split, tabled)
+        pairs = self.kernel.pole_window_sum(split + lead, receivers, stencils, keys, amounts)
+        if tabled < stop:  # later ones (a long live interval) one by one
+            poles = np.arange(tabled, stop)
             slots = self._slots(poles)
             weights = self._pole_weights(poles, self._counts(poles, self.interval), lead)
-            direct = self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
-        return far + self._evaluate_at(receivers, stencils, start, split, lead, pairs=direct)
+            pairs += self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
+        return far + self._evaluate_at(receivers, stencils, start, split, lead, pairs=pairs)
 
     def _evaluate_at(self, receivers: np.ndarray, stencils: Stencils, start: int, stop: int, lead: int,
                      pairs: np.ndarray | None = None) -> np.ndarray:

@@ -78,3 +78,46 @@ def test_fast_method_does_not_drift_over_one_second(kernels, contacts: int, spee
     assert at_contacts.max() <= TARGET and at_observers.max() <= TARGET
     last_tenth = at_contacts[-at_contacts.shape[0] // 10:].max()
     assert last_tenth <= 1.5 * at_contacts[: at_contacts.shape[0] // 2].max() + 1e-5  # no growth with time
+
+
+def _previous_errors(kernel, step: int, steps: int) -> float:
+    """Largest |fast - exact| / peak of the delayed mode's w (one sample back, without the current sample)."""
+    results = {}
+    for method in ("exact", "fast"):
+        stream = RailStream(kernel, 2, observers=OBSERVERS, method=method)
+        start = -0.2 - SPACING * np.arange(2)
+        stream.start(np.full(2, 6e4), start)
+        out = []
+        for k in range(1, steps + 1):
+            t = k * step * kernel.dt
+            stream.advance(step)
+            stream.set_inputs(6e4 * (1 + 0.3 * np.sin(2 * np.pi * 148.0 * t + np.arange(2))), start + 40.0 * t)
+            out.append(stream.previous_displacements())
+        results[method] = np.array(out)
+    return np.abs(results["fast"] - results["exact"]).max() / np.abs(results["exact"][:, :2]).max()
+
+
+@pytest.mark.parametrize("step", [1, 3, 20, 40])
+def test_the_delayed_modes_displacement_matches_the_exact_one(kernels, step: int) -> None:
+    """One sample back, steps inside a far-field batch and steps longer than the near lags (L = 12 here): a live
+    interval past L leaves every far sample far one sample back (the stream once took one out, 8 % of w; the
+    RailTrack FMU's delayed mode steps one dt, so it never met that case)."""
+    assert _previous_errors(kernels[1e-4], step, steps=800 // step) <= TARGET
+
+
+def test_a_standing_load_stays_static_across_far_field_batches(kernels) -> None:
+    """The far field takes its samples in batches; the ones waiting sit in the pole table, the far field's own
+    numbers: a standing load stays in static equilibrium at every step, and the coupling identity
+    w(t + dt) = predicted + C1 F(t) + C0 F(t + dt) holds at the batch steps too (to rounding, not the pole fit's
+    error: 1e-4 of w when the waiting samples came from the kernel table)."""
+    stream = RailStream(kernels[1e-4], 2, observers=OBSERVERS)
+    forces, positions = np.full(2, 6e4), np.array([0.3, -2.2])
+    stream.start(forces, positions)
+    static = stream.displacements()
+    for _ in range(3 * 8):
+        predicted, (c0, c1) = stream.predicted(), stream.compliance_matrices()
+        stream.advance(1)
+        stream.set_inputs(forces, positions)
+        w = stream.displacements()
+        np.testing.assert_allclose(w, static, rtol=1e-13)
+        np.testing.assert_allclose(predicted + (c0 + c1) @ forces, w[:2], rtol=1e-13)

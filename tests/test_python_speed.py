@@ -49,18 +49,22 @@ def test_the_current_sample_is_written_as_the_general_refresh_writes_it(kernel) 
     assert np.array_equal(stream._ring[:, :, stream.head], written)
 
 
-def test_a_batch_of_one_sample_per_source_adds_as_the_general_batch(kernel) -> None:
+def test_a_batch_of_samples_adds_as_the_samples_one_by_one(kernel) -> None:
+    """The far field takes a source's consecutive samples as one batch (their loads summed on the nodes they touch,
+    into the states and the held caches once): the same far field as the samples absorbed one at a time."""
     fields = [FarField(kernel, 2, 3) for _ in range(2)]
     rng = np.random.default_rng(3)
+    sources = [0, 0, 0, 1, 1, 1]
     for step in range(30):
-        bay, first = [3, -2], [2 + step % 5, 7 - step % 4]
-        amounts, weights = rng.uniform(0.0, 1.0, (2, 4)), np.exp(1j * rng.uniform(0, 1, (2, kernel.poles.size)))
+        bay, first = [3, 3, 4, -2, -2, -2], [2 + step % 5, 3 + step % 5, 0, 7 - step % 4, 8 - step % 4, 7]
+        amounts = rng.uniform(0.0, 1.0, (6, 4))
+        weights = np.exp(1j * rng.uniform(0, 1, (6, kernel.poles.size)))
         for field in fields:
             field.values(kernel.point_stencils([0.1 + 0.01 * step, -1.9, 2.5]))  # keys held, as a stream holds them
             field.decay(1)
-        fields[0].absorb([0, 1], bay, first, amounts, weights)  # unique sources: per-sample slices
-        fields[1].absorb([0, 1, 0, 1], bay * 2, first * 2, np.vstack([amounts / 2] * 2),  # repeated: np.add.at
-                         np.vstack([weights] * 2))
+        fields[0].absorb(sources, bay, first, amounts, weights)  # two batches, one per source
+        for k, source in enumerate(sources):
+            fields[1].absorb([source], bay[k: k + 1], first[k: k + 1], amounts[k: k + 1], weights[k: k + 1])
     for a, b in zip(*(field.arrays() for field in fields)):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
 

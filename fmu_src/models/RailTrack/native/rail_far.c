@@ -57,11 +57,32 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
     far->values = malloc(far->count * sizeof(double));
     far->factor = malloc((size_t)(4 * far->poles) * sizeof(double));
     far->pending = calloc((size_t)receivers + 1, 1);
-    if (far->values == NULL || far->factor == NULL || far->pending == NULL) {
+    size_t entries = (size_t)(far->bay_slots * far->nodes);
+    far->loads = calloc(2 * entries * (size_t)(2 * far->poles), sizeof(double)); /* and the turned loads */
+    far->batch = malloc(entries * sizeof(int64_t));
+    far->in_batch = calloc(entries, 1);
+    far->powers = malloc((size_t)(2 * (RG_FAR_BATCH + 2) * 2 * far->poles) * sizeof(double)); /* and real_parts */
+    if (far->values == NULL || far->factor == NULL || far->pending == NULL || far->loads == NULL ||
+        far->batch == NULL || far->in_batch == NULL || far->powers == NULL) {
         rg_far_free(far);
         return -1;
     }
     far->turned_factor = far->factor + 2 * far->poles;
+    far->turned_loads = far->loads + entries * (size_t)(2 * far->poles);
+    far->real_parts = far->powers + (RG_FAR_BATCH + 2) * 2 * far->poles;
+    for (int64_t k = -1; k <= RG_FAR_BATCH; k++) { /* lambda^k: 1 / lambda, 1, lambda, ... */
+        for (int64_t q = 0; q < far->poles; q++) {
+            double *power = far->powers + ((k + 1) * far->poles + q) * 2, one[2] = {1.0, 0.0};
+            if (k == -1) {
+                cdiv(one, kernel->poles + 2 * q, power);
+            } else {
+                rg_pole_power(kernel->poles + 2 * q, (double)k, power);
+            }
+            double *parts = far->real_parts + (power - far->powers);
+            parts[0] = power[0];
+            parts[1] = -power[1];
+        }
+    }
     size_t w = (size_t)far->bay_slots, q = (size_t)far->poles, s = (size_t)sources;
     far->tags = far->values;
     far->state = far->tags + s * w;
@@ -77,9 +98,11 @@ void rg_far_free(rg_far *far)
     free(far->values);
     free(far->factor);
     free(far->pending);
-    far->values = NULL;
-    far->factor = far->turned_factor = NULL;
-    far->pending = NULL;
+    free(far->loads);
+    free(far->batch);
+    free(far->in_batch);
+    free(far->powers);
+    memset(far, 0, sizeof *far);
 }
 
 void rg_far_reset(rg_far *far)
@@ -87,6 +110,10 @@ void rg_far_reset(rg_far *far)
     memset(far->values, 0, far->count * sizeof(double));
     memset(far->pending, 0, (size_t)far->receivers);
     size_t w = (size_t)far->bay_slots, s = (size_t)far->sources, r = (size_t)far->receivers;
+    memset(far->loads, 0, w * (size_t)(far->nodes * 2 * far->poles) * sizeof(double));
+    memset(far->in_batch, 0, w * (size_t)far->nodes);
+    far->batch_count = 0;
+    far->batch_source = -1;
     for (size_t i = 0; i < s * w; i++) {
         far->tags[i] = RG_EMPTY;
     }
@@ -98,17 +125,10 @@ void rg_far_reset(rg_far *far)
     }
 }
 
-void rg_pole_power(const double *pole, double samples, double *power)
+const double *rg_far_powers(const rg_far *far, double k)
 {
-    if (samples == 0.0 || samples == 1.0) { /* the step's own cases, without a library call */
-        power[0] = samples == 0.0 ? 1.0 : pole[0];
-        power[1] = samples == 0.0 ? 0.0 : pole[1];
-        return;
-    }
-    double radius = hypot(pole[0], pole[1]), angle = atan2(pole[1], pole[0]);
-    double magnitude = exp(samples * log(radius)), turn = fmod(samples * angle, 2.0 * 3.14159265358979323846);
-    power[0] = magnitude * cos(turn);
-    power[1] = magnitude * sin(turn);
+    return k >= -1.0 && k <= (double)RG_FAR_BATCH && k == floor(k) ? far->powers + ((int64_t)k + 1) * 2 * far->poles
+                                                                    : NULL;
 }
 
 /* cache[n2] (Q (re, im) pairs) times the factors, value by value as cmul: (a + ib)(c + id) = a (c, d) + b (-d, c),
@@ -129,9 +149,14 @@ void rg_far_begin_decay(rg_far *far, double samples)
     rg_far_settle(far); /* a decay still pending first */
     int64_t q_count = far->poles;
     double *factor = far->factor, scale[2 * RG_MAX_POLES];
+    const double *tabled = rg_far_powers(far, samples);
     int keep = 1;
     for (int64_t q = 0; q < q_count; q++) {
-        rg_pole_power(far->kernel->poles + 2 * q, samples, factor + 2 * q);
+        if (tabled != NULL) {
+            memcpy(factor + 2 * q, tabled + 2 * q, 2 * sizeof(double));
+        } else {
+            rg_pole_power(far->kernel->poles + 2 * q, samples, factor + 2 * q);
+        }
         far->turned_factor[2 * q] = -factor[2 * q + 1];
         far->turned_factor[2 * q + 1] = factor[2 * q];
         cdiv(far->scale + 2 * q, factor + 2 * q, scale + 2 * q);
@@ -190,11 +215,6 @@ static int sees(const rg_far *far, int row, int source)
     return far->cross_coupling || row >= far->sources || row == source;
 }
 
-void rg_far_decay(rg_far *far, double samples)
-{
-    rg_far_begin_decay(far, samples);
-    rg_far_settle(far);
-}
 
 /* The residues C_q(offset, p, y) (offset in -B..B): Q (re, im) pairs. */
 static inline const double *residues_at(const rg_far *far, int64_t offset, int64_t p, int64_t y)
@@ -219,105 +239,37 @@ static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
                           (size_t)p) * (size_t)far->poles) * 2;
 }
 
-/* Lanes q..q+3 (two poles; full = 0: the last pole alone) of cache += sum_a amounts_a r_a (the sample's share at a
- * receiver node, summed in a's order), after the step's decay cache * factor if `decaying`: the numbers of
- * decay_lanes and then the sum, in one pass. */
-RG_HOT void add_sample_lanes(double *cache, const double amounts[4], const double *const r[4], int64_t q,
-                             const double *factor, const double *turned, int decaying, int full)
-{
-    rg_v4d sum = RG_SPLAT4(amounts[0]) * RG_LOADN(r[0] + q, full) + RG_SPLAT4(amounts[1]) * RG_LOADN(r[1] + q, full) +
-                 RG_SPLAT4(amounts[2]) * RG_LOADN(r[2] + q, full) + RG_SPLAT4(amounts[3]) * RG_LOADN(r[3] + q, full);
-    rg_v4d c = RG_LOADN(cache + q, full);
-    if (decaying) {
-        c = RG_RE4(c) * RG_LOADN(factor + q, full) + RG_IM4(c) * RG_LOADN(turned + q, full);
-    }
-    RG_STOREN(cache + q, c + sum, full);
-}
-
-RG_HOT void add_sample_with(double *cache, const double amounts[4], const double *const r[4], const double *factor,
-                            const double *turned, int decaying, int64_t n2)
-{
-    RG_EACH_LANES(n2, add_sample_lanes(cache, amounts, r, q_, factor, turned, decaying, full_));
-}
-
-/* cache += the sample's share (residue rows r, the source nodes' amounts), after the step's decay if factor is not
- * NULL. */
-RG_HOT void add_sample(double *cache, const double amounts[4], const double *const r[4], const double *factor,
-                       const double *turned, int64_t n2)
-{
-    if (factor != NULL) {
-        add_sample_with(cache, amounts, r, factor, turned, 1, n2);
-    } else {
-        add_sample_with(cache, amounts, r, factor, turned, 0, n2);
-    }
-}
-
+/* Add one sample of a source to the batch: its loads on the 4 nodes of its stencil times its pole weights (the
+ * state of a bay slot that a newer bay takes over is lost, after the batch so far went in). */
 RG_HOT void absorb_body(rg_far *far, int source, double position, double force, const double *weight)
 {
-    int64_t bay, first, q_count = far->poles, nn = far->nodes, bays = far->kernel->bays;
+    int64_t bay, first, q_count = far->poles, nn = far->nodes;
     double stencil[4];
+    if (far->batch_source != source) {
+        rg_far_flush(far);
+        far->batch_source = source;
+    }
     rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
     int64_t slot = ((bay % far->bay_slots) + far->bay_slots) % far->bay_slots;
     double *tag = far->tags + (size_t)source * (size_t)far->bay_slots + (size_t)slot;
     if (*tag != (double)bay) {
+        if (memchr(far->in_batch + slot * nn, 1, (size_t)nn) != NULL) {
+            rg_far_flush(far);
+            far->batch_source = source;
+        }
         *tag = (double)bay;
         memset(state_at(far, source, slot, 0), 0, (size_t)(nn * q_count * 2) * sizeof(double));
     }
-    double amounts[4], scaled_weight[2 * RG_MAX_POLES];
-    int unit = 1; /* weight 1 for every pole: a sample entering at lag L, the common case */
-    for (int64_t q = 0; q < q_count; q++) {
-        cmul(weight + 2 * q, far->scale + 2 * q, scaled_weight + 2 * q);
-        unit = unit && weight[2 * q] == 1.0 && weight[2 * q + 1] == 0.0;
-    }
     for (int a = 0; a < 4; a++) {
-        amounts[a] = force * stencil[a];
-        double *state = state_at(far, source, slot, first + a);
-        for (int64_t q = 0; q < 2 * q_count; q++) {
-            state[q] += amounts[a] * scaled_weight[q];
+        int64_t entry = slot * nn + first + a;
+        if (!far->in_batch[entry]) {
+            far->in_batch[entry] = 1;
+            far->batch[far->batch_count++] = entry;
         }
-    }
-    for (int row = 0; row < far->receivers; row++) {
-        if (!sees(far, row, source)) {
-            continue;
-        }
-        int decaying = far->pending[row]; /* the step's decay goes with the row's first sample of the step */
-        if (decaying && !unit) {
-            settle_row(far, row);
-            decaying = 0;
-        }
-        far->pending[row] = 0;
-        for (int64_t s = 0; s < RG_CACHE_SLOTS; s++) {
-            double key = *key_at(far, row, s);
-            if (key == RG_EMPTY) {
-                continue;
-            }
-            double *cache = cache_at(far, row, s);
-            int64_t node_key = (int64_t)key, receiver_bay = floor_div(node_key, nn), offset = receiver_bay - bay;
-            if (offset < -bays || offset > bays) {
-                if (decaying) {
-                    decay_values(cache, far->factor, far->turned_factor, 2 * q_count);
-                }
-                continue;
-            }
-            int64_t node = node_key - receiver_bay * nn;
-            const double *r0 = residues_at(far, offset, first, node), *r1 = residues_at(far, offset, first + 1, node);
-            const double *r2 = residues_at(far, offset, first + 2, node), *r3 = residues_at(far, offset, first + 3, node);
-            if (unit) {
-                const double *rows[4] = {r0, r1, r2, r3};
-                add_sample(cache, amounts, rows, decaying ? far->factor : NULL, far->turned_factor, 2 * q_count);
-                continue;
-            }
-            for (int64_t q = 0; q < q_count; q++) {
-                double product[2], sum[2];
-                for (int c = 0; c < 2; c++) {
-                    sum[c] = amounts[0] * r0[2 * q + c] + amounts[1] * r1[2 * q + c] + amounts[2] * r2[2 * q + c] +
-                             amounts[3] * r3[2 * q + c];
-                }
-                cmul(sum, weight + 2 * q, product);
-                cache[2 * q] += product[0];
-                cache[2 * q + 1] += product[1];
-            }
-        }
+        rg_v4d amount = RG_SPLAT4(force * stencil[a]);
+        double *load = far->loads + entry * 2 * q_count;
+        RG_EACH_LANES(2 * q_count, RG_STOREN(load + q_, RG_LOADN(load + q_, full_) + amount * RG_LOADN(weight + q_, full_),
+                                             full_));
     }
 }
 
@@ -341,6 +293,85 @@ RG_HOT void add_products_lanes(double *cache, const double *residue, const doubl
 RG_HOT void add_products(double *cache, const double *residue, const double *state, int64_t n2)
 {
     RG_EACH_LANES(n2, add_products_lanes(cache + q_, residue + q_, state + q_, full_));
+}
+
+/* Lanes q..q+3 of cache += sum over the batch's entries e of C_e load_e, value by value as cmul and then the sums:
+ * with the residue (c, d) and the load (a, b), c (a, b) + d (-b, a), whose lanes are c a - d b and c b + d a
+ * (turned: the loads times i, (-b, a), a sign flip: exact). */
+RG_HOT void add_batch_lanes(double *cache, const double *const *residues, const double *loads, const double *turned,
+                            const int64_t *entries, int64_t count, int64_t n2, int64_t q, int full)
+{
+    rg_v4d sum = RG_LOADN(cache + q, full);
+    for (int64_t i = 0; i < count; i++) {
+        rg_v4d r = RG_LOADN(residues[i] + q, full);
+        int64_t at = entries[i] * n2 + q;
+        sum += RG_RE4(r) * RG_LOADN(loads + at, full) + RG_IM4(r) * RG_LOADN(turned + at, full);
+    }
+    RG_STOREN(cache + q, sum, full);
+}
+
+/* The batch into the states (times the scale) and into the held caches of the receivers that see its source
+ * (after their pending decay): E += C(offset, p, y) load at each held node y in range. */
+RG_HOT void flush_body(rg_far *far)
+{
+    int source = far->batch_source;
+    int64_t nn = far->nodes, n2 = 2 * far->poles, bays = far->kernel->bays;
+    for (int64_t i = 0; i < far->batch_count; i++) {
+        int64_t entry = far->batch[i];
+        double *state = state_at(far, source, entry / nn, entry % nn), *load = far->loads + entry * n2;
+        double *turned = far->turned_loads + entry * n2;
+        for (int64_t q = 0; q < n2; q += 2) {
+            double scaled[2];
+            cmul(load + q, far->scale + q, scaled);
+            state[q] += scaled[0];
+            state[q + 1] += scaled[1];
+            turned[q] = -load[q + 1];
+            turned[q + 1] = load[q];
+        }
+    }
+    for (int row = 0; row < far->receivers; row++) {
+        if (!sees(far, row, source)) {
+            continue;
+        }
+        settle_row(far, row);
+        for (int64_t s = 0; s < RG_CACHE_SLOTS; s++) {
+            double key = *key_at(far, row, s);
+            if (key == RG_EMPTY) {
+                continue;
+            }
+            int64_t node_key = (int64_t)key, receiver_bay = floor_div(node_key, nn), node = node_key - receiver_bay * nn;
+            const double *residues[far->batch_count];
+            int64_t entries[far->batch_count], count = 0;
+            for (int64_t i = 0; i < far->batch_count; i++) {
+                int64_t entry = far->batch[i];
+                int64_t offset = receiver_bay - (int64_t)far->tags[(size_t)source * (size_t)far->bay_slots +
+                                                                   (size_t)(entry / nn)];
+                if (offset >= -bays && offset <= bays) {
+                    residues[count] = residues_at(far, offset, entry % nn, node);
+                    entries[count++] = entry;
+                }
+            }
+            double *cache = cache_at(far, row, s);
+            RG_EACH_LANES(n2, add_batch_lanes(cache, residues, far->loads, far->turned_loads, entries, count, n2, q_,
+                                              full_));
+        }
+    }
+    for (int64_t i = 0; i < far->batch_count; i++) {
+        far->in_batch[far->batch[i]] = 0;
+        memset(far->loads + far->batch[i] * n2, 0, (size_t)n2 * sizeof(double));
+    }
+    far->batch_count = 0;
+    far->batch_source = -1;
+}
+
+RG_DISPATCH(flush, (rg_far *far), (far), far->kernel->wide)
+
+void rg_far_flush(rg_far *far)
+{
+    if (far->batch_count > 0) {
+        flush(far);
+    }
+    far->batch_source = -1;
 }
 
 /* E of one receiver node (key) of a row from the states of the sources it sees, into cache[Q][2]. */
@@ -429,28 +460,22 @@ RG_HOT double real_sum(const double *values, int64_t n2)
     return lanes[0] + lanes[2];
 }
 
-/* Re sum_q E_q of a cache row seen `shift` samples later: 0 the row itself, 1 E lambda (no sample entering), -1
- * (E - share) / lambda (before the sample whose E is `share` entered). */
-RG_HOT double shifted_real_sum(const rg_far *far, const double *cache, const double *share, int shift)
+/* Re sum_q (E_q - share_q) lambda_q^k of a cache row (k in -1 .. RG_FAR_BATCH: seen k samples after its time; share
+ * NULL: none, else the E of a sample that entered at its time): the lanes of E - share times (Re, -Im) lambda^k. */
+RG_HOT double shifted_real_sum(const rg_far *far, const double *cache, const double *share, int64_t k)
 {
-    if (shift == 0) {
-        return real_sum(cache, 2 * far->poles);
+    int64_t n2 = 2 * far->poles;
+    if (k == 0 && share == NULL) {
+        return real_sum(cache, n2);
     }
-    double sum = 0.0;
-    for (int64_t q = 0; q < far->poles; q++) {
-        double value[2] = {cache[2 * q], cache[2 * q + 1]};
-        if (shift == 1) {
-            cmul(value, far->kernel->poles + 2 * q, value);
-        } else {
-            double reduced[2] = {value[0] - share[2 * q], value[1] - share[2 * q + 1]};
-            cdiv(reduced, far->kernel->poles + 2 * q, value);
-        }
-        sum += value[0];
-    }
-    return sum;
+    const double *parts = far->real_parts + (k + 1) * n2;
+    rg_v4d lanes = RG_SPLAT4(0.0);
+    RG_EACH_LANES(n2, lanes += (RG_LOADN(cache + q_, full_) - (share ? RG_LOADN(share + q_, full_) : RG_SPLAT4(0.0))) *
+                                   RG_LOADN(parts + q_, full_));
+    return RG_SUM4(lanes);
 }
 
-RG_HOT void values_body(rg_far *far, int row, double position, int shift, const double *moving_position,
+RG_HOT void values_body(rg_far *far, int row, double position, int64_t later, const double *moving_position,
                         const double *moving_force, double *out)
 {
     int64_t bay, first, q_count = far->poles, nn = far->nodes;
@@ -474,8 +499,8 @@ RG_HOT void values_body(rg_far *far, int row, double position, int shift, const 
             *stored = (double)key;
             node_value(far, row, key, cache);
         }
-        double share[2 * RG_MAX_POLES];
-        if (shift == -1) {
+        double share[2 * RG_MAX_POLES], *leaving = moving_position != NULL ? share : NULL;
+        if (leaving != NULL) {
             memset(share, 0, (size_t)(2 * q_count) * sizeof(double));
             for (int source = 0; source < far->sources; source++) {
                 if (sees(far, row, source)) {
@@ -483,19 +508,19 @@ RG_HOT void values_body(rg_far *far, int row, double position, int shift, const 
                 }
             }
         }
-        total += stencil[a] * shifted_real_sum(far, cache, share, shift);
+        total += stencil[a] * shifted_real_sum(far, cache, leaving, later);
     }
     *out = total;
 }
 
-RG_DISPATCH(values, (rg_far *far, int row, double position, int shift, const double *moving_position,
+RG_DISPATCH(values, (rg_far *far, int row, double position, int64_t later, const double *moving_position,
                      const double *moving_force, double *out),
-            (far, row, position, shift, moving_position, moving_force, out), far->kernel->wide)
+            (far, row, position, later, moving_position, moving_force, out), far->kernel->wide)
 
-double rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
+double rg_far_values(rg_far *far, int row, double position, int64_t later, const double *moving_position,
                      const double *moving_force)
 {
     double total;
-    values(far, row, position, shift, moving_position, moving_force, &total);
+    values(far, row, position, later, moving_position, moving_force, &total);
     return total;
 }

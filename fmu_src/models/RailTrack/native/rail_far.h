@@ -3,7 +3,9 @@
  * the samples older than the near lags as decaying pole states on track-fixed nodes, lazily scaled node
  * loads per source and bay slot, and E_q at the receiver nodes of 8 cache slots per receiver (summed over the
  * sources it sees). All of it lives in one float64 array in the order the state is serialised: tags [S][W], state
- * [S][W][J+1][Q][2], scale [Q][2], keys [R][8], cache [R][8][Q][2] (complex values as re, im).
+ * [S][W][J+1][Q][2], scale [Q][2], keys [R][8], cache [R][8][Q][2] (complex values as re, im). The far field is at
+ * its own time: the stream moves it on every RG_FAR_BATCH samples, with the samples that crossed lag L meanwhile as
+ * one batch per source (rg_far_absorb, rg_far_flush), and reads it some samples later (rg_far_values).
  */
 #ifndef RAIL_FAR_H
 #define RAIL_FAR_H
@@ -29,6 +31,14 @@ typedef struct {
      * whether its caches still wait for that decay (rg_far_begin_decay: applied with its first sample) */
     double *factor, *turned_factor;
     unsigned char *pending;
+    /* not state: the batch being absorbed (rg_far_absorb), one source's, until rg_far_flush: per entry (bay slot
+     * (J+1) + node) its loads [W (J+1)][Q][2] (N, unscaled), whether it is in the batch, and the batch's entries */
+    double *loads, *turned_loads; /* (and the loads times i at rg_far_flush) */
+    unsigned char *in_batch;
+    int64_t *batch, batch_count;
+    int batch_source;    /* -1: none */
+    double *powers;      /* [RG_FAR_BATCH + 2][Q][2]: lambda^k for k = -1 .. RG_FAR_BATCH */
+    double *real_parts;  /* the same as (Re, -Im): Re (z lambda^k) is the lane sum of z times them */
 } rg_far;
 
 /* Bay slots per source: the power of two >= 2 (2B + 1). */
@@ -39,24 +49,25 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
 void rg_far_free(rg_far *far);
 /* No history: zero states, empty slots. */
 void rg_far_reset(rg_far *far);
-/* Time moves on by samples kernel steps (a whole number >= 1). */
-void rg_far_decay(rg_far *far, double samples);
-/* The same in two parts, for a step that absorbs samples: the states now, each receiver's caches with the first
- * rg_far_absorb it sees (in the same pass over them), and those that saw none in rg_far_settle, which
- * must follow before anything else reads or writes the far field. Same numbers as rg_far_decay. */
+/* The far field's time moves on by samples kernel steps (a whole number >= 1), in two parts: the states now, each
+ * receiver's caches with the first batch it sees (rg_far_flush) or else in rg_far_settle, which must follow before
+ * anything else reads or writes the far field. */
 void rg_far_begin_decay(rg_far *far, double samples);
 void rg_far_settle(rg_far *far);
-/* Add one sample of a source: position (m), force (N), pole weights weight[Q][2] (lambda^(lag - L)). */
+/* Add one sample of a source: position (m), force (N), pole weights weight[Q][2] (lambda^(lag - L) at the far
+ * field's time). The samples go in as a batch: one source's, into the states and the caches at rg_far_flush
+ * (which a sample of another source calls first), so that each held cache takes a batch once. */
 void rg_far_absorb(rg_far *far, int source, double position, double force, const double *weight);
-/* Far-field w (m) at a receiver (cache row, position m) from the sources it sees. shift +1: one sample
- * later with no sample entering (E lambda); -1: one sample earlier, before the samples (moving_position[S],
- * moving_force[S]) now at lag L entered ((E - share) / lambda); 0: now. */
-double rg_far_values(rg_far *far, int row, double position, int shift, const double *moving_position,
+void rg_far_flush(rg_far *far);
+/* Far-field w (m) at a receiver (cache row, position m) from the sources it sees, `later` samples after the far
+ * field's time (-1 .. RG_FAR_BATCH) with no sample entering: Re sum E lambda^later; with moving_position[S] and
+ * moving_force[S] (else NULL), before those samples, at lag L at the far field's time, entered: (E - share). */
+double rg_far_values(rg_far *far, int row, double position, int64_t later, const double *moving_position,
                      const double *moving_force);
 /* Re sum_q weight_q C_q(receiver, source) F (m) of one sample (position m, force N) that is not in the
  * states, at a receiver position (m): the fast method's live samples older than L. */
 double rg_far_direct(const rg_far *far, double receiver, double position, double force, const double *weight);
-/* lambda^samples (re, im) of pole q into power[2]. */
-void rg_pole_power(const double *pole, double samples, double *power);
+/* The far field's table of lambda^k, [Q][2], for k a whole number in -1 .. RG_FAR_BATCH; else NULL. */
+const double *rg_far_powers(const rg_far *far, double k);
 
 #endif

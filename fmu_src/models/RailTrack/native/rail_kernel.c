@@ -52,6 +52,39 @@ static void expand_rows(const float *time, const float *space, int64_t rank, int
 
 /* Support table of lags 0..m-1 (stride m): stored sources p_j, j < half, and their mirror
  * g(p, y, n) = g(d - p, d - y, -n). */
+/* The pole table Re sum_q C_q(n, p, y) lambda_q^l, l = 0 .. span - L - 1 (kernel lags L .. span - 1 as the far field
+ * has them), on the support table's layout; 0, or -1 out of memory. */
+static int fill_pole_support(rg_kernel *k)
+{
+    int64_t lags = k->near_span - k->near_lags, nn = k->nodes, q2 = 2 * k->n_poles, offsets = 2 * k->bays + 1;
+    double *powers = malloc((size_t)(lags * q2 + 1) * sizeof(double));
+    if (powers == NULL) {
+        return -1;
+    }
+    for (int64_t l = 0; l < lags; l++) {
+        for (int64_t q = 0; q < k->n_poles; q++) {
+            rg_pole_power(k->poles + 2 * q, (double)l, powers + l * q2 + 2 * q);
+        }
+    }
+    for (int64_t n = 0; n < offsets; n++) {
+        for (int64_t p = 0; p < nn; p++) {
+            for (int64_t y = 0; y < nn; y++) {
+                const double *residue = k->residues + ((n * nn + y) * nn + p) * q2;
+                double *row = k->pole_support + ((n * nn + p) * nn + y) * lags;
+                for (int64_t l = 0; l < lags; l++) {
+                    double sum = 0.0;
+                    for (int64_t q = 0; q < q2; q += 2) {
+                        sum += residue[q] * powers[l * q2 + q] - residue[q + 1] * powers[l * q2 + q + 1];
+                    }
+                    row[l] = sum;
+                }
+            }
+        }
+    }
+    free(powers);
+    return 0;
+}
+
 /* A table of `count` doubles and RG_TABLE_PADDING zeros after it (the hot loops read whole vectors past a row). */
 static double *padded_table(size_t count)
 {
@@ -140,7 +173,11 @@ static int read_header(FILE *file, rg_kernel *k, file_shape *s, uint32_t *meta_b
                s->near_lags >= 1 && s->near_lags < s->n_lags &&
                s->n_lags < 100000000 && s->rank < 100000 && s->offsets < 100000 && s->nodes < 10000 &&
                s->ref_nodes < 10000000 && s->ref_rank < 100000 && *meta_bytes % 4 == 0 && *meta_bytes < (1u << 24);
-    return sane ? 0 : -4;
+    if (!sane) {
+        return -4;
+    }
+    k->near_span = s->near_lags + RG_FAR_BATCH < s->n_lags ? s->near_lags + RG_FAR_BATCH : s->n_lags;
+    return 0;
 }
 
 /* The file, open after its header (read into k, s, ...), or NULL with the reason in error. */
@@ -195,25 +232,26 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     }
     k->residues = malloc(n_residues * sizeof(double));
     k->poles = malloc((size_t)(2 * s.poles) * sizeof(double));
-    k->near_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * s.near_lags));
-    k->near_reference = padded_table((size_t)(s.ref_nodes * s.near_lags));
+    k->near_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * k->near_span));
+    k->pole_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * (k->near_span - k->near_lags)));
+    k->near_reference = padded_table((size_t)(s.ref_nodes * k->near_span));
     if (rows == NULL || (!near_only && (k->support == NULL || k->reference == NULL)) || k->residues == NULL ||
-        k->poles == NULL || k->near_support == NULL || k->near_reference == NULL) {
+        k->poles == NULL || k->near_support == NULL || k->near_reference == NULL || k->pole_support == NULL) {
         free(payload);
         free(rows);
         rg_kernel_free(k);
         return fail(error, error_size, "not enough memory for the expanded tables", path);
     }
     const float *reference_time = payload + n_time + n_space, *reference_space = reference_time + n_rtime;
-    expand_support(k->near_support, s.near_lags, &s, payload, payload + n_time, rows);
-    expand_reference(k->near_reference, s.near_lags, &s, reference_time, reference_space, rows);
+    expand_support(k->near_support, k->near_span, &s, payload, payload + n_time, rows);
+    expand_reference(k->near_reference, k->near_span, &s, reference_time, reference_space, rows);
     if (!near_only) {
         expand_support(k->support, s.n_lags, &s, payload, payload + n_time, rows);
         expand_reference(k->reference, s.n_lags, &s, reference_time, reference_space, rows);
     }
     k->table_support = near_only ? k->near_support : k->support;
     k->table_reference = near_only ? k->near_reference : k->reference;
-    k->table_lags = near_only ? s.near_lags : s.n_lags;
+    k->table_lags = near_only ? k->near_span : s.n_lags;
     k->wide = rg_wide_vectors();
     const float *residues = payload + n_time + n_space + n_rtime + n_rspace;
     size_t pole_pairs = (size_t)(2 * s.poles), nn = (size_t)s.nodes;
@@ -231,6 +269,10 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     memcpy(k->poles, residues + n_residues, (size_t)(2 * s.poles) * sizeof(double)); /* little-endian float64 */
     free(rows);
     free(payload);
+    if (fill_pole_support(k) != 0) {
+        rg_kernel_free(k);
+        return fail(error, error_size, "not enough memory for the expanded tables", path);
+    }
     return 0;
 }
 
@@ -257,12 +299,27 @@ void rg_kernel_free(rg_kernel *k)
     free(k->poles);
     free(k->near_support);
     free(k->near_reference);
+    free(k->pole_support);
+    k->pole_support = NULL;
     k->near_support = NULL;
     k->near_reference = NULL;
     k->support = NULL;
     k->reference = NULL;
     k->residues = NULL;
     k->poles = NULL;
+}
+
+void rg_pole_power(const double *pole, double samples, double *power)
+{
+    if (samples == 0.0 || samples == 1.0) { /* the step's own cases, without a library call */
+        power[0] = samples == 0.0 ? 1.0 : pole[0];
+        power[1] = samples == 0.0 ? 0.0 : pole[1];
+        return;
+    }
+    double radius = hypot(pole[0], pole[1]), angle = atan2(pole[1], pole[0]);
+    double magnitude = exp(samples * log(radius)), turn = fmod(samples * angle, 2.0 * 3.14159265358979323846);
+    power[0] = magnitude * cos(turn);
+    power[1] = magnitude * sin(turn);
 }
 
 void rg_bay_stencil(const rg_kernel *k, double x, int64_t *bay, int64_t *first, double w[4])

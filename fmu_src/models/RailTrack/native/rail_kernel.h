@@ -22,6 +22,7 @@
 #define RG_KERNEL_VERSION 3u
 #define RG_HASH_LENGTH 64
 #define RG_MAX_POLES 1024 /* far-field poles a kernel file may hold (the runtime's pole buffers are this size) */
+#define RG_FAR_BATCH 8 /* the far field takes samples in every RG_FAR_BATCH samples (rail_far.h; far_field.FAR_BATCH) */
 #define RG_TABLE_PADDING 4 /* zeros after each expanded table: a whole vector may be read past its last row */
 
 typedef struct {
@@ -37,14 +38,18 @@ typedef struct {
     double node_step;      /* d / J, m */
     int64_t n_poles;       /* Q: far-field poles */
     int64_t near_lags;     /* L: the first far-field lag */
+    int64_t near_span;     /* L + RG_FAR_BATCH (at most M): the lags the fast method takes from the tables */
     int wide;              /* 1: the hot loops run on AVX2 (rail_simd.h), decided at load */
     char hash[RG_HASH_LENGTH + 1];
     double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N (NULL if loaded near-only) */
     double *reference;     /* [Jr+1][M], m/N (NULL if loaded near-only) */
-    double *near_support;  /* [2B+1][J+1][J+1][L]: lags 0..L-1 of support, compact (the fast method's hot data) */
-    double *near_reference;/* [Jr+1][L] */
+    double *near_support;  /* [2B+1][J+1][J+1][near_span]: the first lags of support, compact (the fast method's hot
+                            * data) */
+    double *near_reference;/* [Jr+1][near_span] */
+    double *pole_support;  /* [2B+1][J+1][J+1][near_span - L]: Re sum_q C_q lambda_q^(l - L), lags L.. of the far field
+                            * on the support layout (the fast method's samples that wait for the far field's batch) */
     const double *table_support, *table_reference; /* support and reference, or the near ones if loaded near-only */
-    int64_t table_lags;    /* their lags (and stride): M, or L */
+    int64_t table_lags;    /* their lags (and stride): M, or near_span */
     double *poles;         /* [Q][2]: lambda_q (re, im) per kernel dt */
     double *residues;      /* [2B+1][J+1 y][J+1 p][Q][2]: C_q (re, im), m/N: the file's [2B+1][p][y][Q] with the
                             * receiver node outside the source node, so the far field's reads (all or 4 source nodes
@@ -145,5 +150,7 @@ static inline double rg_kernel_value(const rg_kernel *k, int64_t lag, int64_t of
 
 /* K_lag(x, xi) from positions, m/N. */
 double rg_kernel_evaluate(const rg_kernel *kernel, double x, double xi, int64_t lag);
+/* lambda^samples (re, im) of a pole (re, im) into power[2]. */
+void rg_pole_power(const double *pole, double samples, double *power);
 
 #endif

@@ -111,11 +111,25 @@ void rg_stream_free(rg_stream *s)
     memset(s, 0, sizeof *s);
 }
 
-/* First stream lag held by the far field: L, or the live interval if longer (at most M). */
+/* Samples the far field's time is behind the stream's with the ring head at `head`: it moves on in batches, at the
+ * times whose samples since the start (mod M) are a multiple of RG_FAR_BATCH (so it is derived, not stored). */
+static int64_t far_behind(const rg_stream *s, int64_t head)
+{
+    int64_t m = s->kernel->n_lags;
+    return ((m - head) % m) % RG_FAR_BATCH;
+}
+
+/* First stream lag held by the far field, with the far field `behind` samples behind and a live interval of
+ * `interval` samples: L + behind, or the live interval if longer (at most M). */
+static int64_t far_start(const rg_stream *s, int64_t behind, double interval)
+{
+    double m = (double)s->kernel->n_lags, end = fmax((double)(s->kernel->near_lags + behind), interval);
+    return (int64_t)fmin(end, m);
+}
+
 static int64_t near_end(const rg_stream *s)
 {
-    int64_t m = s->kernel->n_lags, end = s->interval > s->kernel->near_lags ? s->interval : s->kernel->near_lags;
-    return end < m ? end : m;
+    return far_start(s, far_behind(s, s->head), (double)s->interval);
 }
 
 /* Pole weights weight[Q][2], seen `shift` samples later, of a ring sample that stands for `count` equal samples
@@ -132,9 +146,15 @@ static void pole_weights(const rg_stream *s, int64_t lag, double count, double s
         }
         return;
     }
+    const double *tabled = s->fast ? rg_far_powers(&s->far, power) : NULL; /* the batch's powers, once */
+    if (tabled != NULL) {
+        memcpy(weight, tabled, (size_t)(2 * k->n_poles) * sizeof(double));
+    }
     for (int64_t q = 0; q < k->n_poles; q++) {
         const double *pole = k->poles + 2 * q;
-        rg_pole_power(pole, power, weight + 2 * q);
+        if (tabled == NULL) {
+            rg_pole_power(pole, power, weight + 2 * q);
+        }
         if (count > 1.0) {
             double rest[2] = {0.0, 0.0}, one_minus[2] = {1.0 - pole[0], -pole[1]};
             if (isfinite(count)) {
@@ -181,6 +201,7 @@ static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, doub
             rg_far_absorb(&s->far, j, s->position[at], s->force[at], weight);
             count = 0.0;
         }
+        rg_far_flush(&s->far);
     }
 }
 
@@ -264,14 +285,20 @@ void rg_stream_advance(rg_stream *s, double n_samples)
 {
     int64_t m = s->kernel->n_lags, shift = (int64_t)fmod(n_samples, (double)m);
     refresh_live(s);
-    if (s->fast) { /* the samples that are L or more lags old after the step, read before it */
-        rg_far_begin_decay(&s->far, n_samples); /* the caches decay with the step's samples, in one pass */
-        double oldest_new = fmax((double)s->kernel->near_lags, n_samples) - n_samples; /* their lags now */
-        absorb_lags(s, oldest_new > 0.0 ? (int64_t)oldest_new : 0, near_end(s), n_samples, (double)s->interval);
+    int64_t head = ((s->head - shift) % m + m) % m;
+    if (s->fast) { /* the far field's time moves on to its last batch time; the samples far after the step go in */
+        int64_t behind = far_behind(s, s->head), behind_after = far_behind(s, head);
+        double moved = n_samples + (double)(behind - behind_after); /* >= 0; 0: no batch time passed */
+        if (moved > 0.0) {
+            rg_far_begin_decay(&s->far, moved);
+        }
+        double first = (double)far_start(s, behind_after, n_samples) - n_samples; /* its stream lag now */
+        absorb_lags(s, first > 0.0 ? (int64_t)first : 0, near_end(s), n_samples - (double)behind_after,
+                    (double)s->interval);
         rg_far_settle(&s->far);
     }
     memcpy(s->anchor, s->inputs, 2 * (size_t)s->n * sizeof(double));
-    s->head = ((s->head - shift) % m + m) % m;
+    s->head = head;
     s->interval = (int64_t)fmin(n_samples, RG_LONGEST_RAMP);
     refresh_live(s);
 }
@@ -409,7 +436,19 @@ RG_HOT double support_sum(const rg_kernel *k, const lag_table *t, const receiver
     return total;
 }
 
-/* The segment of `count` samples of source j from ring slot `slot` (kernel lag l0 first) seen from receiver r; 0 if
+/* The segment's views into the ring: `count` samples of source j from ring slot `slot`, table lag l0 first. */
+RG_HOT void segment_views(const rg_stream *s, int j, int64_t slot, int64_t l0, int64_t count, segment *g)
+{
+    int64_t m = s->kernel->n_lags;
+    g->scaled = s->scaled + 4 * j * m + slot;
+    g->bay = s->bay + j * m + slot;
+    g->first = s->first + j * m + slot;
+    g->run = s->run + j * m + slot;
+    g->l0 = l0;
+    g->count = count;
+}
+
+/* The segment of `count` samples of source j from ring slot `slot` (table lag l0 first) seen from receiver r; 0 if
  * none of them is in range (the buffers then left unwritten). */
 RG_HOT int fill_segment(const rg_stream *s, int j, const receiver *r, int64_t slot, int64_t l0, int64_t count,
                         segment *g)
@@ -443,55 +482,71 @@ RG_HOT int fill_segment(const rg_stream *s, int j, const receiver *r, int64_t sl
     for (int64_t i = count; i < count + 4; i++) {
         g->distance[i] = g->taper[i] = g->loaded[i] = 0.0;
     }
-    g->scaled = s->scaled + 4 * j * m + slot;
-    g->bay = s->bay + j * m + slot;
-    g->first = s->first + j * m + slot;
-    g->run = s->run + j * m + slot;
-    g->l0 = l0;
-    g->count = count;
+    segment_views(s, j, slot, l0, count, g);
     return 1;
 }
 
-/* *total = sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source. */
+/* sum over stream lags lo..hi-1 of one source's samples seen from one receiver at table lag lag + shift, in segments
+ * that do not wrap around the ring: the kernel table (tapered, the reference part and the support part), or with
+ * `poles` the pole table (the far field's lags: the support layout alone, untapered, in every bay it covers). */
+RG_HOT double segments_sum(const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t shift,
+                           const lag_table *t, int poles)
+{
+    const rg_kernel *k = s->kernel;
+    int64_t m = k->n_lags;
+    double total = 0.0;
+    segment g;
+    for (int64_t lag = lo; lag < hi;) {
+        int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag;
+        count = count < SEGMENT_LAGS ? count : SEGMENT_LAGS;
+        if (poles) {
+            segment_views(s, j, slot, lag + shift, count, &g);
+            g.untapered = 1;
+            total += support_sum(k, t, r, &g);
+        } else if (fill_segment(s, j, r, slot, lag + shift, count, &g)) {
+            total += reference_sum(k, t, &g) + support_sum(k, t, r, &g);
+        }
+        lag += count;
+    }
+    return total;
+}
+
+/* *total = sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source; with the fast
+ * method the kernel lags from L on from the pole table (lags below near_span). */
 RG_HOT void pair_sum_body(const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t lead,
                           double *total)
 {
     const rg_kernel *k = s->kernel;
-    int64_t m = k->n_lags;
+    int64_t split = s->fast ? k->near_lags - lead : hi;
+    split = split < lo ? lo : split > hi ? hi : split;
     lag_table t = {k->table_support, k->table_reference, k->table_lags};
-    if (hi + lead <= k->near_lags) { /* only near lags: the compact tables */
-        t = (lag_table){k->near_support, k->near_reference, k->near_lags};
+    if (split + lead <= k->near_span) { /* only near lags: the compact tables */
+        t = (lag_table){k->near_support, k->near_reference, k->near_span};
     }
-    *total = 0.0;
-    segment g;
-    for (int64_t lag = lo; lag < hi;) {  /* lags run through the ring in order, in segments that do not wrap */
-        int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag;
-        count = count < SEGMENT_LAGS ? count : SEGMENT_LAGS;
-        if (fill_segment(s, j, r, slot, lag + lead, count, &g)) {
-            *total += reference_sum(k, &t, &g) + support_sum(k, &t, r, &g);
-        }
-        lag += count;
-    }
+    lag_table poles = {k->pole_support, NULL, k->near_span - k->near_lags};
+    *total = segments_sum(s, j, r, lo, split, lead, &t, 0) + segments_sum(s, j, r, split, hi, lead - k->near_lags, &poles, 1);
 }
 
 RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t lead, double *total),
             (s, j, r, lo, hi, lead, total), s->kernel->wide)
 
 /* out[r] = sum over sources and stream lags lo..hi-1 of K_{lag + lead}(receiver r, source) F: with the fast
- * method the kernel lags >= L from the poles, plus the far field shifted by `shift` samples, the sample at
- * stream lag `moving` leaving it (shift -1; see far_field.py, FarField.values). */
+ * method the kernel lags past the near tables from the poles, plus the far field seen `lead` samples later, the
+ * sample at stream lag `leaving` (if >= 0) taken out of it (see far_field.py, FarField.values). */
 static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, int64_t lo, int64_t hi,
-                        int64_t lead, int shift, int64_t moving, double *out)
+                        int64_t lead, int64_t leaving, double *out)
 {
-    int64_t m = s->kernel->n_lags, slot = slot_of(s, moving);
+    int64_t m = s->kernel->n_lags, later = far_behind(s, s->head) + lead;
     double moving_position[s->n], moving_force[s->n];
-    for (int j = 0; j < s->n; j++) {
-        moving_position[j] = s->position[j * m + slot];
-        moving_force[j] = s->force[j * m + slot];
+    for (int j = 0; j < s->n && leaving >= 0; j++) {
+        int64_t at = j * m + slot_of(s, leaving);
+        moving_position[j] = s->position[at];
+        moving_force[j] = s->force[at];
     }
+    const double *leaving_position = leaving >= 0 ? moving_position : NULL;
     int64_t table_hi = hi, pole_lo = hi; /* fast: kernel lags below L from the table, the others from the poles */
     if (s->fast) {
-        int64_t split = s->kernel->near_lags - lead;
+        int64_t split = s->kernel->near_span - lead;
         table_hi = hi < split ? hi : split;
         pole_lo = lo > split ? lo : split;
     }
@@ -499,7 +554,7 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
     for (int r = 0; r < n_receivers; r++) {
         receiver at_r = {.x = receivers[r]}; /* its stencil, once for all sources */
         rg_bay_stencil(s->kernel, at_r.x, &at_r.bay, &at_r.first, at_r.weights);
-        out[r] = s->fast ? rg_far_values(&s->far, r, receivers[r], shift, moving_position, moving_force) : 0.0;
+        out[r] = s->fast ? rg_far_values(&s->far, r, receivers[r], later, leaving_position, moving_force) : 0.0;
         for (int j = 0; j < s->n; j++) {
             if (s->cross_coupling || r >= s->n || r == j) {
                 double total;
@@ -526,7 +581,7 @@ void rg_stream_displacements(rg_stream *s, double *out)
 {
     double receivers[s->n + s->n_obs];
     receivers_with_observers(s, s->inputs + s->n, receivers);
-    evaluate_at(s, receivers, s->n + s->n_obs, 0, s->fast ? near_end(s) : s->kernel->n_lags, 0, 0, 0, out);
+    evaluate_at(s, receivers, s->n + s->n_obs, 0, s->fast ? near_end(s) : s->kernel->n_lags, 0, -1, out);
 }
 
 void rg_stream_previous_displacements(rg_stream *s, double *out)
@@ -537,8 +592,14 @@ void rg_stream_previous_displacements(rg_stream *s, double *out)
         contacts[j] = s->position[j * m + slot];
     }
     receivers_with_observers(s, contacts, receivers);
-    int64_t end = s->fast && near_end(s) < m - 1 ? near_end(s) : m - 1;
-    evaluate_at(s, receivers, s->n + s->n_obs, 1, end + 1, -1, -1, end, out);
+    if (!s->fast) {
+        evaluate_at(s, receivers, s->n + s->n_obs, 1, m, -1, -1, out);
+        return;
+    }
+    /* one sample back, the far field's newest sample leaves it if it was at lag L at its time, now: the far field
+     * is not behind and no live interval reaches past L (else all its samples were far then too) */
+    int64_t end = near_end(s), leaving = far_behind(s, s->head) == 0 && end == s->kernel->near_lags ? end : -1;
+    evaluate_at(s, receivers, s->n + s->n_obs, 1, leaving >= 0 ? end + 1 : end, -1, leaving, out);
 }
 
 /* Contact positions `samples` dt after now, linear from lag known_lag (speeds, else the last two samples). */
@@ -557,7 +618,7 @@ void rg_stream_predicted(rg_stream *s, int64_t known_lag, const double *speeds, 
     double ahead[s->n];
     extrapolated(s, 1, known_lag, speeds, ahead);
     /* exact: kernel lags up to M - 1 (the table's); fast: the poles take kernel lag M too */
-    evaluate_at(s, ahead, s->n, 1, s->fast ? near_end(s) : s->kernel->n_lags - 1, 1, 1, 0, out);
+    evaluate_at(s, ahead, s->n, 1, s->fast ? near_end(s) : s->kernel->n_lags - 1, 1, -1, out);
 }
 
 void rg_stream_compliances(rg_stream *s, int64_t known_lag, const double *speeds, double *c0, double *c1)
