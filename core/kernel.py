@@ -77,7 +77,7 @@ class KernelSettings:
     grid_step: float = 0.05
     reference_step: float = 0.01
     svd_tolerance: float = 1e-6
-    near_time: float = 1.25e-3
+    near_time: float = 0.8e-3  # s: the near lags (32 at 25 us; 1.25e-3: 24 % more instructions a step)
     far_modes: int = 48
 
     def __post_init__(self) -> None:

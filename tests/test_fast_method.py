@@ -99,7 +99,7 @@ def _previous_errors(kernel, step: int, steps: int) -> float:
 
 @pytest.mark.parametrize("step", [1, 3, 20, 40])
 def test_the_delayed_modes_displacement_matches_the_exact_one(kernels, step: int) -> None:
-    """One sample back, steps inside a far-field batch and steps longer than the near lags (L = 12 here): a live
+    """One sample back, steps inside a far-field batch and steps longer than the near lags (L = 8 here): a live
     interval past L leaves every far sample far one sample back (the stream once took one out, 8 % of w; the
     RailTrack FMU's delayed mode steps one dt, so it never met that case)."""
     assert _previous_errors(kernels[1e-4], step, steps=800 // step) <= TARGET
