@@ -420,7 +420,8 @@ class GreenKernel:
                   for name, a, b, shape in zip(STORED + ("residues",), bounds, bounds[1:], shapes)}
         if fast_only:
             span = min(near + FAR_BATCH, m)
-            arrays["time_basis"], arrays["reference_time"] = arrays["time_basis"][:span], arrays["reference_time"][:span]
+            for name in ("time_basis", "reference_time"):
+                arrays[name] = arrays[name][:span]
         support, reference = expand_arrays(arrays)
         residues = arrays["residues"].astype(float)
         poles = np.frombuffer(body, dtype="<f8", count=2 * n_poles, offset=4 * bounds[-1]).reshape(-1, 2)

@@ -18,10 +18,11 @@ tail); ``fast`` (the default) takes a sample at kernel lag k < L (``kernel.near_
 k >= L from the poles, Re sum_q C_q lambda_q^(k - L) (no memory cut-off: they decay by themselves). The samples
 enter the pole states of :class:`~railgreen.far_field.FarField` once committed and at least L lags old, in
 batches: the far field's time moves on every FAR_BATCH samples (``_far_behind``), and the samples L .. L +
-behind - 1 lags old wait in the table's part. So a step costs L to L + FAR_BATCH - 1 lags and a few far-field
-nodes whatever the memory, and a batch's updates of the held far-field nodes come once per FAR_BATCH samples;
-only the samples of a live interval longer than the table's lags are summed one by one. The ring holds M samples: a live interval longer than M is
-taken as its oldest ring sample before that (at the start: for ever, as the exact method's static tail).
+behind - 1 lags old wait, summed from the kernel's pole table (the same poles on the support layout). So a step
+costs L to L + FAR_BATCH - 1 lags and a few far-field nodes whatever the memory, and the held far-field nodes
+take one update per batch; only the samples of a live interval longer than L + FAR_BATCH are summed one by one.
+The ring holds M samples: a live interval longer than M is taken as its oldest ring sample before that (at the
+start: for ever, as the exact method's static tail).
 
 State (forces, positions, counters) is a handful of arrays; :meth:`snapshot` / :meth:`restore`
 copy it (the RailTrack model, railtrack.py, serialises it).
@@ -114,7 +115,7 @@ class RailStream:
         self._update_stencils(lags)
         self._refresh_live()
         if self.method == "fast":
-            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size, self.cross_coupling)
+            self.far = self._new_far_field()
             self._absorb(self.kernel.near_lags, self.kernel.n_lags, shift=0, span=math.inf)
         self._cache = None
 
@@ -205,6 +206,10 @@ class RailStream:
         return matrices if self.cross_coupling else tuple(m * np.eye(self.n_contacts) for m in matrices)
 
     # ---- internals --------------------------------------------------------------------------------
+    def _new_far_field(self) -> FarField:
+        """An empty far field for the contacts and observers (they see the sources the coupling flag says)."""
+        return FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size, self.cross_coupling)
+
     def _far_behind(self, head: int) -> int:
         """Samples the far field's time is behind the stream's with the ring head at `head`: it moves on in batches,
         at the times whose samples since the start (mod M) are a multiple of FAR_BATCH (derived, not stored)."""
@@ -391,6 +396,6 @@ class RailStream:
         self.head, self.interval, self._stale = int(state["head"]), int(state["interval"]), True
         self._update_stencils(np.arange(self.kernel.n_lags))
         if self.method == "fast":
-            self.far = FarField(self.kernel, self.n_contacts, self.n_contacts + self.observers.size, self.cross_coupling)
+            self.far = self._new_far_field()
             self.far.load(state["far"])
         self._cache = None

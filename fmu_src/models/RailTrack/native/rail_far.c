@@ -268,8 +268,8 @@ RG_HOT void absorb_body(rg_far *far, int source, double position, double force, 
         }
         rg_v4d amount = RG_SPLAT4(force * stencil[a]);
         double *load = far->loads + entry * 2 * q_count;
-        RG_EACH_LANES(2 * q_count, RG_STOREN(load + q_, RG_LOADN(load + q_, full_) + amount * RG_LOADN(weight + q_, full_),
-                                             full_));
+        RG_EACH_LANES(2 * q_count,
+                      RG_STOREN(load + q_, RG_LOADN(load + q_, full_) + amount * RG_LOADN(weight + q_, full_), full_));
     }
 }
 
@@ -339,7 +339,8 @@ RG_HOT void flush_body(rg_far *far)
             if (key == RG_EMPTY) {
                 continue;
             }
-            int64_t node_key = (int64_t)key, receiver_bay = floor_div(node_key, nn), node = node_key - receiver_bay * nn;
+            int64_t node_key = (int64_t)key, receiver_bay = floor_div(node_key, nn);
+            int64_t node = node_key - receiver_bay * nn;
             const double *residues[far->batch_count];
             int64_t entries[far->batch_count], count = 0;
             for (int64_t i = 0; i < far->batch_count; i++) {

@@ -408,8 +408,8 @@ RG_HOT double run_total(const rg_kernel *k, const lag_table *t, const receiver *
     if (offset < -k->bays || offset > k->bays) {
         return 0.0;
     }
-    const double *block = t->support + (((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first) * t->stride +
-                          g->l0 + i;
+    int64_t corner = ((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first; /* of the 4 x 4 block */
+    const double *block = t->support + corner * t->stride + g->l0 + i;
     return run_support(k, t, block, g->scaled + i, g->untapered ? NULL : g->taper + i, end - i, r->weights);
 }
 
@@ -524,7 +524,8 @@ RG_HOT void pair_sum_body(const rg_stream *s, int j, const receiver *r, int64_t 
         t = (lag_table){k->near_support, k->near_reference, k->near_span};
     }
     lag_table poles = {k->pole_support, NULL, k->near_span - k->near_lags};
-    *total = segments_sum(s, j, r, lo, split, lead, &t, 0) + segments_sum(s, j, r, split, hi, lead - k->near_lags, &poles, 1);
+    *total = segments_sum(s, j, r, lo, split, lead, &t, 0) +
+             segments_sum(s, j, r, split, hi, lead - k->near_lags, &poles, 1);
 }
 
 RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const receiver *r, int64_t lo, int64_t hi, int64_t lead, double *total),
