@@ -135,6 +135,11 @@ class Bench:
         return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, self.steps,
                              repeats=3 if method == "fast" else 1, simd=simd)
 
+    def instructions(self, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "") -> float:
+        """The fast C loop's instructions per steady step (:func:`c_instructions_per_step`, 1000 steps)."""
+        return c_instructions_per_step(self.fmu("native", "fast", n, memory, span), self.tmp, int(round(memory / DT)),
+                                       1000, simd=simd)
+
     def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
         steps = self.steps if runtime == "native" else self.python_steps
         return fmpy_us_per_step(self.fmu(runtime, method, n, memory, span), n, int(round(memory / DT)), steps)
@@ -151,8 +156,7 @@ def print_instructions(bench: Bench) -> None:
         return
     print("\ninstructions per step, native C loop, fast method (valgrind callgrind, 1000 steady steps):")
     for n in (1, 2, 4):
-        fmu, warmup = bench.fmu("native", "fast", n, 0.1, 6.0), int(round(0.1 / DT))
-        wide, plain = (c_instructions_per_step(fmu, bench.tmp, warmup, 1000, simd) for simd in ("", "sse2"))
+        wide, plain = (bench.instructions(n, simd=simd) for simd in ("", "sse2"))
         print(f"N = {n}: {wide:9.0f} (AVX2 loops where the CPU has them)   {plain:9.0f} (SSE2 loops)")
 
 
@@ -183,12 +187,17 @@ def main() -> None:
                 print(_row(f"N = {n}, {label}", [fast, exact, exact / fast, fe / fast]))
         if args.instructions:
             print_instructions(bench)
-        print("\nindependence of memory and range (native C loop, N = 2):")
-        base = bench.native("fast", 2)
+        print("\nindependence of memory and range (native C loop, N = 2; each fast FMU timed in turn with the memory 0.1 s,"
+              " range 6 m one, least of 3 rounds):")
         cases = [("range 20 m", dict(span=20.0))] + ([] if args.no_long else [("memory 1.0 s", dict(memory=1.0))])
         for label, options in cases:
-            fast, exact = bench.native("fast", 2, **options), bench.native("exact", 2, **options)
-            print(_row(f"{label}", [fast, exact, exact / fast, fe / fast]) + f"   fast: {fast / base:.2f} x memory 0.1 s, range 6 m")
+            rounds = [(bench.native("fast", 2), bench.native("fast", 2, **options)) for _ in range(3)]
+            base, fast = min(r[0] for r in rounds), min(r[1] for r in rounds)
+            exact = bench.native("exact", 2, **options)
+            line = _row(f"{label}", [fast, exact, exact / fast, fe / fast]) + f"   fast: {fast / base:.2f} x"
+            if args.instructions and shutil.which("valgrind") is not None:
+                line += f", instructions {bench.instructions(2, **options) / bench.instructions(2):.2f} x"
+            print(line)
         python_base = bench.fmpy("python", "fast", 2)
         for label, options in cases:
             python = bench.fmpy("python", "fast", 2, **options)
