@@ -121,3 +121,17 @@ def test_a_standing_load_stays_static_across_far_field_batches(kernels) -> None:
         w = stream.displacements()
         np.testing.assert_allclose(w, static, rtol=1e-13)
         np.testing.assert_allclose(predicted + (c0 + c1) @ forces, w[:2], rtol=1e-13)
+
+
+@pytest.mark.slow
+def test_a_standing_harmonic_load_needs_no_memory_cut_off(track: TrackParameters) -> None:
+    """A standing 772 Hz load (pinned-pinned waves, lightly damped) after 0.2 s: the exact method's 0.1 s memory
+    (its tail folded in as static) is itself 0.1 % off a 0.4 s memory, which the fast method, with no cut-off,
+    stays within 0.1 % of (measured: 1.1e-3 and 2.0e-4). Against the 0.1 s oracle that case would read 1.1e-3."""
+    short, long = (build_kernel(track, KernelSettings(dt=2e-4, memory=memory))[0] for memory in (0.1, 0.4))
+    steps = 1000
+    oracle = _run(long, "exact", 2, 0.0, 772.0, steps)
+    peak = np.abs(oracle[:, :2]).max()
+    exact_error = np.abs(_run(short, "exact", 2, 0.0, 772.0, steps) - oracle).max() / peak
+    fast_error = np.abs(_run(short, "fast", 2, 0.0, 772.0, steps) - oracle).max() / peak
+    assert fast_error <= TARGET < exact_error
