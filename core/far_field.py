@@ -85,8 +85,8 @@ class FarField:
     def decay(self, samples: float) -> None:
         """Move time on by `samples` kernel steps (a whole number >= 1, any size)."""
         if self._decay_memo is None or self._decay_memo[0] != samples:
-            tabled = samples <= FAR_BATCH  # (a batch: the table's lambda^k, as the native runtime's)
-            self._decay_memo = (samples, self._powers[int(samples) + 1] if tabled else self.poles ** samples)
+            tabled = self.powers(np.array([samples]))  # (a batch: the table's lambda^k, as the native runtime's)
+            self._decay_memo = (samples, self.poles ** samples if tabled is None else tabled[0])
         factor = self._decay_memo[1]
         self.cache *= factor  # (empty slots hold zeros)
         scale = self.scale / factor
@@ -100,14 +100,13 @@ class FarField:
             self._scale_bound = 1.0
 
     def absorb(self, sources: list[int], bay: list[int], first: list[int], amounts: np.ndarray,
-               weights: np.ndarray | None) -> None:
+               weights: np.ndarray) -> None:
         """Add samples, oldest first: source index, their stencils' bay and first node, amounts (k, 4) (force
-        times stencil weights, N), pole weights (k, Q) lambda^(lag - L) at the far field's time (None: all 1).
+        times stencil weights, N), pole weights (k, Q) lambda^(lag - L) at the far field's time.
 
         They go in as the native runtime takes them, in batches: the consecutive samples of one source, their
         loads summed on the nodes they touch, into the states and the caches once (a batch ends early where a
         sample's bay takes over a bay slot the batch has loaded: that slot's older loads are lost after it)."""
-        weights = np.ones((len(sources), self.poles.size), complex) if weights is None else weights
         start = 0
         for end in range(1, len(sources) + 1):
             if end == len(sources) or sources[end] != sources[start] or self._takes_over(sources[start: end + 1],

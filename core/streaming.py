@@ -253,22 +253,12 @@ class RailStream:
         """Hand the committed samples at stream lags start..stop - 1 to the far field, oldest first, with the
         weights of `shift` samples later (the live interval having been `span`): a run of equal samples of a
         contact (a standing load, the static start) goes in as one sample with the run's summed weight."""
-        n, last = self.n_contacts, self.kernel.n_lags - 1
-        if stop - start == 1:  # one sample per contact (the steady step): no runs to look for
-            slot = self._slots(start)
-            if start == last and span > last + 1 or start + shift != self.kernel.near_lags:
-                lags = np.array([start])
-                weights = np.repeat(self._pole_weights(lags, self._counts(lags, span), shift), n, axis=0)
-            else:  # a single sample of weight lambda^0: exactly 1
-                weights = None
-            self._absorb_samples(list(range(n)), self._ring[2:, :, slot], weights)
-            return
         if stop <= start:
             return
         lags = np.arange(start, stop)
         slots, counts = self._slots(lags), self._counts(lags, span)
         contacts, chosen, weights = [], [], []
-        for contact in range(n):
+        for contact in range(self.n_contacts):
             position, force = self.position[contact, slots], self.force[contact, slots]
             changes = (position[1:] != position[:-1]) | (force[1:] != force[:-1])
             firsts = np.flatnonzero(np.concatenate([[True], changes]))  # the newest sample of each run
@@ -276,12 +266,9 @@ class RailStream:
             contacts += [contact] * firsts.size
             chosen += slots[firsts][oldest_first].tolist()
             weights.append(self._pole_weights(lags[firsts], np.add.reduceat(counts, firsts), shift)[oldest_first])
-        self._absorb_samples(contacts, self._ring[2:, contacts, chosen], np.concatenate(weights))
-
-    def _absorb_samples(self, contacts: list[int], stencils: np.ndarray, weights: np.ndarray | None) -> None:
-        """far.absorb of ring samples: their contacts and ring stencils (7, k): bay, first, key, amounts."""
+        stencils = self._ring[2:, contacts, chosen]  # bay, first, key, amounts (7, k)
         bay, first = [int(b) for b in stencils[0].tolist()], [int(f) for f in stencils[1].tolist()]
-        self.far.absorb(contacts, bay, first, stencils[3:].T, weights)
+        self.far.absorb(contacts, bay, first, stencils[3:].T, np.concatenate(weights))
 
     def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
         """Contact positions `samples` dt after the current time, linear from lag known_lag (speed or last two)."""

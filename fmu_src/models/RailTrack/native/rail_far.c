@@ -245,9 +245,8 @@ RG_HOT void absorb_body(rg_far *far, int source, double position, double force, 
 {
     int64_t bay, first, q_count = far->poles, nn = far->nodes;
     double stencil[4];
-    if (far->batch_source != source) {
+    if (far->batch_source != source) { /* a batch is one source's */
         rg_far_flush(far);
-        far->batch_source = source;
     }
     rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
     int64_t slot = ((bay % far->bay_slots) + far->bay_slots) % far->bay_slots;
@@ -255,11 +254,11 @@ RG_HOT void absorb_body(rg_far *far, int source, double position, double force, 
     if (*tag != (double)bay) {
         if (memchr(far->in_batch + slot * nn, 1, (size_t)nn) != NULL) {
             rg_far_flush(far);
-            far->batch_source = source;
         }
         *tag = (double)bay;
         memset(state_at(far, source, slot, 0), 0, (size_t)(nn * q_count * 2) * sizeof(double));
     }
+    far->batch_source = source;
     for (int a = 0; a < 4; a++) {
         int64_t entry = slot * nn + first + a;
         if (!far->in_batch[entry]) {
@@ -362,7 +361,6 @@ RG_HOT void flush_body(rg_far *far)
         memset(far->loads + far->batch[i] * n2, 0, (size_t)n2 * sizeof(double));
     }
     far->batch_count = 0;
-    far->batch_source = -1;
 }
 
 RG_DISPATCH(flush, (rg_far *far), (far), far->kernel->wide)

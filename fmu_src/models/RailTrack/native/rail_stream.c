@@ -139,14 +139,7 @@ static void pole_weights(const rg_stream *s, int64_t lag, double count, double s
 {
     const rg_kernel *k = s->kernel;
     double power = (double)lag + shift - (double)k->near_lags;
-    if (power == 0.0 && count <= 1.0) { /* a sample entering the far field: weight 1 (the common case, cheaply) */
-        for (int64_t q = 0; q < k->n_poles; q++) {
-            weight[2 * q] = 1.0;
-            weight[2 * q + 1] = 0.0;
-        }
-        return;
-    }
-    const double *tabled = s->fast ? rg_far_powers(&s->far, power) : NULL; /* the batch's powers, once */
+    const double *tabled = s->fast ? rg_far_powers(&s->far, power) : NULL; /* a batch's powers (0: exactly 1) */
     if (tabled != NULL) {
         memcpy(weight, tabled, (size_t)(2 * k->n_poles) * sizeof(double));
     }
