@@ -198,8 +198,8 @@ class GreenKernel:
         lags, bays, nodes, _ = self.support.shape
         self._nodes, self._node_step = nodes, self.spacing / (nodes - 1)
         self._tables = _joint_tables(self.support, self.reference)
-        block = (np.arange(4)[:, None] * nodes + np.arange(4)).reshape(16, 1)  # p node a, y node b
-        self._support_rows = block + np.arange(lags) * (bays * nodes * nodes)  # (16, lags): flat index of lag, block
+        self._block = (np.arange(4)[:, None] * nodes + np.arange(4)).reshape(16, 1)  # p node a, y node b
+        self._support_rows = self._block + np.arange(lags) * (bays * nodes * nodes)  # (16, lags): flat index, block
         reference_lags, reference_nodes = self.reference.shape
         self._reference_rows = np.arange(4)[:, None] + np.arange(reference_lags) * reference_nodes + self.support.size
         self._untapered = self.influence_range - self.taper  # distances (m) the range taper leaves at 1
@@ -271,11 +271,9 @@ class GreenKernel:
             return np.zeros((n_r, n))
         distance = np.abs(receivers[:, None, None] - xi)
         index, factors = np.empty((20, n_r, n, width), np.int64), np.empty((24, n_r, n, width))
-        receiver_keys = [(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)]
-        np.add(keys + np.array(receiver_keys, float)[:, None, None], self._support_rows[:, None, None, lag: lag + width],
+        np.add(self._block_corners(keys, stencils), self._support_rows[:, None, None, lag: lag + width],
                out=index[:16], casting="unsafe")  # exact integers in float64
-        np.multiply(amounts[:, None, None], stencils.weights.T[None, :, :, None, None],
-                    out=factors[:16].reshape(4, 4, n_r, n, width))  # 16 = 4 p x 4 y
+        self._block_factors(amounts, stencils, out=factors[:16])
         u = distance / self.reference_step
         first = (u - 1.0).astype(np.int64)  # max(floor(u) - 1, 0), as _stencil (inside the range: far from its end)
         s = u - first
@@ -299,13 +297,27 @@ class GreenKernel:
         if width == 0:
             return np.zeros((n_r, n))
         table, rows = self._pole_table()
-        receiver_keys = [(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)]
-        corner = keys + np.array(receiver_keys, float)[:, None, None]  # (R, N, W): offset, p0, y0 in the lag's block
+        corner = self._block_corners(keys, stencils)  # (R, N, W)
         inside = (corner >= 0) & (corner < (2 * self.bays + 1) * self._nodes**2)  # bay offset -B..B
         index = np.where(inside, corner, 0).astype(np.int64) + rows[:, None, None, lag - self.near_lags:
                                                                       lag - self.near_lags + width]
-        factors = (amounts[:, None, None] * stencils.weights.T[None, :, :, None, None]).reshape(16, n_r, n, width)
+        factors = self._block_factors(amounts, stencils, out=np.empty((16, n_r, n, width)))
         return np.einsum("krjl,krjl->rj", table.take(index), factors * inside)
+
+    def _block_corners(self, keys: np.ndarray, stencils: Stencils) -> np.ndarray:
+        """(R, N, W) float: the flat index, within a lag's support block, of each (receiver, source sample) pair's
+        corner (bay offset, p0, y0): the sources' :meth:`source_keys` plus the receivers' part."""
+        receiver_keys = [(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)]
+        return keys + np.array(receiver_keys, float)[:, None, None]
+
+    @staticmethod
+    def _block_factors(amounts: np.ndarray, stencils: Stencils, out: np.ndarray) -> np.ndarray:
+        """The 16 = 4 p x 4 y weights of each pair's support block (source weights times force, times receiver
+        weights) into out (16, R, N, W)."""
+        n_r, (n, width) = len(stencils.bay), amounts.shape[1:]
+        np.multiply(amounts[:, None, None], stencils.weights.T[None, :, :, None, None],
+                    out=out.reshape(4, 4, n_r, n, width))
+        return out
 
     def _pole_table(self) -> tuple[np.ndarray, np.ndarray]:
         """The pole table, flat (lags L .. near_span - 1 on the support layout), and its (16, lags) block rows."""
@@ -313,8 +325,7 @@ class GreenKernel:
             lags = self.near_span - self.near_lags
             powers = self.poles[None, :] ** np.arange(lags)[:, None]  # (l, Q)
             table = np.einsum("npyq,lq->lnpy", self.residues, powers).real  # (l, 2B+1, J+1 p, J+1 y)
-            block = (np.arange(4)[:, None] * self._nodes + np.arange(4)).reshape(16, 1)
-            self._poles_tabled = (table.ravel(), block + np.arange(lags) * table[0].size)
+            self._poles_tabled = (table.ravel(), self._block + np.arange(lags) * table[0].size)
         return self._poles_tabled
 
     def evaluate(self, x: np.ndarray, xi: np.ndarray, lag: np.ndarray) -> np.ndarray:
