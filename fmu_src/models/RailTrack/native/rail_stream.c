@@ -538,7 +538,7 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
         moving_force[j] = s->force[at];
     }
     const double *leaving_position = leaving >= 0 ? moving_position : NULL;
-    int64_t table_hi = hi, pole_lo = hi; /* fast: kernel lags below L from the table, the others from the poles */
+    int64_t table_hi = hi, pole_lo = hi; /* fast: kernel lags below near_span from the tables, later ones one by one */
     if (s->fast) {
         int64_t split = s->kernel->near_span - lead;
         table_hi = hi < split ? hi : split;
