@@ -161,6 +161,15 @@ class Stencils(NamedTuple):
     weights: np.ndarray
 
 
+class LagTables(NamedTuple):
+    """A flat buffer of support lags then reference lags, as :meth:`GreenKernel.window_sum` reads them."""
+
+    flat: np.ndarray
+    support_rows: np.ndarray  # (16, lags): flat index of each lag's 4 x 4 block (corner at 0)
+    reference_rows: np.ndarray  # (4, lags): flat index of each lag's reference stencil (first node 0)
+    pole_from: int  # the first lag whose support entries are the poles' (no range taper; n_lags: none)
+
+
 def _joint_tables(support: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """support then reference, flat: the buffer :func:`expand_arrays` keeps them in (else a joint copy)."""
     base = support.base
@@ -197,13 +206,17 @@ class GreenKernel:
         """The index arithmetic of :meth:`window_sum`, once (flat tables, row strides, the 4 x 4 block)."""
         lags, bays, nodes, _ = self.support.shape
         self._nodes, self._node_step = nodes, self.spacing / (nodes - 1)
-        self._tables = _joint_tables(self.support, self.reference)
         self._block = (np.arange(4)[:, None] * nodes + np.arange(4)).reshape(16, 1)  # p node a, y node b
-        self._support_rows = self._block + np.arange(lags) * (bays * nodes * nodes)  # (16, lags): flat index, block
-        reference_lags, reference_nodes = self.reference.shape
-        self._reference_rows = np.arange(4)[:, None] + np.arange(reference_lags) * reference_nodes + self.support.size
+        self._exact_tables = self._lag_tables(_joint_tables(self.support, self.reference), lags, self.n_lags)
         self._untapered = self.influence_range - self.taper  # distances (m) the range taper leaves at 1
-        self._poles_tabled: tuple[np.ndarray, np.ndarray] | None = None  # see _pole_table (built when first read)
+        self._fast: LagTables | None = None  # see _fast_tables (built when first read)
+
+    def _lag_tables(self, flat: np.ndarray, lags: int, pole_from: int) -> LagTables:
+        """:class:`LagTables` over a flat buffer of `lags` support lags then as many reference lags."""
+        bays, nodes, reference_nodes = self.support.shape[1], self._nodes, self.reference.shape[1]
+        support_size = lags * bays * nodes * nodes
+        return LagTables(flat, self._block + np.arange(lags) * (bays * nodes * nodes),
+                         np.arange(4)[:, None] + np.arange(lags) * reference_nodes + support_size, pole_from)
 
     @property
     def tabulated_lags(self) -> int:
@@ -257,11 +270,13 @@ class GreenKernel:
         return first * self._nodes - bay * self._nodes**2
 
     def window_sum(self, lag: int, receivers: np.ndarray, stencils: Stencils, xi: np.ndarray, force: np.ndarray,
-                   keys: np.ndarray, amounts: np.ndarray) -> np.ndarray:
+                   keys: np.ndarray, amounts: np.ndarray, fast: bool = False) -> np.ndarray:
         """sum_l K_{lag + l}(receiver r, xi[j, l]) force[j, l] (m) for every (r, j): (R, N), over a window of W
         consecutive kernel lags (below ``tabulated_lags``); :meth:`combined`'s numbers up to rounding. receivers
         (R,) m, their :meth:`point_stencils`; xi, force (N, W) m, N; the sources' :meth:`source_keys` (N, W) and
-        stencil weights times force (4, N, W) N.
+        stencil weights times force (4, N, W) N. fast: the fast method's kernel (:meth:`_fast_tables`): from lag L
+        on (below ``near_span``) Re sum_q C_q lambda_q^(l - L) between the stencils' nodes, as the far field has
+        them (no reference part, no range taper, every bay offset -B..B).
 
         Per (receiver, source, lag) the 16 support-block entries and the 4 reference-stencil entries are gathered
         at once from the joint table and contracted with their weights (force and range taper included). The
@@ -269,40 +284,35 @@ class GreenKernel:
         n_r, (n, width) = receivers.size, xi.shape
         if width == 0:
             return np.zeros((n_r, n))
+        tables = self._fast_tables() if fast else self._exact_tables
         distance = np.abs(receivers[:, None, None] - xi)
         index, factors = np.empty((20, n_r, n, width), np.int64), np.empty((24, n_r, n, width))
-        np.add(self._block_corners(keys, stencils), self._support_rows[:, None, None, lag: lag + width],
-               out=index[:16], casting="unsafe")  # exact integers in float64
+        corners = self._block_corners(keys, stencils)
+        np.add(corners, tables.support_rows[:, None, None, lag: lag + width], out=index[:16], casting="unsafe")
         self._block_factors(amounts, stencils, out=factors[:16])
         u = distance / self.reference_step
         first = (u - 1.0).astype(np.int64)  # max(floor(u) - 1, 0), as _stencil (inside the range: far from its end)
         s = u - first
-        np.add(first, self._reference_rows[:, None, None, lag: lag + width], out=index[16:])
+        np.add(first, tables.reference_rows[:, None, None, lag: lag + width], out=index[16:])
         powers = factors[20:]  # force s^k: with LAGRANGE_POWERS the weights, force included
         powers[0] = force
         for k in (1, 2, 3):
             np.multiply(powers[k - 1], s, out=powers[k])
         np.dot(LAGRANGE_POWERS.T, powers.reshape(4, -1), out=factors[16:20].reshape(4, -1))
-        if np.maximum.reduce(distance, axis=None) > self._untapered:  # else the taper is 1 exactly
-            factors[:20] *= range_taper(distance, self.influence_range, self.taper)
-            index *= distance <= self.influence_range  # beyond: taper 0, bays and nodes outside the tables
-        return np.einsum("krjl,krjl->rj", self._tables.take(index), factors[:20])
+        if np.maximum.reduce(distance, axis=None) > self._untapered:  # else the taper is 1 exactly, all inside
+            self._taper(distance, corners, np.arange(lag, lag + width) >= tables.pole_from, index, factors)
+        return np.einsum("krjl,krjl->rj", tables.flat.take(index), factors[:20])
 
-    def pole_window_sum(self, lag: int, receivers: np.ndarray, stencils: Stencils, keys: np.ndarray,
-                        amounts: np.ndarray) -> np.ndarray:
-        """:meth:`window_sum` of kernel lags from L on (lag >= L, below ``near_span``) as the far field has them:
-        Re sum_q C_q lambda_q^(l - L) between the stencils' nodes (no reference part, no range taper, every bay
-        offset -B..B), from the pole table: (R, N) m. The fast method's samples waiting for the far field's batch."""
-        n_r, (n, width) = receivers.size, keys.shape
-        if width == 0:
-            return np.zeros((n_r, n))
-        table, rows = self._pole_table()
-        corner = self._block_corners(keys, stencils)  # (R, N, W)
-        inside = (corner >= 0) & (corner < (2 * self.bays + 1) * self._nodes**2)  # bay offset -B..B
-        index = np.where(inside, corner, 0).astype(np.int64) + rows[:, None, None, lag - self.near_lags:
-                                                                      lag - self.near_lags + width]
-        factors = self._block_factors(amounts, stencils, out=np.empty((16, n_r, n, width)))
-        return np.einsum("krjl,krjl->rj", table.take(index), factors * inside)
+    def _taper(self, distance: np.ndarray, corners: np.ndarray, poles: np.ndarray, index: np.ndarray,
+               factors: np.ndarray) -> None:
+        """:meth:`window_sum`'s range taper: the tables' lags times the taper (0 beyond the range), the poles' lags
+        (where `poles`) times 1 inside bay offsets -B..B and 0 outside; entries outside the tables read index 0."""
+        taper = range_taper(distance, self.influence_range, self.taper)
+        inside = (corners >= 0) & (corners < (2 * self.bays + 1) * self._nodes**2)  # bay offset -B..B
+        factors[:16] *= np.where(poles, inside, taper)
+        factors[16:20] *= taper
+        index[:16] *= inside
+        index[16:] *= distance <= self.influence_range
 
     def _block_corners(self, keys: np.ndarray, stencils: Stencils) -> np.ndarray:
         """(R, N, W) float: the flat index, within a lag's support block, of each (receiver, source sample) pair's
@@ -319,14 +329,18 @@ class GreenKernel:
                     out=out.reshape(4, 4, n_r, n, width))
         return out
 
-    def _pole_table(self) -> tuple[np.ndarray, np.ndarray]:
-        """The pole table, flat (lags L .. near_span - 1 on the support layout), and its (16, lags) block rows."""
-        if self._poles_tabled is None:
-            lags = self.near_span - self.near_lags
-            powers = self.poles[None, :] ** np.arange(lags)[:, None]  # (l, Q)
-            table = np.einsum("npyq,lq->lnpy", self.residues, powers).real  # (l, 2B+1, J+1 p, J+1 y)
-            self._poles_tabled = (table.ravel(), self._block + np.arange(lags) * table[0].size)
-        return self._poles_tabled
+    def _fast_tables(self) -> LagTables:
+        """The fast method's tables: the support's lags below L then the poles' lags L .. near_span - 1, Re sum_q
+        C_q lambda_q^(l - L) on the support layout; the reference's lags below L then zeros (the poles hold it)."""
+        if self._fast is None:
+            near, span = self.near_lags, self.near_span
+            powers = self.poles[None, :] ** np.arange(span - near)[:, None]  # (l, Q)
+            poles = np.einsum("npyq,lq->lnpy", self.residues, powers).real  # (l, 2B+1, J+1 p, J+1 y)
+            reference = np.zeros((span, self.reference.shape[1]))
+            reference[:near] = self.reference[:near]
+            flat = np.concatenate([self.support[:near].ravel(), poles.ravel(), reference.ravel()])
+            self._fast = self._lag_tables(flat, span, near)
+        return self._fast
 
     def evaluate(self, x: np.ndarray, xi: np.ndarray, lag: np.ndarray) -> np.ndarray:
         """K_lag(x, xi), m/N, for broadcastable arrays of receivers x (m), sources xi (m), lags (int)."""

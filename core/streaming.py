@@ -18,8 +18,8 @@ tail); ``fast`` (the default) takes a sample at kernel lag k < L (``kernel.near_
 k >= L from the poles, Re sum_q C_q lambda_q^(k - L) (no memory cut-off: they decay by themselves). The samples
 enter the pole states of :class:`~railgreen.far_field.FarField` once committed and at least L lags old, in
 batches: the far field's time moves on every FAR_BATCH samples (``_far_behind``), and the samples L .. L +
-behind - 1 lags old wait, summed from the kernel's pole table (the same poles on the support layout). So a step
-costs L to L + FAR_BATCH - 1 lags and a few far-field nodes whatever the memory, and the held far-field nodes
+behind - 1 lags old wait, summed with the near lags in one gather of the kernel's fast tables (from lag L on the
+same poles on the support layout). So a step costs L to L + FAR_BATCH - 1 lags and a few far-field nodes whatever the memory, and the held far-field nodes
 take one update per batch; only the samples of a live interval longer than L + FAR_BATCH are summed one by one.
 The ring holds M samples: a live interval longer than M is taken as its oldest ring sample before that (at the
 start: for ever, as the exact method's static tail).
@@ -340,25 +340,26 @@ class RailStream:
     def _fast_evaluate(self, receivers: np.ndarray, stencils: Stencils, start: int, stop: int, lead: int,
                        far: np.ndarray) -> np.ndarray:
         """The fast method's sum over stream lags start..stop - 1: kernel lag lag + lead < L from the table, the
-        others from the poles (as the far field has them: from the pole table, the batch waiting for the far field or a
-        sample that will enter it; one by one, live samples of a long interval), plus far."""
-        split = min(max(self.kernel.near_lags - lead, start), stop)  # kernel lags below L: the table
-        tabled = min(max(self.kernel.near_span - lead, split), stop)  # L .. near_span - 1: the pole table
-        _, _, keys, amounts = self._window(split, tabled)
-        pairs = self.kernel.pole_window_sum(split + lead, receivers, stencils, keys, amounts)
-        if tabled < stop:  # later ones (a long live interval) one by one
+        others from the poles (as the far field has them: below near_span from the kernel's fast tables, the batch
+        waiting for the far field or a sample that will enter it; later ones, live samples of a long interval, one
+        by one), plus far."""
+        tabled = min(max(self.kernel.near_span - lead, start), stop)
+        pairs = None
+        if tabled < stop:
             poles = np.arange(tabled, stop)
             slots = self._slots(poles)
             weights = self._pole_weights(poles, self._counts(poles, self.interval), lead)
-            pairs += self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
-        return far + self._evaluate_at(receivers, stencils, start, split, lead, pairs=pairs)
+            pairs = self.far.direct(receivers, self.position[:, slots], self.force[:, slots], weights)
+        return far + self._evaluate_at(receivers, stencils, start, tabled, lead, pairs=pairs, fast=True)
 
     def _evaluate_at(self, receivers: np.ndarray, stencils: Stencils, start: int, stop: int, lead: int,
-                     pairs: np.ndarray | None = None) -> np.ndarray:
+                     pairs: np.ndarray | None = None, fast: bool = False) -> np.ndarray:
         """sum over sources and stream lags start..stop - 1 of K_{lag + lead}(receiver, source) F (lags past M
-        dropped), plus further (receiver, source) contributions if given."""
+        dropped; fast: the fast method's kernel, GreenKernel.window_sum), plus further (receiver, source)
+        contributions if given."""
         start, stop = max(start, -lead), min(stop, self.kernel.n_lags - lead)
-        contributions = self.kernel.window_sum(start + lead, receivers, stencils, *self._window(start, max(start, stop)))
+        window = self._window(start, max(start, stop))
+        contributions = self.kernel.window_sum(start + lead, receivers, stencils, *window, fast=fast)
         if pairs is not None:
             contributions += pairs
         if not self.cross_coupling:

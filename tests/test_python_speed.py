@@ -39,6 +39,24 @@ def test_window_sum_is_the_sum_of_kernel_values(kernel, spread: float) -> None:
     np.testing.assert_allclose(total, direct, rtol=1e-13, atol=1e-13 * np.abs(direct).max())
 
 
+@pytest.mark.parametrize("spread", [1.0, 5.5, 9.0])  # untapered, some in the taper, some beyond the range
+def test_the_fast_window_takes_the_poles_from_lag_l_on(kernel, spread: float) -> None:
+    """One gather of the fast tables: the kernel's lags below L, then the far field's pole sums (FarField.direct,
+    no range taper), across the split and with pairs in the taper and beyond the range."""
+    rng = np.random.default_rng(4)
+    receivers, xi, force = rng.uniform(-spread, spread, 3), rng.uniform(-spread, spread, (2, 8)), rng.uniform(1, 2, (2, 8))
+    bay, first, weights = kernel.source_stencil(xi)
+    keys, amounts = kernel.source_keys(bay, first).astype(float), np.moveaxis(weights * force[..., None], -1, 0)
+    stencils, lag, near = kernel.point_stencils(receivers.tolist()), kernel.near_lags - 3, 3
+    fast = kernel.window_sum(lag, receivers, stencils, xi, force, keys, amounts, fast=True)
+    tables = kernel.window_sum(lag, receivers, stencils, xi[:, :near], force[:, :near], keys[:, :near],
+                               amounts[:, :, :near])
+    poles = FarField(kernel, 2, 3).direct(receivers, xi[:, near:], force[:, near:],
+                                          kernel.poles[None, :] ** np.arange(5)[:, None])
+    np.testing.assert_allclose(fast, tables + poles, rtol=1e-12, atol=1e-13 * np.abs(fast).max())
+    assert np.abs(poles).max() > 1e-3 * np.abs(fast).max()  # the poles' lags count
+
+
 def test_the_current_sample_is_written_as_the_general_refresh_writes_it(kernel) -> None:
     stream = RailStream(kernel, 2)
     stream.start([1e5, 2e5], [0.3, -2.2], speeds=np.array([40.0, 40.0]))
