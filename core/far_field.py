@@ -52,8 +52,6 @@ class FarField:
         rows = np.arange(self.receivers)[:, None]
         #: (R, S): whether a receiver's far field counts a source's samples
         self.seen = cross_coupling | (rows >= self.sources) | (rows == np.arange(self.sources)[None, :])
-        self._rows_seeing = [slice(None) if self.seen[:, s].all() else np.flatnonzero(self.seen[:, s])
-                             for s in range(self.sources)]
         self.poles, self.residues = kernel.poles, kernel.residues
         self.nodes = self.residues.shape[1]
         self.bays = (self.residues.shape[0] - 1) // 2
@@ -101,53 +99,62 @@ class FarField:
 
     def absorb(self, sources: list[int], bay: list[int], first: list[int], amounts: np.ndarray,
                weights: np.ndarray) -> None:
-        """Add samples, oldest first: source index, their stencils' bay and first node, amounts (k, 4) (force
-        times stencil weights, N), pole weights (k, Q) lambda^(lag - L) at the far field's time.
+        """Add samples, oldest first per source: source index, their stencils' bay and first node, amounts (k, 4)
+        (force times stencil weights, N), pole weights (k, Q) lambda^(lag - L) at the far field's time.
 
-        They go in as the native runtime takes them, in batches: the consecutive samples of one source, their
-        loads summed on the nodes they touch, into the states and the caches once (a batch ends early where a
-        sample's bay takes over a bay slot the batch has loaded: that slot's older loads are lost after it)."""
+        Their loads are summed on the nodes they touch and go into the states and the caches once. Where two of
+        the bays share a bay slot (bays bay_slots or more apart), they go in as the native runtime takes them:
+        the consecutive samples of one source, a batch ending early where a sample's bay takes over a bay slot
+        the batch has loaded (that slot's older loads are lost after it)."""
+        sources, bay, first = (np.asarray(a, np.int64) for a in (sources, bay, first))
+        if bay.size == 0 or np.ptp(bay) < self.bay_slots:  # no bay slot changes hands within the samples
+            self._absorb_batch(sources, bay, first, amounts, weights)
+            return
         start = 0
-        for end in range(1, len(sources) + 1):
-            if end == len(sources) or sources[end] != sources[start] or self._takes_over(sources[start: end + 1],
+        for end in range(1, sources.size + 1):
+            if end == sources.size or sources[end] != sources[start] or self._takes_over(sources[end],
                                                                                          bay[start: end + 1]):
-                self._absorb_batch(sources[start], bay[start:end], first[start:end], amounts[start:end],
+                self._absorb_batch(sources[start:end], bay[start:end], first[start:end], amounts[start:end],
                                    weights[start:end])
                 start = end
 
-    def _takes_over(self, sources: list[int], bay: list[int]) -> bool:
-        """Whether the last sample's bay takes over a bay slot that the others (one source's) load."""
+    def _takes_over(self, source: int, bay: np.ndarray) -> bool:
+        """Whether the last sample's bay takes over a bay slot that the others (the same source's) load."""
         slot = bay[-1] % self.bay_slots
-        return self.tags[sources[-1], slot] != bay[-1] and any(b % self.bay_slots == slot for b in bay[:-1])
+        return self.tags[source, slot] != bay[-1] and bool(np.any(bay[:-1] % self.bay_slots == slot))
 
-    def _absorb_batch(self, source: int, bay: list[int], first: list[int], amounts: np.ndarray,
+    def _absorb_batch(self, sources: np.ndarray, bay: np.ndarray, first: np.ndarray, amounts: np.ndarray,
                       weights: np.ndarray) -> None:
-        """One source's samples: the bay slots claimed in order, the loads on the touched (slot, node) entries into
-        the states (times the scale) and into the held caches of the receivers that see the source."""
-        slots = np.array(bay) % self.bay_slots
-        for s, b in zip(slots.tolist(), bay):
-            if self.tags[source, s] != b:
-                self.tags[source, s] = b
-                self.state[source, s] = 0.0
-        entries = (slots * self.nodes + np.array(first))[:, None] + np.arange(4)  # (k, 4)
+        """Samples whose bays claim distinct bay slots per source: the slots claimed, the loads on the touched
+        (source, slot, node) entries into the states (times the scale) and into the held caches of the receivers
+        that see their sources."""
+        slots = bay % self.bay_slots
+        if np.any(self.tags[sources, slots] != bay):  # a bay enters a slot (rare): claimed in order
+            for source, slot, b in zip(sources.tolist(), slots.tolist(), bay.tolist()):
+                if self.tags[source, slot] != b:
+                    self.tags[source, slot] = b
+                    self.state[source, slot] = 0.0
+        per_source = self.bay_slots * self.nodes
+        entries = ((sources * self.bay_slots + slots) * self.nodes + first)[:, None] + np.arange(4)  # (k, 4)
         touched, index = np.unique(entries, return_inverse=True)
         loads = np.zeros((touched.size, self.poles.size), complex)
         np.add.at(loads, index.ravel(), (amounts[:, :, None] * weights[:, None, :]).reshape(-1, self.poles.size))
-        self.state[source].reshape(-1, self.poles.size)[touched] += loads * self.scale
-        rows = self._rows_seeing[source]
-        keys = self.keys[rows]  # (R', slots)
-        receiver_bay = np.floor_divide(keys, self.nodes)
-        offset = receiver_bay[..., None] - self.tags[source, touched // self.nodes]  # (R', slots, E)
-        live = (keys != EMPTY)[..., None] & (np.abs(offset) <= self.bays)
-        node = (keys - receiver_bay * self.nodes).astype(np.int64)
-        residues = self.residues[np.where(live, offset + self.bays, 0).astype(np.int64), (touched % self.nodes),
-                                 node[..., None]]  # (R', slots, E, Q)
-        self.cache[rows] += np.einsum("rse,rseq,eq->rsq", live, residues, loads)
+        self.state.reshape(-1, self.poles.size)[touched] += loads * self.scale
+        source, slot_node = np.divmod(touched, per_source)
+        receiver_bay = np.floor_divide(self.keys, self.nodes)  # (R, slots)
+        offset = receiver_bay[..., None] - self.tags[source, slot_node // self.nodes]  # (R, slots, E)
+        live = (self.keys != EMPTY)[..., None] & (np.abs(offset) <= self.bays) & self.seen[:, None, source]
+        node = (self.keys - receiver_bay * self.nodes).astype(np.int64)
+        residues = self.residues[np.where(live, offset + self.bays, 0).astype(np.int64), slot_node % self.nodes,
+                                 node[..., None]]  # (R, slots, E, Q)
+        self.cache += np.einsum("rse,rseq,eq->rsq", live, residues, loads)
 
     def powers(self, exponents: np.ndarray) -> np.ndarray | None:
         """lambda^k (len, Q) from the table if every exponent is a whole number in -1 .. FAR_BATCH, else None."""
-        if np.all((exponents >= -1) & (exponents <= FAR_BATCH) & (exponents == np.floor(exponents))):
-            return self._powers[exponents.astype(np.int64) + 1]
+        if exponents.size and -1 <= exponents.min() and exponents.max() <= FAR_BATCH:
+            whole = exponents.astype(np.int64)
+            if np.array_equal(whole, exponents):
+                return self._powers[whole + 1]
         return None
 
     # ---- values -----------------------------------------------------------------------------------

@@ -250,25 +250,24 @@ class RailStream:
         return self.position[:, slot], self.force[:, slot]
 
     def _absorb(self, start: int, stop: int, shift: float, span: float) -> None:
-        """Hand the committed samples at stream lags start..stop - 1 to the far field, oldest first, with the
-        weights of `shift` samples later (the live interval having been `span`): a run of equal samples of a
+        """Hand the committed samples at stream lags start..stop - 1 to the far field, each contact's oldest first,
+        with the weights of `shift` samples later (the live interval having been `span`): a run of equal samples of a
         contact (a standing load, the static start) goes in as one sample with the run's summed weight."""
         if stop <= start:
             return
         lags = np.arange(start, stop)
         slots, counts = self._slots(lags), self._counts(lags, span)
-        contacts, chosen, weights = [], [], []
-        for contact in range(self.n_contacts):
-            position, force = self.position[contact, slots], self.force[contact, slots]
-            changes = (position[1:] != position[:-1]) | (force[1:] != force[:-1])
-            firsts = np.flatnonzero(np.concatenate([[True], changes]))  # the newest sample of each run
-            oldest_first = slice(None, None, -1)
-            contacts += [contact] * firsts.size
-            chosen += slots[firsts][oldest_first].tolist()
-            weights.append(self._pole_weights(lags[firsts], np.add.reduceat(counts, firsts), shift)[oldest_first])
-        stencils = self._ring[2:, contacts, chosen]  # bay, first, key, amounts (7, k)
-        bay, first = [int(b) for b in stencils[0].tolist()], [int(f) for f in stencils[1].tolist()]
-        self.far.absorb(contacts, bay, first, stencils[3:].T, np.concatenate(weights))
+        position, force = self.position[:, slots], self.force[:, slots]  # (N, k)
+        newest = np.ones(position.shape, bool)  # the newest sample of each run
+        newest[:, 1:] = (position[:, 1:] != position[:, :-1]) | (force[:, 1:] != force[:, :-1])
+        runs = np.flatnonzero(newest)  # in (contact, lag) order: a run never spans two contacts
+        run_counts = np.add.reduceat(np.tile(counts, self.n_contacts), runs)
+        contacts, at = np.divmod(runs, lags.size)
+        order = np.lexsort((-at, contacts))  # each contact's runs, oldest first
+        contacts, at = contacts[order], at[order]
+        stencils = self._ring[2:, contacts, slots[at]]  # bay, first, key, amounts (7, runs)
+        self.far.absorb(contacts, stencils[0], stencils[1], stencils[3:].T,
+                        self._pole_weights(lags[at], run_counts[order], shift))
 
     def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
         """Contact positions `samples` dt after the current time, linear from lag known_lag (speed or last two)."""
