@@ -60,6 +60,7 @@ class FarField:
         self._decay_memo: tuple[float, np.ndarray] | None = None  # (samples, lambda^samples) of the last decay
         #: lambda^k for k = -1 .. FAR_BATCH (row k + 1): a batch's pole weights, the far field seen k samples later
         self._powers = np.array([1.0 / self.poles] + [self.poles ** k for k in range(FAR_BATCH + 1)])
+        self._real_parts = complex_pairs(self._powers.conj()).reshape(FAR_BATCH + 2, -1)  # Re(E l) = E (re, im) . these
         self._slots_memo: tuple[tuple, tuple] = ((), ())  # (first keys, their (rows, cache slots)) of values
         self.reset()
 
@@ -173,14 +174,13 @@ class FarField:
         if self._slots_memo[0] != firsts:  # the cache slots of the receivers' stencils (they move slowly)
             self._slots_memo = (firsts, (np.arange(n)[:, None], np.add.outer(firsts, np.arange(4)) % CACHE_SLOTS))
         rows, slots = self._slots_memo[1]
-        nodes = self.cache.view(np.float64)[rows, slots]  # (R, 4 y, 2Q)
-        e = np.matmul(stencils.weights[:, None, :], nodes)[:, 0].view(complex)  # E: (R, Q)
+        real_parts = self._real_parts[later + 1]
+        nodes = np.matmul(self.cache[:n].view(np.float64), real_parts)[rows, slots]  # Re E lambda^later: (R, 4 y)
+        w = np.add.reduce(nodes * stencils.weights, axis=1)
         if leaving is not None:
             share = self._share(np.array(stencils.bay), np.array(stencils.first), *leaving)
-            e = e - np.einsum("ra,rs,rsaq->rq", stencils.weights, self.seen[:n], share)
-        if later != 0 or leaving is not None:
-            e = e * self._powers[later + 1]
-        return np.add.reduce(e.real, axis=-1)
+            w -= np.einsum("ra,rs,rsaq->rq", stencils.weights, self.seen[:n], share).view(np.float64) @ real_parts
+        return w
 
     def direct(self, receivers: np.ndarray, positions: np.ndarray, forces: np.ndarray,
                weights: np.ndarray) -> np.ndarray:

@@ -49,6 +49,7 @@ import numpy as np
 
 FORMAT_VERSION = 4  # bump whenever tabulation or layout changes: it is part of the cache key
 FAR_BATCH = 8  # samples the far field takes in at a time (rail_kernel.h's RG_FAR_BATCH; far_field.py)
+STENCILS_KEPT = 64  # point stencils a kernel remembers (the positions of the last steps)
 FILE_MAGIC = b"RGKERNEL"
 FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
 #: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1, poles Q, near lags L), d, dt,
@@ -210,6 +211,7 @@ class GreenKernel:
         self._exact_tables = self._lag_tables(_joint_tables(self.support, self.reference), lags, self.n_lags)
         self._untapered = self.influence_range - self.taper  # distances (m) the range taper leaves at 1
         self._fast: LagTables | None = None  # see _fast_tables (built when first read)
+        self._stencils_seen: dict[float, tuple[int, int, float, float, float, float]] = {}  # of point_stencil
 
     def _lag_tables(self, flat: np.ndarray, lags: int, pole_from: int) -> LagTables:
         """:class:`LagTables` over a flat buffer of `lags` support lags then as many reference lags."""
@@ -256,8 +258,14 @@ class GreenKernel:
 
     def point_stencil(self, x: float) -> tuple[int, int, float, float, float, float]:
         """:meth:`source_stencil` of one position x (m) in Python numbers: bay, first node, 4 weights."""
-        bay = math.floor(x / self.spacing + 0.5)
-        return bay, *_point_stencil((x - (bay - 0.5) * self.spacing) / self._node_step, self._nodes - 1)
+        stencil = self._stencils_seen.get(x)  # a step asks for the stencils of the same few positions again
+        if stencil is None:
+            if len(self._stencils_seen) >= STENCILS_KEPT:
+                self._stencils_seen.clear()
+            bay = math.floor(x / self.spacing + 0.5)
+            stencil = bay, *_point_stencil((x - (bay - 0.5) * self.spacing) / self._node_step, self._nodes - 1)
+            self._stencils_seen[x] = stencil
+        return stencil
 
     def point_stencils(self, xs: list[float]) -> Stencils:
         """:meth:`point_stencil` of a few positions (m): cheaper than numpy for a handful."""
@@ -273,7 +281,7 @@ class GreenKernel:
                    keys: np.ndarray, amounts: np.ndarray, fast: bool = False) -> np.ndarray:
         """sum_l K_{lag + l}(receiver r, xi[j, l]) force[j, l] (m) for every (r, j): (R, N), over a window of W
         consecutive kernel lags (below ``tabulated_lags``); :meth:`combined`'s numbers up to rounding. receivers
-        (R,) m, their :meth:`point_stencils`; xi, force (N, W) m, N; the sources' :meth:`source_keys` (N, W) and
+        (R,) m, their :meth:`point_stencils`; xi, force (N, W) m, N; the sources' :meth:`source_keys` (N, W) int and
         stencil weights times force (4, N, W) N. fast: the fast method's kernel (:meth:`_fast_tables`): from lag L
         on (below ``near_span``) Re sum_q C_q lambda_q^(l - L) between the stencils' nodes, as the far field has
         them (no reference part, no range taper, every bay offset -B..B).
@@ -287,8 +295,8 @@ class GreenKernel:
         tables = self._fast_tables() if fast else self._exact_tables
         distance = np.abs(receivers[:, None, None] - xi)
         index, factors = np.empty((20, n_r, n, width), np.int64), np.empty((24, n_r, n, width))
-        corners = self._block_corners(keys, stencils)
-        np.add(corners, tables.support_rows[:, None, None, lag: lag + width], out=index[:16], casting="unsafe")
+        receiver_keys = self._receiver_keys(stencils)
+        np.add(keys, tables.support_rows[:, None, None, lag: lag + width] + receiver_keys[:, None, None], out=index[:16])
         self._block_factors(amounts, stencils, out=factors[:16])
         u = distance / self.reference_step
         first = (u - 1.0).astype(np.int64)  # max(floor(u) - 1, 0), as _stencil (inside the range: far from its end)
@@ -300,7 +308,8 @@ class GreenKernel:
             np.multiply(powers[k - 1], s, out=powers[k])
         np.dot(LAGRANGE_POWERS.T, powers.reshape(4, -1), out=factors[16:20].reshape(4, -1))
         if np.maximum.reduce(distance, axis=None) > self._untapered:  # else the taper is 1 exactly, all inside
-            self._taper(distance, corners, np.arange(lag, lag + width) >= tables.pole_from, index, factors)
+            self._taper(distance, keys + receiver_keys[:, None, None], np.arange(lag, lag + width) >= tables.pole_from,
+                        index, factors)
         return np.einsum("krjl,krjl->rj", tables.flat.take(index), factors[:20])
 
     def _taper(self, distance: np.ndarray, corners: np.ndarray, poles: np.ndarray, index: np.ndarray,
@@ -314,11 +323,10 @@ class GreenKernel:
         index[:16] *= inside
         index[16:] *= distance <= self.influence_range
 
-    def _block_corners(self, keys: np.ndarray, stencils: Stencils) -> np.ndarray:
-        """(R, N, W) float: the flat index, within a lag's support block, of each (receiver, source sample) pair's
-        corner (bay offset, p0, y0): the sources' :meth:`source_keys` plus the receivers' part."""
-        receiver_keys = [(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)]
-        return keys + np.array(receiver_keys, float)[:, None, None]
+    def _receiver_keys(self, stencils: Stencils) -> np.ndarray:
+        """(R,) int: the receivers' part of the flat index, within a lag's support block, of a (receiver, source
+        sample) pair's corner (bay offset, p0, y0); the sources' :meth:`source_keys` are the other part."""
+        return np.array([(bay + self.bays) * self._nodes**2 + y for bay, y in zip(stencils.bay, stencils.first)])
 
     @staticmethod
     def _block_factors(amounts: np.ndarray, stencils: Stencils, out: np.ndarray) -> np.ndarray:

@@ -85,8 +85,8 @@ class RailStream:
         self.cross_coupling = bool(cross_coupling)
         m, n = kernel.n_lags, self.n_contacts
         #: the rings, per contact and slot: force (N) and position (m) of each sample, then the source stencil of its
-        #: position: bay, first node, support key (kernel.source_keys), 4 weights times the force (N)
-        self._ring = np.zeros((9, n, m))
+        #: position: bay, first node, 4 weights times the force (N); and its support key (kernel.source_keys)
+        self._ring, self._keys = np.zeros((8, n, m)), np.zeros((n, m), np.int64)
         self.force, self.position = self._ring[0], self._ring[1]
         self.head = 0  # ring slot of lag 0 (the current time); slots ascend with the lag
         self.interval = 1  # samples since the last communication point (lags 0..interval-1 are live)
@@ -265,8 +265,8 @@ class RailStream:
         contacts, at = np.divmod(runs, lags.size)
         order = np.lexsort((-at, contacts))  # each contact's runs, oldest first
         contacts, at = contacts[order], at[order]
-        stencils = self._ring[2:, contacts, slots[at]]  # bay, first, key, amounts (7, runs)
-        self.far.absorb(contacts, stencils[0], stencils[1], stencils[3:].T,
+        stencils = self._ring[2:, contacts, slots[at]]  # bay, first, amounts (6, runs)
+        self.far.absorb(contacts, stencils[0], stencils[1], stencils[2:].T,
                         self._pole_weights(lags[at], run_counts[order], shift))
 
     def _extrapolated(self, samples: int, known_lag: int, velocity: np.ndarray | None) -> np.ndarray:
@@ -308,25 +308,27 @@ class RailStream:
         arithmetic, fraction 1)."""
         forces, positions = ([start + (current - start) * 1.0 for start, current in zip(*pair)]
                              for pair in zip(self.anchor.tolist(), self.inputs.tolist()))
-        rows = []
+        rows, keys = [], []
         for force, x in zip(forces, positions):
             bay, first, *weights = self.kernel.point_stencil(x)
-            rows.append([force, x, bay, first, self.kernel.source_keys(bay, first), *(w * force for w in weights)])
+            rows.append([force, x, bay, first, *(w * force for w in weights)])
+            keys.append(self.kernel.source_keys(bay, first))
         self._ring[:, :, self.head] = np.array(rows).T
+        self._keys[:, self.head] = keys
 
     def _update_stencils(self, slots: np.ndarray) -> None:
         """The ring's source stencils of these slots, from their positions and forces."""
         bay, first, weights = self.kernel.source_stencil(self.position[:, slots])
         ring = self._ring
-        ring[2][:, slots], ring[3][:, slots], ring[4][:, slots] = bay, first, self.kernel.source_keys(bay, first)
-        ring[5:][:, :, slots] = np.moveaxis(weights * self.force[:, slots, None], -1, 0)
+        ring[2][:, slots], ring[3][:, slots], self._keys[:, slots] = bay, first, self.kernel.source_keys(bay, first)
+        ring[4:][:, :, slots] = np.moveaxis(weights * self.force[:, slots, None], -1, 0)
 
     def _window(self, start: int, stop: int) -> tuple[np.ndarray, ...]:
         """(positions, forces, support keys, stencil weights) of the samples at stream lags start..stop - 1: views
         of the rings, unless the lags wrap around the ring's end."""
         m, first = self.kernel.n_lags, self._slots(start)
         cut = slice(first, first + stop - start) if first + stop - start <= m else np.arange(first, first + stop - start) % m
-        return self.position[:, cut], self.force[:, cut], self._ring[4][:, cut], self._ring[5:][:, :, cut]
+        return self.position[:, cut], self.force[:, cut], self._keys[:, cut], self._ring[4:][:, :, cut]
 
     def _evaluate(self) -> np.ndarray:
         receivers = np.concatenate([self.inputs[1], self.observers]) if self.observers.size else self.inputs[1]

@@ -34,7 +34,7 @@ def test_window_sum_is_the_sum_of_kernel_values(kernel, spread: float) -> None:
     amounts = np.moveaxis(weights * force[..., None], -1, 0)
     lag = 2
     total = kernel.window_sum(lag, receivers, kernel.point_stencils(receivers.tolist()), xi, force,
-                              kernel.source_keys(bay, first).astype(float), amounts)
+                              kernel.source_keys(bay, first), amounts)
     direct = np.einsum("rjl,jl->rj", kernel.evaluate(receivers[:, None, None], xi[None], lag + np.arange(7)), force)
     np.testing.assert_allclose(total, direct, rtol=1e-13, atol=1e-13 * np.abs(direct).max())
 
@@ -46,7 +46,7 @@ def test_the_fast_window_takes_the_poles_from_lag_l_on(kernel, spread: float) ->
     rng = np.random.default_rng(4)
     receivers, xi, force = rng.uniform(-spread, spread, 3), rng.uniform(-spread, spread, (2, 8)), rng.uniform(1, 2, (2, 8))
     bay, first, weights = kernel.source_stencil(xi)
-    keys, amounts = kernel.source_keys(bay, first).astype(float), np.moveaxis(weights * force[..., None], -1, 0)
+    keys, amounts = kernel.source_keys(bay, first), np.moveaxis(weights * force[..., None], -1, 0)
     stencils, lag, near = kernel.point_stencils(receivers.tolist()), kernel.near_lags - 3, 3
     fast = kernel.window_sum(lag, receivers, stencils, xi, force, keys, amounts, fast=True)
     tables = kernel.window_sum(lag, receivers, stencils, xi[:, :near], force[:, :near], keys[:, :near],
@@ -62,9 +62,10 @@ def test_the_current_sample_is_written_as_the_general_refresh_writes_it(kernel) 
     stream.start([1e5, 2e5], [0.3, -2.2], speeds=np.array([40.0, 40.0]))
     stream.set_inputs([1.5e5, 0.5e5], [0.31, -2.19])
     stream.displacements()  # the one-sample interval: lag 0 written in Python floats
-    written = stream._ring[:, :, stream.head].copy()
+    written = stream._ring[:, :, stream.head].copy(), stream._keys[:, stream.head].copy()
     stream._update_stencils(np.array([stream.head]))  # numpy, from the written position and force
-    assert np.array_equal(stream._ring[:, :, stream.head], written)
+    assert np.array_equal(stream._ring[:, :, stream.head], written[0])
+    assert np.array_equal(stream._keys[:, stream.head], written[1])
 
 
 def test_a_batch_of_samples_adds_as_the_samples_one_by_one(kernel) -> None:
