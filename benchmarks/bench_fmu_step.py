@@ -22,10 +22,12 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import zipfile
 from pathlib import Path
+from typing import Callable
 
 import pythonfmu
 from fmpy import extract, read_model_description
@@ -102,18 +104,30 @@ def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 
                for _ in range(repeats))
 
 
-def c_instructions_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, simd: str = "") -> float:
-    """Instructions per steady step of the C loop counted by valgrind's callgrind (the same count on any idle or
-    busy machine of one instruction set): the difference of a run of warmup + steps and one of warmup + 1 steps."""
-    environment = {**os.environ, "RAILGREEN_SIMD": simd}
-
+def instructions_per_step(command: Callable[[int], list[str]], warmup: int, steps: int,
+                          environment: dict[str, str] | None = None) -> float:
+    """Instructions per steady step of a loop counted by valgrind's callgrind (the same count on any idle or busy
+    machine of one instruction set): the difference of a run of warmup + steps and one of warmup + 1 steps.
+    command(n): the loop running n timed steps after `warmup`."""
     def counted(n: int) -> int:
-        command = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
-                   *_loop_command(c_program(fmu, tmp), warmup, n)]
-        log = subprocess.run(command, check=True, capture_output=True, text=True, env=environment).stderr
+        log = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", *command(n)],
+                             check=True, capture_output=True, text=True, env=environment).stderr
         return int(re.search(r"Collected : (\d+)", log).group(1))
 
     return (counted(steps + 1) - counted(1)) / steps
+
+
+def c_instructions_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, simd: str = "") -> float:
+    """:func:`instructions_per_step` of the C loop (simd as :func:`c_us_per_step`)."""
+    return instructions_per_step(lambda n: _loop_command(c_program(fmu, tmp), warmup, n), warmup, steps,
+                                 {**os.environ, "RAILGREEN_SIMD": simd})
+
+
+def fmpy_instructions_per_step(fmu: Path, n: int, warmup: int, steps: int) -> float:
+    """:func:`instructions_per_step` of the fmpy loop (:func:`fmpy_us_per_step`, this script run with --fmpy-loop),
+    one BLAS thread (OpenBLAS's idle threads spin, and callgrind counts their instructions too)."""
+    command = (lambda k: [sys.executable, __file__, "--fmpy-loop", str(fmu), str(n), str(warmup), str(k)])
+    return instructions_per_step(command, warmup, steps, {**os.environ, "OPENBLAS_NUM_THREADS": "1"})
 
 
 class Bench:
@@ -121,6 +135,7 @@ class Bench:
 
     def __init__(self, tmp: Path, steps: int, python_steps: int) -> None:
         self.tmp, self.steps, self.python_steps = tmp, steps, python_steps
+        self.trivial: Path | None = None  # the trivial pythonfmu FMU (fmpy's own cost), once built
 
     def fmu(self, runtime: str, method: str, n: int, memory: float, span: float) -> Path:
         out = self.tmp / f"{runtime}-{method}-{n}-{memory}-{span}.fmu"
@@ -158,6 +173,9 @@ def print_instructions(bench: Bench) -> None:
     for n in (1, 2, 4):
         wide, plain = (bench.instructions(n, simd=simd) for simd in ("", "sse2"))
         print(f"N = {n}: {wide:9.0f} (AVX2 loops where the CPU has them)   {plain:9.0f} (SSE2 loops)")
+    python = fmpy_instructions_per_step(bench.fmu("python", "fast", 2, 0.1, 6.0), 2, int(round(0.1 / DT)), 200)
+    trivial = fmpy_instructions_per_step(bench.trivial, 0, 100, 200)
+    print(f"Python runtime, fmpy loop, N = 2, fast: {python:9.0f} (the trivial pythonfmu FMU: {trivial:.0f}, fmpy's own)")
 
 
 def main() -> None:
@@ -166,12 +184,19 @@ def main() -> None:
     parser.add_argument("--python-steps", type=int, default=1000, help="timed steps (Python runtime)")
     parser.add_argument("--no-long", action="store_true", help="skip the 1 s memory configurations")
     parser.add_argument("--instructions", action="store_true",
-                        help="also count the native C loop's instructions per step with valgrind (machine-independent)")
+                        help="also count instructions per step with valgrind (machine-independent): the native C "
+                             "loop's, and the Python runtime's fmpy loop for 2 contacts")
+    parser.add_argument("--fmpy-loop", nargs=4, metavar=("FMU", "N", "WARMUP", "STEPS"), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.fmpy_loop:  # one fmpy loop alone (fmpy_instructions_per_step counts it); N = 0: the trivial FMU
+        fmu, n, warmup, steps = args.fmpy_loop
+        fmpy_us_per_step(Path(fmu), int(n) or None, int(warmup), int(steps))
+        return
     track = TrackParameters.from_toml(default_track_path())
     with tempfile.TemporaryDirectory() as folder:
         bench = Bench(Path(folder), args.steps, args.python_steps)
-        trivial = pythonfmu.FmuBuilder.build_FMU(ROOT / "benchmarks" / "trivial_slave.py", dest=Path(folder))
+        trivial = bench.trivial = pythonfmu.FmuBuilder.build_FMU(ROOT / "benchmarks" / "trivial_slave.py",
+                                                                 dest=Path(folder))
         print(f"fmpy loop with a trivial pythonfmu FMU: {fmpy_us_per_step(trivial, None, 100, args.steps):.1f} us/step "
               "(the master's own cost)")
         fe, dofs = fe_newmark_us_per_step(track, steps=min(args.steps, 2000), dt=DT)
