@@ -136,10 +136,12 @@ class FarField:
                     self.tags[source, slot] = b
                     self.state[source, slot] = 0.0
         per_source = self.bay_slots * self.nodes
-        entries = ((sources * self.bay_slots + slots) * self.nodes + first)[:, None] + np.arange(4)  # (k, 4)
-        touched, index = np.unique(entries, return_inverse=True)
+        corner = (sources * self.bay_slots + slots) * self.nodes + first  # (k,): flat state index of node p0
+        groups = np.flatnonzero(np.concatenate([[True], corner[1:] != corner[:-1]]))  # consecutive, one stencil
+        grouped = np.add.reduceat(amounts[:, :, None] * weights[:, None, :], groups, axis=0)  # (G, 4, Q)
+        touched, index = np.unique(corner[groups][:, None] + np.arange(4), return_inverse=True)
         loads = np.zeros((touched.size, self.poles.size), complex)
-        np.add.at(loads, index.ravel(), (amounts[:, :, None] * weights[:, None, :]).reshape(-1, self.poles.size))
+        np.add.at(loads, index.ravel(), grouped.reshape(-1, self.poles.size))
         self.state.reshape(-1, self.poles.size)[touched] += loads * self.scale
         source, slot_node = np.divmod(touched, per_source)
         receiver_bay = np.floor_divide(self.keys, self.nodes)  # (R, slots)
