@@ -175,7 +175,7 @@ def print_instructions(bench: Bench) -> None:
         print(f"N = {n}: {wide:9.0f} (AVX2 loops where the CPU has them)   {plain:9.0f} (SSE2 loops)")
     python = fmpy_instructions_per_step(bench.fmu("python", "fast", 2, 0.1, 6.0), 2, int(round(0.1 / DT)), 200)
     trivial = fmpy_instructions_per_step(bench.trivial, 0, 100, 200)
-    print(f"Python runtime, fmpy loop, N = 2, fast: {python:9.0f} (the trivial pythonfmu FMU: {trivial:.0f}, fmpy's own)")
+    print(f"Python runtime, fmpy loop, N = 2, fast: {python:9.0f} (the trivial pythonfmu FMU, fmpy's own: {trivial:.0f})")
 
 
 def main() -> None:

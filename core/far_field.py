@@ -19,9 +19,10 @@ Two kinds of state, per source (contact):
   filled from ``state`` (sum over the sources and bays in range), then updated with every batch absorbed.
 
 Both hold the far field at its own time: the stream moves it on every FAR_BATCH samples and hands it the
-samples that crossed lag L meanwhile, one source's at a time (:meth:`FarField.absorb`: their loads summed on the
+samples that crossed lag L meanwhile, all sources' together (:meth:`FarField.absorb`: their loads summed on the
 nodes they touch, so a held node takes a batch once, not every sample); the receivers read it ``later`` samples
-on (:meth:`FarField.values`). The runtime's twin is rail_far.c; both follow this arithmetic in this order.
+on (:meth:`FarField.values`). The runtime's twin is rail_far.c; both follow this arithmetic (the order of some
+sums differs, so they agree to rounding).
 """
 
 from __future__ import annotations
@@ -60,7 +61,8 @@ class FarField:
         self._decay_memo: tuple[float, np.ndarray] | None = None  # (samples, lambda^samples) of the last decay
         #: lambda^k for k = -1 .. FAR_BATCH (row k + 1): a batch's pole weights, the far field seen k samples later
         self._powers = np.array([1.0 / self.poles] + [self.poles ** k for k in range(FAR_BATCH + 1)])
-        self._real_parts = complex_pairs(self._powers.conj()).reshape(FAR_BATCH + 2, -1)  # Re(E l) = E (re, im) . these
+        #: Re(E lambda^k) = (re, im) of E . row k + 1 (the far field read k samples later)
+        self._real_parts = complex_pairs(self._powers.conj()).reshape(FAR_BATCH + 2, -1)
         self._slots_memo: tuple[tuple, tuple] = ((), ())  # (first keys, their (rows, cache slots)) of values
         self.reset()
 

@@ -296,7 +296,8 @@ class GreenKernel:
         distance = np.abs(receivers[:, None, None] - xi)
         index, factors = np.empty((20, n_r, n, width), np.int64), np.empty((24, n_r, n, width))
         receiver_keys = self._receiver_keys(stencils)
-        np.add(keys, tables.support_rows[:, None, None, lag: lag + width] + receiver_keys[:, None, None], out=index[:16])
+        rows = tables.support_rows[:, None, None, lag: lag + width] + receiver_keys[:, None, None]  # (16, R, 1, W)
+        np.add(keys, rows, out=index[:16])
         self._block_factors(amounts, stencils, out=factors[:16])
         u = distance / self.reference_step
         first = (u - 1.0).astype(np.int64)  # max(floor(u) - 1, 0), as _stencil (inside the range: far from its end)

@@ -19,10 +19,10 @@ k >= L from the poles, Re sum_q C_q lambda_q^(k - L) (no memory cut-off: they de
 enter the pole states of :class:`~railgreen.far_field.FarField` once committed and at least L lags old, in
 batches: the far field's time moves on every FAR_BATCH samples (``_far_behind``), and the samples L .. L +
 behind - 1 lags old wait, summed with the near lags in one gather of the kernel's fast tables (from lag L on the
-same poles on the support layout). So a step costs L to L + FAR_BATCH - 1 lags and a few far-field nodes whatever the memory, and the held far-field nodes
-take one update per batch; only the samples of a live interval longer than L + FAR_BATCH are summed one by one.
-The ring holds M samples: a live interval longer than M is taken as its oldest ring sample before that (at the
-start: for ever, as the exact method's static tail).
+same poles on the support layout). So a step costs L to L + FAR_BATCH - 1 lags and a few far-field nodes whatever
+the memory, and the held far-field nodes take one update per batch; only the samples of a live interval longer
+than L + FAR_BATCH are summed one by one. The ring holds M samples: a live interval longer than M is taken as its
+oldest ring sample before that (at the start: for ever, as the exact method's static tail).
 
 State (forces, positions, counters) is a handful of arrays; :meth:`snapshot` / :meth:`restore`
 copy it (the RailTrack model, railtrack.py, serialises it).

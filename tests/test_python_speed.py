@@ -44,7 +44,8 @@ def test_the_fast_window_takes_the_poles_from_lag_l_on(kernel, spread: float) ->
     """One gather of the fast tables: the kernel's lags below L, then the far field's pole sums (FarField.direct,
     no range taper), across the split and with pairs in the taper and beyond the range."""
     rng = np.random.default_rng(4)
-    receivers, xi, force = rng.uniform(-spread, spread, 3), rng.uniform(-spread, spread, (2, 8)), rng.uniform(1, 2, (2, 8))
+    receivers, xi = rng.uniform(-spread, spread, 3), rng.uniform(-spread, spread, (2, 8))
+    force = rng.uniform(1, 2, (2, 8))
     bay, first, weights = kernel.source_stencil(xi)
     keys, amounts = kernel.source_keys(bay, first), np.moveaxis(weights * force[..., None], -1, 0)
     stencils, lag, near = kernel.point_stencils(receivers.tolist()), kernel.near_lags - 3, 3
