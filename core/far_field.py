@@ -90,7 +90,8 @@ class FarField:
             self._decay_memo = (samples, self.poles ** samples if tabled is None else tabled[0])
         factor = self._decay_memo[1]
         self.cache *= factor  # (empty slots hold zeros)
-        scale = self.scale / factor
+        with np.errstate(divide="ignore", invalid="ignore"):  # a factor that underflowed to 0: the rescale below
+            scale = self.scale / factor
         bound = self._scale_bound * math.exp(min(samples * self._growth, 700.0))  # check |scale|^2 once it may be large
         if bound <= LARGEST_SCALE**2 or np.all(scale.real**2 + scale.imag**2 <= LARGEST_SCALE**2):  # NaN: false
             self.scale = scale
