@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from .kernel import FAR_BATCH, GreenKernel, Stencils, complex_pairs, from_pairs
+from .kernel import FAR_POWERS, GreenKernel, Stencils, complex_pairs, from_pairs
 
 CACHE_SLOTS = 8  # receiver nodes whose E is kept per receiver: a stencil now and one sample ahead
 HELD_BEHIND, HELD_AHEAD = 2, 5  # keys kept around a stencil's first key k0: k0 - 2 .. k0 + 5 (others dropped)
@@ -59,10 +59,10 @@ class FarField:
         self.bay_slots = bay_slots(kernel)
         self._growth = float(np.log(np.max(1.0 / np.abs(self.poles) ** 2))) + 1e-12  # >= log |scale|^2 growth/sample
         self._decay_memo: tuple[float, np.ndarray] | None = None  # (samples, lambda^samples) of the last decay
-        #: lambda^k for k = -1 .. FAR_BATCH (row k + 1): a batch's pole weights, the far field seen k samples later
-        self._powers = np.array([1.0 / self.poles] + [self.poles ** k for k in range(FAR_BATCH + 1)])
+        #: lambda^k for k = -1 .. FAR_POWERS (row k + 1): the decays and pole weights, the far field seen k samples later
+        self._powers = kernel.far_powers()
         #: Re(E lambda^k) = (re, im) of E . row k + 1 (the far field read k samples later)
-        self._real_parts = complex_pairs(self._powers.conj()).reshape(FAR_BATCH + 2, -1)
+        self._real_parts = complex_pairs(self._powers.conj()).reshape(FAR_POWERS + 2, -1)
         self._slots_memo: tuple[tuple, tuple] = ((), ())  # (first keys, their (rows, cache slots)) of values
         self.reset()
 
@@ -156,8 +156,8 @@ class FarField:
         self.cache += np.einsum("rse,rseq,eq->rsq", live, residues, loads)
 
     def powers(self, exponents: np.ndarray) -> np.ndarray | None:
-        """lambda^k (len, Q) from the table if every exponent is a whole number in -1 .. FAR_BATCH, else None."""
-        if exponents.size and -1 <= exponents.min() and exponents.max() <= FAR_BATCH:
+        """lambda^k (len, Q) from the table if every exponent is a whole number in -1 .. FAR_POWERS, else None."""
+        if exponents.size and -1 <= exponents.min() and exponents.max() <= FAR_POWERS:
             whole = exponents.astype(np.int64)
             if np.array_equal(whole, exponents):
                 return self._powers[whole + 1]

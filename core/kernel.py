@@ -49,6 +49,9 @@ import numpy as np
 
 FORMAT_VERSION = 4  # bump whenever tabulation or layout changes: it is part of the cache key
 FAR_BATCH = 8  # samples the far field takes in at a time (rail_kernel.h's RG_FAR_BATCH; far_field.py)
+#: lambda^k is tabled for k = -1 .. FAR_POWERS (RG_FAR_POWERS): the far field's decays and pole weights of communication
+#: steps up to FAR_POWERS - 2 FAR_BATCH samples (6 ms at 25 us) need no complex power of their own
+FAR_POWERS = 256
 STENCILS_KEPT = 64  # point stencils a kernel remembers (the positions of the last steps)
 FILE_MAGIC = b"RGKERNEL"
 FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
@@ -211,6 +214,7 @@ class GreenKernel:
         self._exact_tables = self._lag_tables(_joint_tables(self.support, self.reference), lags, self.n_lags)
         self._untapered = self.influence_range - self.taper  # distances (m) the range taper leaves at 1
         self._fast: LagTables | None = None  # see _fast_tables (built when first read)
+        self._far_powers: np.ndarray | None = None  # see far_powers
         self._stencils_seen: dict[float, tuple[int, int, float, float, float, float]] = {}  # of point_stencil
 
     def _lag_tables(self, flat: np.ndarray, lags: int, pole_from: int) -> LagTables:
@@ -337,6 +341,12 @@ class GreenKernel:
         np.multiply(amounts[:, None, None], stencils.weights.T[None, :, :, None, None],
                     out=out.reshape(4, 4, n_r, n, width))
         return out
+
+    def far_powers(self) -> np.ndarray:
+        """lambda_q^k (FAR_POWERS + 2, Q) for k = -1 .. FAR_POWERS (row k + 1), built when first asked for."""
+        if self._far_powers is None:
+            self._far_powers = np.array([1.0 / self.poles] + [self.poles ** k for k in range(FAR_POWERS + 1)])
+        return self._far_powers
 
     def _fast_tables(self) -> LagTables:
         """The fast method's tables: the support's lags below L then the poles' lags L .. near_span - 1, Re sum_q

@@ -20,7 +20,7 @@ from fmu_runner import run
 
 from railgreen import paper_track
 from railgreen.far_field import CACHE_SLOTS, HELD_AHEAD, HELD_BEHIND
-from railgreen.kernel import FAR_BATCH, FILE_VERSION, GreenKernel, KernelSettings
+from railgreen.kernel import FAR_BATCH, FAR_POWERS, FILE_VERSION, GreenKernel, KernelSettings
 from railgreen.receptance import static_receptance
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -285,9 +285,9 @@ def test_shipped_sources_run_clean_under_address_and_ub_sanitizers(coarse: dict[
 
 
 def test_the_runtimes_share_their_constants() -> None:
-    """The far field's batch, cache slots and held keys, and the kernel file version: written in each runtime's
-    language, equal (a different batch would change only the rounding of the outputs, but not a restored state's
-    meaning: the far field's time is derived from the ring head with it)."""
+    """The far field's batch, power table, cache slots and held keys, and the kernel file version: written in each
+    runtime's language, equal (a different batch would change only the rounding of the outputs, but not a restored
+    state's meaning: the far field's time is derived from the ring head with it)."""
     native = ROOT / "fmu_src" / "models" / "RailTrack" / "native"
     defines = {}
     for header in ("rail_kernel.h", "rail_far.h"):
@@ -295,7 +295,7 @@ def test_the_runtimes_share_their_constants() -> None:
             parts = line.split()
             if len(parts) >= 3 and parts[0] == "#define" and parts[2].rstrip("u").isdigit():
                 defines[parts[1]] = int(parts[2].rstrip("u"))
-    assert defines["RG_FAR_BATCH"] == FAR_BATCH
+    assert defines["RG_FAR_BATCH"] == FAR_BATCH and defines["RG_FAR_POWERS"] == FAR_POWERS
     assert defines["RG_KERNEL_VERSION"] == FILE_VERSION
     assert defines["RG_CACHE_SLOTS"] == CACHE_SLOTS
     assert (defines["RG_HELD_BEHIND"], defines["RG_HELD_AHEAD"]) == (HELD_BEHIND, HELD_AHEAD)

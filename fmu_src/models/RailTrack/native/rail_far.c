@@ -61,7 +61,7 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
     far->loads = calloc(2 * entries * (size_t)(2 * far->poles), sizeof(double)); /* and the turned loads */
     far->batch = malloc(entries * sizeof(int64_t));
     far->in_batch = calloc(entries, 1);
-    far->powers = malloc((size_t)(2 * (RG_FAR_BATCH + 2) * 2 * far->poles) * sizeof(double)); /* and real_parts */
+    far->powers = malloc((size_t)(2 * (RG_FAR_POWERS + 2) * 2 * far->poles) * sizeof(double)); /* and real_parts */
     if (far->values == NULL || far->factor == NULL || far->pending == NULL || far->loads == NULL ||
         far->batch == NULL || far->in_batch == NULL || far->powers == NULL) {
         rg_far_free(far);
@@ -69,8 +69,8 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
     }
     far->turned_factor = far->factor + 2 * far->poles;
     far->turned_loads = far->loads + entries * (size_t)(2 * far->poles);
-    far->real_parts = far->powers + (RG_FAR_BATCH + 2) * 2 * far->poles;
-    for (int64_t k = -1; k <= RG_FAR_BATCH; k++) { /* lambda^k: 1 / lambda, 1, lambda, ... */
+    far->real_parts = far->powers + (RG_FAR_POWERS + 2) * 2 * far->poles;
+    for (int64_t k = -1; k <= RG_FAR_POWERS; k++) { /* lambda^k: 1 / lambda, 1, lambda, ... */
         for (int64_t q = 0; q < far->poles; q++) {
             double *power = far->powers + ((k + 1) * far->poles + q) * 2, one[2] = {1.0, 0.0};
             if (k == -1) {
@@ -127,7 +127,7 @@ void rg_far_reset(rg_far *far)
 
 const double *rg_far_powers(const rg_far *far, double k)
 {
-    return k >= -1.0 && k <= (double)RG_FAR_BATCH && k == floor(k) ? far->powers + ((int64_t)k + 1) * 2 * far->poles
+    return k >= -1.0 && k <= (double)RG_FAR_POWERS && k == floor(k) ? far->powers + ((int64_t)k + 1) * 2 * far->poles
                                                                     : NULL;
 }
 

@@ -37,7 +37,7 @@ typedef struct {
     unsigned char *in_batch;
     int64_t *batch, batch_count;
     int batch_source;    /* -1: none */
-    double *powers;      /* [RG_FAR_BATCH + 2][Q][2]: lambda^k for k = -1 .. RG_FAR_BATCH */
+    double *powers;      /* [RG_FAR_POWERS + 2][Q][2]: lambda^k for k = -1 .. RG_FAR_POWERS */
     double *real_parts;  /* the same as (Re, -Im): Re (z lambda^k) is the lane sum of z times them */
 } rg_far;
 

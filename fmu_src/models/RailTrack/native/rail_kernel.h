@@ -23,6 +23,8 @@
 #define RG_HASH_LENGTH 64
 #define RG_MAX_POLES 1024 /* far-field poles a kernel file may hold (the runtime's pole buffers are this size) */
 #define RG_FAR_BATCH 8 /* the far field takes samples in every RG_FAR_BATCH samples (rail_far.h; far_field.FAR_BATCH) */
+#define RG_FAR_POWERS 256 /* lambda^k tabled for k = -1 .. RG_FAR_POWERS (kernel.FAR_POWERS): decays and pole weights of
+                             communication steps up to RG_FAR_POWERS - 2 RG_FAR_BATCH samples, without a libm call */
 #define RG_TABLE_PADDING 4 /* zeros after each expanded table: a whole vector may be read past its last row */
 
 typedef struct {
