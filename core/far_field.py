@@ -59,7 +59,7 @@ class FarField:
         self.bay_slots = bay_slots(kernel)
         self._growth = float(np.log(np.max(1.0 / np.abs(self.poles) ** 2))) + 1e-12  # >= log |scale|^2 growth/sample
         self._decay_memo: tuple[float, np.ndarray] | None = None  # (samples, lambda^samples) of the last decay
-        #: lambda^k for k = -1 .. FAR_POWERS (row k + 1): the decays and pole weights, the far field seen k samples later
+        #: lambda^k for k = -1 .. FAR_POWERS (row k + 1): decays, pole weights, the far field seen k samples later
         self._powers = kernel.far_powers()
         #: Re(E lambda^k) = (re, im) of E . row k + 1 (the far field read k samples later)
         self._real_parts = complex_pairs(self._powers.conj()).reshape(FAR_POWERS + 2, -1)
