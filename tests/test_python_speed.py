@@ -69,18 +69,21 @@ def test_the_current_sample_is_written_as_the_general_refresh_writes_it(kernel) 
     assert np.array_equal(stream._keys[:, stream.head], written[1])
 
 
-def test_a_batch_of_samples_adds_as_the_samples_one_by_one(kernel) -> None:
-    """The far field takes a source's consecutive samples as one batch (their loads summed on the nodes they touch,
-    into the states and the held caches once): the same far field as the samples absorbed one at a time."""
+@pytest.mark.parametrize("apart", [0, 100])  # bays: all sources at once; two sources' bays share a bay slot
+def test_a_batch_of_samples_adds_as_the_samples_one_by_one(kernel, apart: int) -> None:
+    """The far field takes the sources' samples as one batch (their loads summed on the nodes they touch, into the
+    states and the held caches once), or one source's at a time where their bays share a bay slot: the same far
+    field as the samples absorbed one at a time."""
     fields = [FarField(kernel, 2, 3) for _ in range(2)]
     rng = np.random.default_rng(3)
     sources = [0, 0, 0, 1, 1, 1]
     for step in range(30):
-        bay, first = [3, 3, 4, -2, -2, -2], [2 + step % 5, 3 + step % 5, 0, 7 - step % 4, 8 - step % 4, 7]
+        bay = [3, 3, 4, -2 - apart, -2 - apart, -2 - apart]
+        first = [2 + step % 5, 3 + step % 5, 0, 7 - step % 4, 8 - step % 4, 7]
         amounts = rng.uniform(0.0, 1.0, (6, 4))
         weights = np.exp(1j * rng.uniform(0, 1, (6, kernel.poles.size)))
         for field in fields:
-            field.values(kernel.point_stencils([0.1 + 0.01 * step, -1.9, 2.5]))  # keys held, as a stream holds them
+            field.values(kernel.point_stencils([0.1 + 0.01 * step, -1.9 - apart * kernel.spacing, 2.5]))  # keys held
             field.decay(1)
         fields[0].absorb(sources, bay, first, amounts, weights)  # two batches, one per source
         for k, source in enumerate(sources):
