@@ -10,8 +10,9 @@ cost; "SSE2 loops": the same binary with RAILGREEN_SIMD=sse2, as on a CPU withou
 (Python, ctypes), beside a trivial pythonfmu FMU (fmpy's own cost). The peer
 is a Newmark step of the time-domain FE model of the same track (benchmarks/fe_newmark.py, ~30 000 DOFs,
 banded Cholesky). Everything is built and timed in this one run: read the ratios, absolute times drift
-with the machine's load (the fast method's C-loop times are the least of three runs). --no-long skips the 1 s memory builds (a few minutes of kernel build the first
-time, 1.5 GB for the exact method's table).
+with the machine's load (the fast method's C-loop times are the least of three runs). Last, the fast method at
+an MBS tool's communication steps (0.1 and 1 ms: 4 and 40 kernel samples a step). --no-long skips the 1 s memory
+builds (a few minutes of kernel build the first time, 1.5 GB for the exact method's table).
 """
 
 from __future__ import annotations
@@ -51,8 +52,9 @@ def contact_inputs(n: int, t: float) -> list[float]:
     return forces + [-1.0 + SPEED * t - SPACING * i for i in range(n)]
 
 
-def fmpy_us_per_step(fmu: Path, n: int | None, warmup: int, steps: int) -> float:
-    """fmpy FMU2Slave loop, timed after `warmup` steps; n = None for the trivial FMU (input u, output y)."""
+def fmpy_us_per_step(fmu: Path, n: int | None, warmup: int, steps: int, step: float = DT) -> float:
+    """fmpy FMU2Slave loop of communication steps `step` s, timed after `warmup` steps; n = None for the trivial FMU
+    (input u, output y)."""
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=md.coSimulation.modelIdentifier,
@@ -69,8 +71,8 @@ def fmpy_us_per_step(fmu: Path, n: int | None, warmup: int, steps: int) -> float
     for k in range(warmup + steps):
         if k == warmup:
             start = time.perf_counter()
-        slave.doStep(currentCommunicationPoint=k * DT, communicationStepSize=DT)
-        slave.setReal(in_refs, inputs((k + 1) * DT))
+        slave.doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
+        slave.setReal(in_refs, inputs((k + 1) * step))
         slave.getReal(out_refs)
     elapsed = time.perf_counter() - start
     slave.terminate()
@@ -91,15 +93,17 @@ def c_program(fmu: Path, tmp: Path) -> Path:
     return program
 
 
-def _loop_command(program: Path, warmup: int, steps: int) -> list[str]:
-    return [str(program), str(program.parent / "resources"), repr(DT), str(warmup), str(steps), repr(SPEED),
+def _loop_command(program: Path, warmup: int, steps: int, step: float = DT) -> list[str]:
+    return [str(program), str(program.parent / "resources"), repr(step), str(warmup), str(steps), repr(SPEED),
             repr(SPACING), repr(FREQUENCY)]
 
 
-def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1, simd: str = "") -> float:
+def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1, simd: str = "",
+                  step: float = DT) -> float:
     """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone): the least of `repeats` runs.
     simd "sse2": the hot loops' SSE2 compilation even where the CPU has AVX2 (RAILGREEN_SIMD, rail_simd.h)."""
-    command, environment = _loop_command(c_program(fmu, tmp), warmup, steps), {**os.environ, "RAILGREEN_SIMD": simd}
+    command = _loop_command(c_program(fmu, tmp), warmup, steps, step)
+    environment = {**os.environ, "RAILGREEN_SIMD": simd}
     return min(float(subprocess.run(command, check=True, capture_output=True, text=True, env=environment).stdout.split()[0])
                for _ in range(repeats))
 
@@ -144,20 +148,24 @@ class Bench:
             build_railtrack_fmu(contacts=n, out=out, progress=False, runtime=runtime, method=method, settings=settings)
         return out
 
-    def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "") -> float:
-        """The C loop; the fast method's few microseconds are the least of 3 runs (the exact one's: one run)."""
-        warmup = int(round(memory / DT))
-        return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, self.steps,
-                             repeats=3 if method == "fast" else 1, simd=simd)
+    def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "",
+               step: float = DT) -> float:
+        """The C loop of communication steps `step` s; the fast method's few microseconds are the least of 3 runs
+        (the exact one's: one run)."""
+        warmup, steps = int(round(memory / step)), max(100, int(round(self.steps * DT / step)))
+        return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, steps,
+                             repeats=3 if method == "fast" else 1, simd=simd, step=step)
 
     def instructions(self, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "") -> float:
         """The fast C loop's instructions per steady step (:func:`c_instructions_per_step`, 1000 steps)."""
         return c_instructions_per_step(self.fmu("native", "fast", n, memory, span), self.tmp, int(round(memory / DT)),
                                        1000, simd=simd)
 
-    def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0) -> float:
-        steps = self.steps if runtime == "native" else self.python_steps
-        return fmpy_us_per_step(self.fmu(runtime, method, n, memory, span), n, int(round(memory / DT)), steps)
+    def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0,
+             step: float = DT) -> float:
+        steps = max(100, int(round((self.steps if runtime == "native" else self.python_steps) * DT / step)))
+        return fmpy_us_per_step(self.fmu(runtime, method, n, memory, span), n, int(round(memory / step)), steps,
+                                step)
 
 
 def _row(label: str, values: list[float | None], width: int = 13) -> str:
@@ -227,6 +235,18 @@ def main() -> None:
         for label, options in cases:
             python = bench.fmpy("python", "fast", 2, **options)
             print(f"{label}, Python fmpy, fast: {python:.1f} us/step ({python / python_base:.2f} x memory 0.1 s, range 6 m)")
+        print_communication_steps(bench)
+
+
+def print_communication_steps(bench: Bench) -> None:
+    """The fast method's cost at an MBS tool's communication steps (0.1 and 1 ms, 4 and 40 kernel samples), N = 2,
+    and how much faster than real time each master then runs."""
+    print("\ncommunication steps of an MBS tool, N = 2, fast: us per step (x faster than real time)")
+    print(f"{'step':<10}" + "".join(f"{h:>28}" for h in ("native, C loop", "native, fmpy", "Python, fmpy")))
+    for step in (DT, 4 * DT, 40 * DT):
+        costs = (bench.native("fast", 2, step=step), bench.fmpy("native", "fast", 2, step=step),
+                 bench.fmpy("python", "fast", 2, step=step))
+        print(f"{step * 1e3:.3f} ms" + "".join(f"{f'{c:.1f} ({step * 1e6 / c:.1f} x)':>28}" for c in costs))
 
 
 if __name__ == "__main__":
