@@ -111,7 +111,9 @@ class FarField:
         the consecutive samples of one source, a batch ending early where a sample's bay takes over a bay slot
         the batch has loaded (that slot's older loads are lost after it)."""
         sources, bay, first = (np.asarray(a, np.int64) for a in (sources, bay, first))
-        if bay.size == 0 or np.ptp(bay) < self.bay_slots:  # no bay slot changes hands within the samples
+        if bay.size == 0:
+            return
+        if np.ptp(bay) < self.bay_slots:  # no bay slot changes hands within the samples
             self._absorb_batch(sources, bay, first, amounts, weights)
             return
         start = 0

@@ -90,6 +90,9 @@ def test_a_batch_of_samples_adds_as_the_samples_one_by_one(kernel, apart: int) -
             fields[1].absorb([source], bay[k: k + 1], first[k: k + 1], amounts[k: k + 1], weights[k: k + 1])
     for a, b in zip(*(field.arrays() for field in fields)):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
+    before = [a.copy() for a in fields[0].arrays()]
+    fields[0].absorb([], [], [], np.zeros((0, 4)), np.zeros((0, kernel.poles.size), complex))  # no samples: no change
+    assert all(np.array_equal(a, b) for a, b in zip(fields[0].arrays(), before))
 
 
 def test_the_bounded_rescale_check_rescales_when_the_exact_check_does(kernel) -> None:
