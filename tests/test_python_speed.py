@@ -1,5 +1,6 @@
-"""The Python runtime's fast paths give the general paths' numbers: the one-gather near-field window, stencils in
-Python floats, the far field's batch of one sample per source, the bounded rescale check."""
+"""The Python runtime's fast paths give the general paths' numbers: the one-gather near-field window (the fast
+tables' poles' lags included), stencils in Python floats, the far field's batches (all sources at once, or source by
+source), the bounded rescale check."""
 
 from __future__ import annotations
 
