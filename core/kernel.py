@@ -353,7 +353,7 @@ class GreenKernel:
         C_q lambda_q^(l - L) on the support layout; the reference's lags below L then zeros (the poles hold it)."""
         if self._fast is None:
             near, span = self.near_lags, self.near_span
-            powers = self.poles[None, :] ** np.arange(span - near)[:, None]  # (l, Q)
+            powers = self.far_powers()[1: span - near + 1]  # lambda^l, l = 0 .. span - L - 1: (l, Q)
             poles = np.einsum("npyq,lq->lnpy", self.residues, powers).real  # (l, 2B+1, J+1 p, J+1 y)
             reference = np.zeros((span, self.reference.shape[1]))
             reference[:near] = self.reference[:near]

@@ -61,28 +61,13 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
     far->loads = calloc(2 * entries * (size_t)(2 * far->poles), sizeof(double)); /* and the turned loads */
     far->batch = malloc(entries * sizeof(int64_t));
     far->in_batch = calloc(entries, 1);
-    far->powers = malloc((size_t)(2 * (RG_FAR_POWERS + 2) * 2 * far->poles) * sizeof(double)); /* and real_parts */
     if (far->values == NULL || far->factor == NULL || far->pending == NULL || far->loads == NULL ||
-        far->batch == NULL || far->in_batch == NULL || far->powers == NULL) {
+        far->batch == NULL || far->in_batch == NULL) {
         rg_far_free(far);
         return -1;
     }
     far->turned_factor = far->factor + 2 * far->poles;
     far->turned_loads = far->loads + entries * (size_t)(2 * far->poles);
-    far->real_parts = far->powers + (RG_FAR_POWERS + 2) * 2 * far->poles;
-    for (int64_t k = -1; k <= RG_FAR_POWERS; k++) { /* lambda^k: 1 / lambda, 1, lambda, ... */
-        for (int64_t q = 0; q < far->poles; q++) {
-            double *power = far->powers + ((k + 1) * far->poles + q) * 2, one[2] = {1.0, 0.0};
-            if (k == -1) {
-                cdiv(one, kernel->poles + 2 * q, power);
-            } else {
-                rg_pole_power(kernel->poles + 2 * q, (double)k, power);
-            }
-            double *parts = far->real_parts + (power - far->powers);
-            parts[0] = power[0];
-            parts[1] = -power[1];
-        }
-    }
     size_t w = (size_t)far->bay_slots, q = (size_t)far->poles, s = (size_t)sources;
     far->tags = far->values;
     far->state = far->tags + s * w;
@@ -101,7 +86,6 @@ void rg_far_free(rg_far *far)
     free(far->loads);
     free(far->batch);
     free(far->in_batch);
-    free(far->powers);
     memset(far, 0, sizeof *far);
 }
 
@@ -127,8 +111,8 @@ void rg_far_reset(rg_far *far)
 
 const double *rg_far_powers(const rg_far *far, double k)
 {
-    return k >= -1.0 && k <= (double)RG_FAR_POWERS && k == floor(k) ? far->powers + ((int64_t)k + 1) * 2 * far->poles
-                                                                    : NULL;
+    const double *powers = far->kernel->powers;
+    return k >= -1.0 && k <= (double)RG_FAR_POWERS && k == floor(k) ? powers + ((int64_t)k + 1) * 2 * far->poles : NULL;
 }
 
 /* cache[n2] (Q (re, im) pairs) times the factors, value by value as cmul: (a + ib)(c + id) = a (c, d) + b (-d, c),
@@ -467,7 +451,7 @@ RG_HOT double shifted_real_sum(const rg_far *far, const double *cache, const dou
     if (k == 0 && share == NULL) {
         return real_sum(cache, n2);
     }
-    const double *parts = far->real_parts + (k + 1) * n2;
+    const double *parts = far->kernel->real_parts + (k + 1) * n2;
     rg_v4d lanes = RG_SPLAT4(0.0);
     RG_EACH_LANES(n2, lanes += (RG_LOADN(cache + q_, full_) - (share ? RG_LOADN(share + q_, full_) : RG_SPLAT4(0.0))) *
                                    RG_LOADN(parts + q_, full_));

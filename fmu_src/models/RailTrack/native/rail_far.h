@@ -37,8 +37,6 @@ typedef struct {
     unsigned char *in_batch;
     int64_t *batch, batch_count;
     int batch_source;    /* -1: none */
-    double *powers;      /* [RG_FAR_POWERS + 2][Q][2]: lambda^k for k = -1 .. RG_FAR_POWERS */
-    double *real_parts;  /* the same as (Re, -Im): Re (z lambda^k) is the lane sum of z times them */
 } rg_far;
 
 /* Bay slots per source: the power of two >= 2 (2B + 1). */
@@ -67,7 +65,7 @@ double rg_far_values(rg_far *far, int row, double position, int64_t later, const
 /* Re sum_q weight_q C_q(receiver, source) F (m) of one sample (position m, force N) that is not in the
  * states, at a receiver position (m): the fast method's live samples older than L. */
 double rg_far_direct(const rg_far *far, double receiver, double position, double force, const double *weight);
-/* The far field's table of lambda^k, [Q][2], for k a whole number in -1 .. RG_FAR_BATCH; else NULL. */
+/* The kernel's table of lambda^k, [Q][2], for k a whole number in -1 .. RG_FAR_POWERS; else NULL. */
 const double *rg_far_powers(const rg_far *far, double k);
 
 #endif

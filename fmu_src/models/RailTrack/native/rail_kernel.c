@@ -50,22 +50,32 @@ static void expand_rows(const float *time, const float *space, int64_t rank, int
     }
 }
 
-/* Support table of lags 0..m-1 (stride m): stored sources p_j, j < half, and their mirror
- * g(p, y, n) = g(d - p, d - y, -n). */
-/* The pole table Re sum_q C_q(n, p, y) lambda_q^l, l = 0 .. span - L - 1 (kernel lags L .. span - 1 as the far field
- * has them), on the support table's layout; 0, or -1 out of memory. */
-static int fill_pole_support(rg_kernel *k)
+/* The table of lambda_q^k, k = -1 .. RG_FAR_POWERS (1 / lambda, 1, lambda, ...), and its real parts (Re, -Im). */
+static void fill_powers(rg_kernel *k)
 {
-    int64_t lags = k->near_span - k->near_lags, nn = k->nodes, q2 = 2 * k->n_poles, offsets = 2 * k->bays + 1;
-    double *powers = malloc((size_t)(lags * q2 + 1) * sizeof(double));
-    if (powers == NULL) {
-        return -1;
-    }
-    for (int64_t l = 0; l < lags; l++) {
+    for (int64_t row = 0; row < RG_FAR_POWERS + 2; row++) {
         for (int64_t q = 0; q < k->n_poles; q++) {
-            rg_pole_power(k->poles + 2 * q, (double)l, powers + l * q2 + 2 * q);
+            const double *pole = k->poles + 2 * q;
+            double *power = k->powers + (row * k->n_poles + q) * 2, *parts = k->real_parts + (row * k->n_poles + q) * 2;
+            if (row == 0) { /* 1 / lambda, as (1 + 0i) / lambda */
+                double denominator = pole[0] * pole[0] + pole[1] * pole[1];
+                power[0] = pole[0] / denominator;
+                power[1] = -pole[1] / denominator;
+            } else {
+                rg_pole_power(pole, (double)(row - 1), power);
+            }
+            parts[0] = power[0];
+            parts[1] = -power[1];
         }
     }
+}
+
+/* The pole table Re sum_q C_q(n, p, y) lambda_q^l, l = 0 .. span - L - 1 (kernel lags L .. span - 1 as the far field
+ * has them), on the support table's layout, from the table of lambda^k. */
+static void fill_pole_support(rg_kernel *k)
+{
+    int64_t lags = k->near_span - k->near_lags, nn = k->nodes, q2 = 2 * k->n_poles, offsets = 2 * k->bays + 1;
+    const double *powers = k->powers + q2; /* lambda^0 onwards */
     for (int64_t n = 0; n < offsets; n++) {
         for (int64_t p = 0; p < nn; p++) {
             for (int64_t y = 0; y < nn; y++) {
@@ -81,8 +91,6 @@ static int fill_pole_support(rg_kernel *k)
             }
         }
     }
-    free(powers);
-    return 0;
 }
 
 /* A table of `count` doubles and RG_TABLE_PADDING zeros after it (the hot loops read whole vectors past a row). */
@@ -91,6 +99,8 @@ static double *padded_table(size_t count)
     return calloc(count + RG_TABLE_PADDING, sizeof(double));
 }
 
+/* Support table of lags 0..m-1 (stride m): stored sources p_j, j < half, and their mirror
+ * g(p, y, n) = g(d - p, d - y, -n). */
 static void expand_support(double *table, int64_t m, const file_shape *s, const float *time, const float *space,
                            double *rows)
 {
@@ -232,11 +242,13 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     }
     k->residues = malloc(n_residues * sizeof(double));
     k->poles = malloc((size_t)(2 * s.poles) * sizeof(double));
+    k->powers = malloc((size_t)(2 * (RG_FAR_POWERS + 2) * 2 * s.poles) * sizeof(double)); /* and the real parts */
     k->near_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * k->near_span));
     k->pole_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * (k->near_span - k->near_lags)));
     k->near_reference = padded_table((size_t)(s.ref_nodes * k->near_span));
     if (rows == NULL || (!near_only && (k->support == NULL || k->reference == NULL)) || k->residues == NULL ||
-        k->poles == NULL || k->near_support == NULL || k->near_reference == NULL || k->pole_support == NULL) {
+        k->poles == NULL || k->powers == NULL || k->near_support == NULL || k->near_reference == NULL ||
+        k->pole_support == NULL) {
         free(payload);
         free(rows);
         rg_kernel_free(k);
@@ -269,10 +281,9 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     memcpy(k->poles, residues + n_residues, (size_t)(2 * s.poles) * sizeof(double)); /* little-endian float64 */
     free(rows);
     free(payload);
-    if (fill_pole_support(k) != 0) {
-        rg_kernel_free(k);
-        return fail(error, error_size, "not enough memory for the expanded tables", path);
-    }
+    k->real_parts = k->powers + (RG_FAR_POWERS + 2) * 2 * s.poles;
+    fill_powers(k);
+    fill_pole_support(k);
     return 0;
 }
 
@@ -297,6 +308,8 @@ void rg_kernel_free(rg_kernel *k)
     free(k->reference);
     free(k->residues);
     free(k->poles);
+    free(k->powers);
+    k->powers = k->real_parts = NULL;
     free(k->near_support);
     free(k->near_reference);
     free(k->pole_support);

@@ -53,6 +53,8 @@ typedef struct {
     const double *table_support, *table_reference; /* support and reference, or the near ones if loaded near-only */
     int64_t table_lags;    /* their lags (and stride): M, or near_span */
     double *poles;         /* [Q][2]: lambda_q (re, im) per kernel dt */
+    double *powers;        /* [RG_FAR_POWERS + 2][Q][2]: lambda_q^k for k = -1 .. RG_FAR_POWERS (row k + 1) */
+    double *real_parts;    /* the same as (Re, -Im): Re (z lambda^k) is the lane sum of z times them */
     double *residues;      /* [2B+1][J+1 y][J+1 p][Q][2]: C_q (re, im), m/N: the file's [2B+1][p][y][Q] with the
                             * receiver node outside the source node, so the far field's reads (all or 4 source nodes
                             * at one receiver node) are contiguous */
