@@ -24,8 +24,8 @@ Tabulation (the track is periodic in d, so a source bay suffices):
   K_l(node p of bay b, node y of bay b + n) = Re sum_q C_q(n, p, y) lambda_q^(l - L)  for l >= L,
   fitted by ESPRIT on the compressed time functions, with the residues' static sums constrained to the
   exact static flexibility; the series runs on for ever (no memory cut-off) and decays by itself. The far
-  field takes samples in batches of :data:`FAR_BATCH`, so the fast method reads the tables up to lag
-  L + FAR_BATCH (``near_span``).
+  field takes samples in batches of :data:`FAR_BATCH`, so the fast method reads the tables below lag L and the
+  pole sums of lags L .. L + FAR_BATCH - 1 (``near_span``) on the support layout.
 * storage: the mirror x -> -x halves the sources (p <= d/2); the support part's time axis is
   compressed by a truncated SVD (the measured error is in the metadata). One file format, read by
   both runtimes (the native one in rail_kernel.c): ``kernel.bin``, little-endian, a fixed header
@@ -192,7 +192,7 @@ class GreenKernel:
     reference: (M, Jr+1) over (lag, r node), m/N.
     poles: (Q,) complex lambda_q (|lambda| < 1, per kernel dt); residues: (2B+1, J+1, J+1, Q) complex C_q, m/N;
     near_lags: L, the first far-field lag; n_lags: M. A kernel loaded for the fast method alone tabulates only
-    the lags below L + FAR_BATCH (``near_span``, ``tabulated_lags``), so its memory does not grow with M.
+    the lags below L (``tabulated_lags``), so its memory does not grow with M.
     """
 
     spacing: float
@@ -226,12 +226,12 @@ class GreenKernel:
 
     @property
     def tabulated_lags(self) -> int:
-        """Lags in the tables: M, or ``near_span`` for a kernel loaded with ``fast_only``."""
+        """Lags in the tables: M, or L for a kernel loaded with ``fast_only``."""
         return self.support.shape[0]
 
     @property
     def near_span(self) -> int:
-        """L + FAR_BATCH (at most M): the lags the fast method takes from the tables (rail_kernel.c's near_span)."""
+        """L + FAR_BATCH (at most M): the lags the fast method sums from its tables (rail_kernel.c's near_span)."""
         return min(self.near_lags + FAR_BATCH, self.n_lags)
 
     @property
@@ -429,7 +429,7 @@ class GreenKernel:
     @classmethod
     def load(cls, path: str | Path, expected_hash: str | None = None, fast_only: bool = False) -> GreenKernel:
         """Load a kernel file; a corrupt, foreign-format or mismatched file raises KernelFileError.
-        fast_only: tabulate the lags below L + FAR_BATCH only (what the fast method reads)."""
+        fast_only: tabulate the lags below L only (what the fast method reads)."""
         path = Path(path)
         try:
             data = path.read_bytes()
@@ -463,9 +463,8 @@ class GreenKernel:
         arrays = {name: words[a:b].reshape(shape)
                   for name, a, b, shape in zip(STORED + ("residues",), bounds, bounds[1:], shapes)}
         if fast_only:
-            span = min(near + FAR_BATCH, m)
             for name in ("time_basis", "reference_time"):
-                arrays[name] = arrays[name][:span]
+                arrays[name] = arrays[name][:near]
         support, reference = expand_arrays(arrays)
         residues = arrays["residues"].astype(float)
         poles = np.frombuffer(body, dtype="<f8", count=2 * n_poles, offset=4 * bounds[-1]).reshape(-1, 2)

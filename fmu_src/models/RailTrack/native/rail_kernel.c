@@ -243,9 +243,9 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
     k->residues = malloc(n_residues * sizeof(double));
     k->poles = malloc((size_t)(2 * s.poles) * sizeof(double));
     k->powers = malloc((size_t)(2 * (RG_FAR_POWERS + 2) * 2 * s.poles) * sizeof(double)); /* and the real parts */
-    k->near_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * k->near_span));
+    k->near_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * s.near_lags));
     k->pole_support = padded_table((size_t)(s.offsets * s.nodes * s.nodes * (k->near_span - k->near_lags)));
-    k->near_reference = padded_table((size_t)(s.ref_nodes * k->near_span));
+    k->near_reference = padded_table((size_t)(s.ref_nodes * s.near_lags));
     if (rows == NULL || (!near_only && (k->support == NULL || k->reference == NULL)) || k->residues == NULL ||
         k->poles == NULL || k->powers == NULL || k->near_support == NULL || k->near_reference == NULL ||
         k->pole_support == NULL) {
@@ -255,15 +255,15 @@ int rg_kernel_load(rg_kernel *k, const char *path, int near_only, char *error, s
         return fail(error, error_size, "not enough memory for the expanded tables", path);
     }
     const float *reference_time = payload + n_time + n_space, *reference_space = reference_time + n_rtime;
-    expand_support(k->near_support, k->near_span, &s, payload, payload + n_time, rows);
-    expand_reference(k->near_reference, k->near_span, &s, reference_time, reference_space, rows);
+    expand_support(k->near_support, s.near_lags, &s, payload, payload + n_time, rows);
+    expand_reference(k->near_reference, s.near_lags, &s, reference_time, reference_space, rows);
     if (!near_only) {
         expand_support(k->support, s.n_lags, &s, payload, payload + n_time, rows);
         expand_reference(k->reference, s.n_lags, &s, reference_time, reference_space, rows);
     }
     k->table_support = near_only ? k->near_support : k->support;
     k->table_reference = near_only ? k->near_reference : k->reference;
-    k->table_lags = near_only ? k->near_span : s.n_lags;
+    k->table_lags = near_only ? s.near_lags : s.n_lags;
     k->wide = rg_wide_vectors();
     const float *residues = payload + n_time + n_space + n_rtime + n_rspace;
     size_t pole_pairs = (size_t)(2 * s.poles), nn = (size_t)s.nodes;

@@ -40,18 +40,17 @@ typedef struct {
     double node_step;      /* d / J, m */
     int64_t n_poles;       /* Q: far-field poles */
     int64_t near_lags;     /* L: the first far-field lag */
-    int64_t near_span;     /* L + RG_FAR_BATCH (at most M): the lags the fast method takes from the tables */
+    int64_t near_span;     /* L + RG_FAR_BATCH (at most M): the lags the fast method sums from its tables */
     int wide;              /* 1: the hot loops run on AVX2 (rail_simd.h), decided at load */
     char hash[RG_HASH_LENGTH + 1];
     double *support;       /* [2B+1][J+1 source p][J+1 receiver y][M], m/N (NULL if loaded near-only) */
     double *reference;     /* [Jr+1][M], m/N (NULL if loaded near-only) */
-    double *near_support;  /* [2B+1][J+1][J+1][near_span]: the first lags of support, compact (the fast method's hot
-                            * data) */
-    double *near_reference;/* [Jr+1][near_span] */
+    double *near_support;  /* [2B+1][J+1][J+1][L]: lags 0..L-1 of support, compact (the fast method's hot data) */
+    double *near_reference;/* [Jr+1][L] */
     double *pole_support;  /* [2B+1][J+1][J+1][near_span - L]: Re sum_q C_q lambda_q^(l - L), lags L.. of the far field
                             * on the support layout (the fast method's samples that wait for the far field's batch) */
     const double *table_support, *table_reference; /* support and reference, or the near ones if loaded near-only */
-    int64_t table_lags;    /* their lags (and stride): M, or near_span */
+    int64_t table_lags;    /* their lags (and stride): M, or L */
     double *poles;         /* [Q][2]: lambda_q (re, im) per kernel dt */
     double *powers;        /* [RG_FAR_POWERS + 2][Q][2]: lambda_q^k for k = -1 .. RG_FAR_POWERS (row k + 1) */
     double *real_parts;    /* the same as (Re, -Im): Re (z lambda^k) is the lane sum of z times them */

@@ -513,8 +513,8 @@ RG_HOT void pair_sum_body(const rg_stream *s, int j, const receiver *r, int64_t 
     int64_t split = s->fast ? k->near_lags - lead : hi;
     split = split < lo ? lo : split > hi ? hi : split;
     lag_table t = {k->table_support, k->table_reference, k->table_lags};
-    if (split + lead <= k->near_span) { /* only near lags: the compact tables */
-        t = (lag_table){k->near_support, k->near_reference, k->near_span};
+    if (split + lead <= k->near_lags) { /* only near lags: the compact tables */
+        t = (lag_table){k->near_support, k->near_reference, k->near_lags};
     }
     lag_table poles = {k->pole_support, NULL, k->near_span - k->near_lags};
     *total = segments_sum(s, j, r, lo, split, lead, &t, 0) +
