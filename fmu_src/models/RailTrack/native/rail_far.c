@@ -199,7 +199,6 @@ static int sees(const rg_far *far, int row, int source)
     return far->cross_coupling || row >= far->sources || row == source;
 }
 
-
 /* The residues C_q(offset, p, y) (offset in -B..B): Q (re, im) pairs. */
 static inline const double *residues_at(const rg_far *far, int64_t offset, int64_t p, int64_t y)
 {
