@@ -59,6 +59,17 @@ MODES_PER_KHZ = 48 / 2.2
 #: the band may reach this fraction of the Nyquist frequency 1 / (2 dt) (the kernel is sampled at dt)
 NYQUIST_FRACTION = 0.9
 STENCILS_KEPT = 64  # point stencils a kernel remembers (the positions of the last steps)
+#: what a kernel's receivers read (KernelSettings.quantity): the quantity's unit (per newton of force it is the kernel's
+#: unit over N), its meaning; the sleeper quantities hold for receivers at sleepers ((k + 1/2) d) only
+KERNEL_QUANTITIES = {
+    "w": ("m", "rail vertical displacement, positive down"),
+    "v": ("m/s", "rail vertical velocity, positive down"),
+    "a": ("m/s2", "rail vertical acceleration, positive down"),
+    "z_sleeper": ("m", "sleeper vertical displacement, positive down"),
+    "Q_pad": ("N", "vertical rail-seat force (rail pad on sleeper), positive pressing the sleeper down"),
+    "Q_ballast": ("N", "vertical ballast force (sleeper on ballast), positive pressing the ballast"),
+}
+SLEEPER_QUANTITIES = ("Q_pad", "Q_ballast", "z_sleeper")
 FILE_MAGIC = b"RGKERNEL"
 FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
 #: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1, poles Q, near lags L), d, dt,
@@ -89,6 +100,7 @@ class KernelSettings:
     svd_tolerance: float = 1e-6
     near_time: float = 0.8e-3  # s: the near lags (32 at 25 us; 1.25e-3: 24 % more instructions a step)
     far_modes: int | None = None  # ESPRIT modes of the far-field fit (poles: half); None: scaled with the band
+    quantity: str = "w"  # what the receivers read (KERNEL_QUANTITIES): the receptance times its transfer function
 
     def __post_init__(self) -> None:
         for name in ("dt", "memory", "influence_range", "f_max", "df", "grid_step", "reference_step"):
@@ -106,6 +118,8 @@ class KernelSettings:
         if not (self.far_modes is None or (isinstance(self.far_modes, int) and 2 <= self.far_modes <= 256)):
             raise ValueError(f"far_modes must be an integer in 2..256 (or None: scaled with the band), "
                              f"got {self.far_modes!r}")
+        if self.quantity not in KERNEL_QUANTITIES:
+            raise ValueError(f"kernel quantity must be one of {', '.join(KERNEL_QUANTITIES)}, got {self.quantity!r}")
         if not self.f_max <= NYQUIST_FRACTION / (2 * self.dt):
             raise ValueError(f"f_max ({self.f_max:g} Hz) must be at most {NYQUIST_FRACTION:g} of the Nyquist frequency "
                              f"of dt ({1 / (2 * self.dt):g} Hz): lower --f-max or take a shorter --dt")
@@ -130,7 +144,10 @@ class KernelSettings:
 
     def content_hash(self, track_hash: str) -> str:
         """Hash of track + settings + format: the kernel cache key."""
-        payload = json.dumps({"track": track_hash, "settings": asdict(self), "format": FORMAT_VERSION}, sort_keys=True)
+        settings = asdict(self)
+        if self.quantity == "w":  # the displacement kernel keeps the key it had before kernels of other quantities
+            del settings["quantity"]
+        payload = json.dumps({"track": track_hash, "settings": settings, "format": FORMAT_VERSION}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
 
 

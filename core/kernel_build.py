@@ -14,9 +14,9 @@ import numpy as np
 
 from .free_rail import beam_on_foundation_receptance
 from .green import Band, green_from_receptance, receptance_with_static
-from .kernel import GreenKernel, KernelSettings, _stencil, expand_arrays, range_taper
+from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings, _stencil, expand_arrays, range_taper
 from .receptance import STATIC_HZ
-from .supports import support_stiffness
+from .supports import sleeper_quantity_factor, support_stiffness
 from .track import TrackParameters
 
 #: random receiver/source pairs (each) used to measure the kernel's interpolation accuracy
@@ -118,6 +118,16 @@ def fit_far_field(arrays: dict[str, np.ndarray], settings: KernelSettings, spaci
                              "max_error_over_peak": float(np.max(np.abs(error)) / peak)}
 
 
+def quantity_factor(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> np.ndarray:
+    """What the receptance is multiplied by for a kernel of `quantity` (kernel.KERNEL_QUANTITIES), (nf,): 1 for w,
+    j omega for v, -omega^2 for a, the sleeper's transfer from the rail displacement at its seat for the sleeper
+    quantities (supports.sleeper_quantity_factor). f = 0 is the static row."""
+    omega = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    if quantity in SLEEPER_QUANTITIES:
+        return sleeper_quantity_factor(track, quantity, omega)
+    return {"w": np.ones_like(omega, complex), "v": 1j * omega, "a": -(omega**2) + 0j}[quantity]
+
+
 def _reference_foundation(track: TrackParameters, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     omega = 2 * np.pi * np.where(f == 0, STATIC_HZ, f)
     return omega, support_stiffness(track, omega)[:, 1, 1] / track.d
@@ -140,6 +150,7 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     band = Band(settings.f_max, settings.df)
     f = band.frequencies
     omega, foundation = _reference_foundation(track, f)
+    factor = quantity_factor(track, settings.quantity, f)
     r_nodes = settings.reference_step * np.arange(math.ceil((bays + 1) * d / settings.reference_step) + 1)
     started = time.perf_counter()
     bar = tqdm(total=6, desc="kernel", unit="stage", disable=not progress)
@@ -148,10 +159,11 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     bar.update()
     pair_distance = np.abs(receivers[:, None] - sources[None, :]).ravel()
     reference_pairs = beam_on_foundation_receptance(track, pair_distance, omega, foundation).reshape(full.shape)
-    support = _discrete(full - reference_pairs, band, settings)
+    support = _discrete((full - reference_pairs) * factor[:, None, None], band, settings)
     support = support.reshape(settings.n_lags, offsets.size, nodes.size, half).transpose(0, 1, 3, 2)
     bar.update()
-    reference = _discrete(beam_on_foundation_receptance(track, r_nodes, omega, foundation), band, settings)
+    reference = _discrete(beam_on_foundation_receptance(track, r_nodes, omega, foundation) * factor[:, None], band,
+                          settings)
     bar.update()
     time_basis, space_basis, svd_error = _compress(support, settings.svd_tolerance)
     reference_time, reference_space, reference_error = _compress(reference, settings.svd_tolerance)
@@ -201,7 +213,8 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     receivers = rng.uniform(-settings.influence_range + 1.5 * d, settings.influence_range - 1.5 * d, ACCURACY_SAMPLES)
     receivers[:4] = sources[:4] + rng.uniform(-0.02, 0.02, 4)  # near the x = xi kink
     band = Band(settings.f_max, settings.df)
-    direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies), band, settings)
+    factor = quantity_factor(track, settings.quantity, band.frequencies)[:, None, None]
+    direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies) * factor, band, settings)
     direct *= range_taper(np.abs(receivers[:, None] - sources[None, :]), settings.influence_range, settings.taper)
     lags = np.arange(settings.n_lags)[:, None, None]
     table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)

@@ -53,3 +53,28 @@ def support_stiffness(track: TrackParameters, omega: np.ndarray) -> np.ndarray:
     full = assembled_dynamic_stiffness(track, omega)
     k_rr, k_rs, k_sr, k_ss = full[:, :3, :3], full[:, :3, 3:], full[:, 3:, :3], full[:, 3:, 3:]
     return k_rr - k_rs @ np.linalg.solve(k_ss, k_sr)
+
+
+def sleeper_transfer(track: TrackParameters, omega: np.ndarray) -> np.ndarray:
+    """z_s / v: the sleeper's vertical displacement per rail displacement at its rail seat, (nf,), omega in rad/s.
+
+    The vertical elements (pad e = v - z_s, ballast e = z_s) and the sleeper mass are a chain of their own: no other
+    element moves z_s, so M_s z_s'' = pad force - ballast force whatever the rail's rotation and longitudinal motion."""
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    pad = track.k_rz + 1j * omega * track.c_rz
+    ballast = track.k_bz + 1j * omega * track.c_bz
+    return pad / (pad + ballast - omega**2 * track.M_s)
+
+
+def sleeper_quantity_factor(track: TrackParameters, quantity: str, omega: np.ndarray) -> np.ndarray:
+    """What a sleeper quantity is per rail displacement at the sleeper's rail seat, (nf,): z_s (m/m), the vertical
+    pad force on the sleeper (N/m, positive down: the support's K_vv) or the ballast force (N/m, positive down)."""
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    transfer = sleeper_transfer(track, omega)
+    if quantity == "z_sleeper":
+        return transfer
+    if quantity == "Q_pad":
+        return (track.k_rz + 1j * omega * track.c_rz) * (1.0 - transfer)
+    if quantity == "Q_ballast":
+        return (track.k_bz + 1j * omega * track.c_bz) * transfer
+    raise ValueError(f"not a sleeper quantity: {quantity!r}")

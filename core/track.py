@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -190,6 +191,28 @@ class TrackParameters:
                 lines.append(f"{'' if not lines else chr(10)}[{section}]")
             lines.append(f"{f.key} = {float(getattr(self, f.attribute))!r}  # {f.unit}, {f.description}")
         Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+#: how far (m) a sleeper position given by a user may be from (k + 1/2) d: a typed decimal of a multiple of d
+SLEEPER_POSITION_TOLERANCE = 1e-6
+
+
+def sleeper_positions(positions: tuple[float, ...], spacing: float) -> tuple[float, ...]:
+    """The sleepers at these positions (m), each snapped to (k + 1/2) d exactly; ValueError naming the nearest
+    sleepers of a position that is no sleeper's, or a sleeper named twice (spacing d in m)."""
+    snapped = []
+    for x in positions:
+        if not math.isfinite(x):
+            raise ValueError(f"sleeper position {x} is not finite")
+        nearest = (round(x / spacing - 0.5) + 0.5) * spacing
+        if abs(x - nearest) > SLEEPER_POSITION_TOLERANCE:
+            below = (math.floor(x / spacing - 0.5) + 0.5) * spacing
+            raise ValueError(f"sleeper position {x:g} m is no sleeper's: sleepers stand at (k + 1/2) d "
+                             f"(d = {spacing:g} m); the nearest are at {below:.6g} m and {below + spacing:.6g} m")
+        if nearest in snapped:
+            raise ValueError(f"sleeper at {nearest:.6g} m is named twice")
+        snapped.append(nearest)
+    return tuple(snapped)
 
 
 def default_track_path() -> Path:
