@@ -50,6 +50,10 @@ from .streaming import RailStream, format_real
 from .wheel import hertz_root
 
 CONTRACTS = ("suspension", "wheel", "hertz")
+#: how the vehicle integrates the force it holds over a step (the RailContact parameter ``trapezoidal_vehicle``):
+#: ``hold``, as applied over the whole step (an exact zero-order hold, RK4, any one-step method); ``trapezoidal``,
+#: Newmark's average acceleration, the step's start taking the force of the step before
+VEHICLE_INTEGRATIONS = ("hold", "trapezoidal")
 #: the inputs of each contract (per contact), in the order of the model's variable list
 CONTRACT_INPUTS = {"suspension": ("za", "vza", "x", "v", "r_wheel"), "wheel": ("S", "x", "v", "r_wheel"),
                    "hertz": ("z", "vz", "x", "v", "r_wheel")}
@@ -304,10 +308,11 @@ class Unsprung:
 @dataclass
 class Exchange:
     """Per contact, what the communication points carry (N, or m/s for ``before`` of hertz): the mean of the
-    exchanged force (S or F) over the last step and the one before, the force a Jacobi master's vehicle applies
-    over the next step (``applied``) and applied over the last (``given``), the impulse it has received beyond
-    the rail's (``debt``, N s), the interface model's load Q (hertz), the vehicle input of the last point that
-    is extrapolated from it (S for wheel, vz for hertz); ``span``: the last step, s."""
+    exchanged force (S or F) over the last step and the one before, the force a Jacobi master's vehicle holds
+    over the next step (``applied``, the output S_apply / F_apply), the force it applied in effect over the last
+    step (``given``) and will apply over the next (``effective``: :func:`held_output`), the impulse it has
+    received beyond the rail's (``debt``, N s), the interface model's load Q (hertz), the vehicle input of the
+    last point that is extrapolated from it (S for wheel, vz for hertz); ``span``: the last step, s."""
 
     mean: np.ndarray
     previous_mean: np.ndarray
@@ -316,16 +321,26 @@ class Exchange:
     debt: np.ndarray
     proxy_load: np.ndarray
     before: np.ndarray
+    effective: np.ndarray
     span: float = 0.0
 
     @classmethod
     def at_rest(cls, force: np.ndarray, before: np.ndarray) -> Exchange:
         """The exchange of a static start: every mean and applied force the static one, no debt."""
         return cls(*(np.array(force, float) for _ in range(4)), np.zeros_like(force, dtype=float),
-                   np.array(force, float), np.array(before, float))
+                   np.array(force, float), np.array(before, float), np.array(force, float))
 
     def arrays(self) -> list[np.ndarray]:
         return [getattr(self, f.name) for f in fields(self) if f.name != "span"]
+
+
+def held_output(effective: np.ndarray, held: np.ndarray, vehicle_integration: str) -> np.ndarray:
+    """The force (N) to hold over the next step so that the vehicle applies `effective` over it in effect: itself
+    for a vehicle that applies the held force over the whole step (``hold``); 2 effective - held for one that
+    integrates by the trapezoidal rule (``trapezoidal``: its step's impulse is h (F_before + F_held) / 2, F_before
+    the force it held over the last step, `held`). The trapezoidal vehicle's state sees only such means; the held
+    sequence itself may alternate about them."""
+    return effective if vehicle_integration == "hold" else 2 * effective - held
 
 
 class ContactRail:
@@ -333,10 +348,14 @@ class ContactRail:
 
     def __init__(self, kernel: GreenKernel, contract: str, contacts: int, parameters: ContactParameters,
                  roughness: Roughness = Roughness(), cross_coupling: bool = True, method: str = "fast",
-                 wheel_profiles: tuple[WheelProfile | None, ...] = ()) -> None:
-        """wheel_profiles: per contact its wheel's profile or None (default: none)."""
+                 wheel_profiles: tuple[WheelProfile | None, ...] = (), vehicle_integration: str = "hold") -> None:
+        """wheel_profiles: per contact its wheel's profile or None (default: none); vehicle_integration: how the
+        vehicle integrates the S_apply / F_apply it holds over a step (:data:`VEHICLE_INTEGRATIONS`)."""
         if contract not in CONTRACTS:
             raise ValueError(f"contract must be one of {CONTRACTS}, got {contract!r}")
+        if vehicle_integration not in VEHICLE_INTEGRATIONS:
+            raise ValueError(f"vehicle_integration must be one of {VEHICLE_INTEGRATIONS}, got {vehicle_integration!r}")
+        self.vehicle_integration = vehicle_integration
         if wheel_profiles and len(wheel_profiles) != contacts:
             raise ValueError(f"{len(wheel_profiles)} wheel profiles for {contacts} contacts")
         self.kernel, self.contract, self.contacts = kernel, contract, int(contacts)
@@ -397,13 +416,15 @@ class ContactRail:
         self.time += span
 
     def _exchange(self, mean: np.ndarray, span: float, inputs: dict[str, np.ndarray]) -> None:
-        """After a step: its mean force, and the force to apply over the next one (a Jacobi master): the mean
-        extrapolated by one step, less the impulse the vehicle has received beyond the rail's, spread over it."""
+        """After a step: its mean force, and the force to apply over the next one (a Jacobi master): in effect the
+        mean extrapolated by one step, less the impulse the vehicle has received beyond the rail's, spread over
+        it; held as the vehicle's integration needs it (:func:`held_output`)."""
         e = self.exchange
-        e.given = e.applied
+        e.given = e.effective
         e.debt = e.debt + span * (e.given - mean)
         e.previous_mean, e.mean = e.mean, mean
-        e.applied = 2 * mean - e.previous_mean - e.debt / span
+        e.effective = 2 * mean - e.previous_mean - e.debt / span
+        e.applied = held_output(e.effective, e.applied, self.vehicle_integration)
         e.before = np.array(inputs["vz"] if self.contract == "hertz" else inputs.get("S", e.before), float)
         e.span = span
 

@@ -41,6 +41,8 @@ class Instance:
         for name, value in values.items():
             if self.kind[name] == "Boolean":
                 self.slave.setBoolean([self.vr[name]], [bool(value)])
+            elif self.kind[name] == "String":
+                self.slave.setString([self.vr[name]], [str(value)])
             else:
                 self.slave.setReal([self.vr[name]], [float(value)])
 

@@ -13,8 +13,12 @@ the start, positive DOWN; forces in N. Wheel 1 leads, wheel 2 trails, wheelbase 
     wheels       m z_i''   = S_i + m g - F_i              F_i: contact force pushing wheel i up
     contacts     x_1 = x0 + v t,  x_2 = x0 - 2 a + v t
 
-Inputs are held over a step (zero-order hold); the state is advanced by classical RK4 with
-n = ceil(h / internal_step) equal sub-steps.
+Inputs are held over a step; the state is advanced by the parameter ``integration`` (:data:`INTEGRATIONS`):
+``rk4``, classical RK4 with n = ceil(h / internal_step) equal sub-steps (the default); ``zoh``, the exact
+zero-order hold (the matrix exponential of the linear ODE with the inputs held); ``trapezoidal``, one step of
+Newmark's average acceleration per communication step (beta = 1/4, gamma = 1/2; on this first-order system the
+trapezoidal rule), the derivative at the step's start being the one the previous step ended with, computed with
+the previous step's inputs, as an exported model that holds its inputs integrates.
 """
 
 from __future__ import annotations
@@ -25,9 +29,12 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Parameters", "Port", "Vehicle", "FRAME", "SPRUNG", "WITH_WHEELS", "VEHICLES",
+__all__ = ["Parameters", "Port", "Vehicle", "FRAME", "SPRUNG", "WITH_WHEELS", "VEHICLES", "INTEGRATIONS",
            "attachments", "suspension_forces", "frame_accelerations", "wheel_accelerations",
-           "contact_kinematics", "substeps", "rk4"]
+           "contact_kinematics", "substeps", "rk4", "affine_system", "expm", "zero_order_hold", "trapezoidal"]
+
+#: the integrators of the ``integration`` parameter
+INTEGRATIONS = ("rk4", "zoh", "trapezoidal")
 
 
 @dataclass
@@ -45,6 +52,11 @@ class Parameters:
     suspension_damping: float = field(default=1.0e4, metadata={"unit": "N.s/m", "description": "primary-suspension damping c per wheel"})
     wheel_mass: float = field(default=600.0, metadata={"unit": "kg", "description": "mass m of each wheel (unsprung)"})
     internal_step: float = field(default=2.5e-5, metadata={"unit": "s", "description": "longest internal RK4 sub-step"})
+    integration: str = field(default="rk4", metadata={"unit": "", "description": (
+        "how the state is advanced with the inputs held over a step: rk4 (classical Runge-Kutta, the default), "
+        "zoh (exact zero-order hold, the matrix exponential), trapezoidal (one step of Newmark's average "
+        "acceleration per communication step, the acceleration at its start the previous step's, computed with the "
+        "previous step's inputs)")})
 
     @property
     def body_load(self) -> float:
@@ -63,7 +75,10 @@ class Parameters:
         found = []
         for name in names:
             value = getattr(self, name)
-            if not math.isfinite(value):
+            if name == "integration":
+                if value not in INTEGRATIONS:
+                    found.append(f"integration = {value!r} must be one of {', '.join(INTEGRATIONS)}")
+            elif not math.isfinite(value):
                 found.append(f"{name} = {value!r} is not finite")
             elif name in positive and not value > 0:
                 found.append(f"{name} = {value!r} must be positive")
@@ -129,6 +144,44 @@ def rk4(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray, h: float, n: int) 
     return y
 
 
+def affine_system(f: Callable[[np.ndarray], np.ndarray], size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(A, b) of an affine f(y) = A y + b on R^size (the vehicles' equations with the inputs held), by columns
+    f(e_j) - f(0) (exact for an affine f, up to rounding)."""
+    b = f(np.zeros(size))
+    return np.column_stack([f(column) - b for column in np.eye(size)]), b
+
+
+def expm(matrix: np.ndarray) -> np.ndarray:
+    """exp(matrix) by scaling and squaring a degree-18 Taylor polynomial (scaled to norm <= 1/2: the truncation
+    is below 1e-20 of the norm, the result is rounding-limited; numpy only)."""
+    squarings = max(0, int(np.ceil(np.log2(max(np.linalg.norm(matrix, 1), 1e-300) / 0.5))))
+    scaled = matrix / 2.0**squarings
+    term = result = np.eye(matrix.shape[0])
+    for k in range(1, 19):
+        term = term @ scaled / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+def zero_order_hold(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray, h: float) -> np.ndarray:
+    """y after h of the affine y' = f(y) exactly: the last column of exp([[A h, b h], [0, 0]]) (A, b:
+    :func:`affine_system`)."""
+    a, b = affine_system(f, y.size)
+    augmented = np.zeros((y.size + 1, y.size + 1))
+    augmented[:-1, :-1], augmented[:-1, -1] = a * h, b * h
+    return expm(augmented)[:-1] @ np.append(y, 1.0)
+
+
+def trapezoidal(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray, h: float,
+                start_derivative: np.ndarray) -> np.ndarray:
+    """y after one trapezoidal step h of the affine y' = f(y), y_new = y + h/2 (start_derivative + f(y_new)) (for
+    q, q' Newmark's average acceleration); start_derivative: y' at the step's start as the previous step ended."""
+    a, b = affine_system(f, y.size)
+    return np.linalg.solve(np.eye(y.size) - h / 2 * a, y + h / 2 * (start_derivative + b))
+
+
 # --- the three vehicles -------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -153,7 +206,7 @@ class Vehicle:
 
     name = ""
     coordinates: tuple[str, ...] = ("zf", "theta")
-    parameters: tuple[str, ...] = FRAME_PARAMETERS + ("internal_step",)
+    parameters: tuple[str, ...] = FRAME_PARAMETERS + ("internal_step", "integration")
     calculated: tuple[str, ...] = ("body_load",)
     inputs: tuple[Port, ...] = ()
     outputs: tuple[Port, ...] = ()
@@ -177,9 +230,17 @@ class Vehicle:
         x, v = contact_kinematics(p, t)
         return {"x": x, "v": v}
 
-    def advance(self, p: Parameters, y: np.ndarray, u: dict[str, np.ndarray], h: float) -> np.ndarray:
-        """The state after a step h with the inputs u held: RK4 with sub-steps <= internal_step."""
-        return rk4(lambda state: self.derivative(p, state, u), y, h, substeps(h, p.internal_step))
+    def advance(self, p: Parameters, y: np.ndarray, u: dict[str, np.ndarray], h: float,
+                u_before: dict[str, np.ndarray]) -> np.ndarray:
+        """The state after a step h with the inputs u held, by p.integration: rk4 with sub-steps <= internal_step,
+        zoh exactly, trapezoidal in one step from the derivative with u_before, the inputs held over the previous
+        step (at the first step: u)."""
+        f = lambda state: self.derivative(p, state, u)  # noqa: E731
+        if p.integration == "zoh":
+            return zero_order_hold(f, y, h)
+        if p.integration == "trapezoidal":
+            return trapezoidal(f, y, h, self.derivative(p, y, u_before))
+        return rk4(f, y, h, substeps(h, p.internal_step))
 
 
 class Frame(Vehicle):

@@ -4,7 +4,8 @@ An FMU script subclasses ``HalfBogieSlave`` and names its vehicle (``half_bogie.
 variables follow from the vehicle: its parameters (fixed), calculated parameters, inputs ``name[i]``
 and outputs ``name[i]``, each with its unit and description. What a step does:
 
-* after ``doStep(t, h)`` every output is the value at t + h; the inputs are held over the step;
+* after ``doStep(t, h)`` every output is the value at t + h; the inputs are held over the step (the
+  ``trapezoidal`` integration also reads the inputs held over the previous step);
 * a step is refused (logged as an error, ``do_step`` returns False, which pythonfmu 0.7.0 answers
   with fmi2Discard) if h is not positive and finite, an input is not finite or a parameter is
   invalid; the instance is left unchanged and may step again once the cause is gone;
@@ -21,7 +22,7 @@ from xml.etree.ElementTree import Element, SubElement
 import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
-from pythonfmu.variables import Real
+from pythonfmu.variables import Real, String
 
 from half_bogie import PARAMETER_INFO, Parameters, Port, Vehicle
 
@@ -57,6 +58,7 @@ class HalfBogieSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.p = Parameters()
         self.u = self.vehicle.initial_inputs(self.p)
+        self.u_before: dict[str, np.ndarray] | None = None  # the inputs held over the last step (None: no step yet)
         self.y = self.vehicle.initial_state()
         self.time = 0.0
         self.initialized = False
@@ -66,6 +68,12 @@ class HalfBogieSlave(Fmi2Slave):
         self._feedthrough: dict[str, tuple[str, ...]] = {}  # output name[i] -> inputs it depends on directly
         for name in self.vehicle.parameters:
             unit, description = PARAMETER_INFO[name]
+            if name == "integration":
+                self.register_variable(String(
+                    name, description=description, causality=Fmi2Causality.parameter,
+                    variability=Fmi2Variability.fixed, getter=lambda: self.p.integration,
+                    setter=lambda value: self._set_parameter("integration", value)))
+                continue
             self.register_variable(UnitReal(
                 name, unit, description=description, causality=Fmi2Causality.parameter,
                 variability=Fmi2Variability.fixed, getter=lambda n=name: getattr(self.p, n),
@@ -98,7 +106,7 @@ class HalfBogieSlave(Fmi2Slave):
             self.log(f"{name} is a fixed parameter: it cannot be set after initialization "
                      f"(kept {getattr(self.p, name)!r}, not {value!r})", Fmi2Status.error)
             return
-        setattr(self.p, name, float(value))
+        setattr(self.p, name, value if name == "integration" else float(value))
         self._cache = None
 
     def _set_input(self, name: str, k: int, value: float) -> None:
@@ -133,7 +141,8 @@ class HalfBogieSlave(Fmi2Slave):
             self.log(f"doStep(t = {current_time!r} s, h = {step_size!r} s) refused, the state is unchanged: "
                      + "; ".join(why), Fmi2Status.error)
             return False
-        self.y = self.vehicle.advance(self.p, self.y, self.u, step_size)
+        self.y = self.vehicle.advance(self.p, self.y, self.u, step_size, self.u_before or self.u)
+        self.u_before = {name: value.copy() for name, value in self.u.items()}
         self.time = current_time + step_size
         self._cache = None
         return True
@@ -141,11 +150,15 @@ class HalfBogieSlave(Fmi2Slave):
     # --- FMU state (fmi2Get/SetFMUstate, fmi2Serialize via pythonfmu's JSON) --------------------------
     def _get_fmu_state(self) -> dict:
         return {"p": asdict(self.p), "u": {name: value.tolist() for name, value in self.u.items()},
+                "u_before": None if self.u_before is None else {name: value.tolist()
+                                                                for name, value in self.u_before.items()},
                 "y": self.y.tolist(), "time": self.time, "initialized": self.initialized, "problems": list(self.problems)}
 
     def _set_fmu_state(self, state: dict) -> None:
         self.p = Parameters(**state["p"])
         self.u = {name: np.array(value, dtype=float) for name, value in state["u"].items()}
+        self.u_before = None if state["u_before"] is None else {
+            name: np.array(value, dtype=float) for name, value in state["u_before"].items()}
         self.y = np.array(state["y"], dtype=float)
         self.time = float(state["time"])
         self.initialized = bool(state["initialized"])
@@ -156,7 +169,7 @@ class HalfBogieSlave(Fmi2Slave):
     def to_xml(self, model_options: dict | None = None) -> Element:
         root = super().to_xml(model_options or {})
         units = Element("UnitDefinitions")
-        for unit in sorted({var.unit for var in self.vars.values()}):
+        for unit in sorted({var.unit for var in self.vars.values() if isinstance(var, UnitReal)}):
             SubElement(SubElement(units, "Unit", name=unit), "BaseUnit",
                        {base: str(exponent) for base, exponent in BASE_UNITS[unit].items()})
         root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
