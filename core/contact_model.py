@@ -2,7 +2,8 @@
 
 Variables are addressed by attribute and index (parameters: index -1): the shared parameters of
 :class:`~railgreen.contact.ContactParameters`, ``roughness_amplitude`` and ``roughness_wavelength`` (m) and the
-flag ``cross_coupling`` (fixed parameters); with a wheel profile compiled in, per contact ``wheel_profile`` (a flag:
+flags ``cross_coupling`` and (``hertz``) ``trapezoidal_vehicle`` (fixed parameters; the latter: how the vehicle
+integrates the F_apply it holds, :data:`~railgreen.contact.VEHICLE_INTEGRATIONS`); with a wheel profile compiled in, per contact ``wheel_profile`` (a flag:
 the contact's wheel carries it; default contact 1 only, :func:`wheel_profile_defaults`) and ``wheel_phase`` (m,
 :class:`~railgreen.contact.WheelProfile`'s phase), fixed parameters too; the contract's inputs and outputs per
 contact (:data:`~railgreen.contact.CONTRACT_INPUTS`, ``CONTRACT_OUTPUTS``). The rules are the RailTrack model's:
@@ -31,8 +32,8 @@ from dataclasses import asdict, fields
 
 import numpy as np
 
-from .contact import (CONTRACT_INPUTS, CONTRACTS, ContactParameters, ContactRail, Exchange, Roughness, Unsprung,
-                      WheelProfile)
+from .contact import (CONTRACT_INPUTS, CONTRACTS, VEHICLE_INTEGRATIONS, ContactParameters, ContactRail, Exchange,
+                      Roughness, Unsprung, WheelProfile)
 from .kernel import GreenKernel
 from .railtrack import Refused, ValueKept, contact_speed, kernel_hash_bytes, limit_reason, samples_of_step
 from .streaming import format_real
@@ -52,9 +53,12 @@ START_TOLERANCE = 0.01
 NOT_THE_DATUM = (" at the start is not the equilibrium datum 0 (displacements are from the static equilibrium of the "
                  "start): ")
 STATE_MAGIC = b"RGCONTC\0"
-STATE_VERSION = 3  # 2: max_step, the last communication point's x; 3: the wheel profile's flags, phases and x_start
-#: magic, version, contract, contacts, n_lags, head, interval, steps_done, cross_coupling, kernel hash
+#: 2: max_step, the last communication point's x; 3: the wheel profile's flags, phases and x_start; 4: the force the
+#: vehicle applies in effect (Exchange.effective), trapezoidal_vehicle among the flags
+STATE_VERSION = 4
+#: magic, version, contract, contacts, n_lags, head, interval, steps_done, flags (FLAGS), kernel hash
 STATE_HEADER = struct.Struct("<8s4I3qi64s")
+FLAGS = ("cross_coupling", "trapezoidal_vehicle")  #: the header's flags, bit k the k-th
 Table = tuple[tuple[float, ...], tuple[float, ...]]  # a profile's points and values, m (empty: none)
 
 
@@ -87,6 +91,7 @@ class ContactRailModel:
         """Start values of all variables, not initialized: as a new instance."""
         self.parameters = dict(PARAMETER_DEFAULTS)
         self.cross_coupling = True
+        self.trapezoidal_vehicle = False
         self.wheel_profile = wheel_profile_defaults(self.contacts)
         self.wheel_phase = np.zeros(self.contacts)  # m
         self.inputs = {name: np.zeros(self.contacts) for name in CONTRACT_INPUTS[self.contract]}
@@ -118,17 +123,17 @@ class ContactRailModel:
             self.rail = None
 
     def set_flag(self, attribute: str, index: int, value: bool) -> None:
-        """cross_coupling (index -1) or a contact's wheel_profile (fixed parameters)."""
+        """cross_coupling, trapezoidal_vehicle (index -1) or a contact's wheel_profile (fixed parameters)."""
         self._fixed(attribute)
         if attribute == "wheel_profile":
             self.wheel_profile[index] = bool(value)
         else:
-            self.cross_coupling = bool(value)
+            setattr(self, attribute, bool(value))
         self.rail = None
 
     def get_flag(self, attribute: str, index: int) -> bool:
-        """cross_coupling (index -1) or a contact's wheel_profile."""
-        return bool(self.wheel_profile[index]) if attribute == "wheel_profile" else self.cross_coupling
+        """cross_coupling, trapezoidal_vehicle (index -1) or a contact's wheel_profile."""
+        return bool(self.wheel_profile[index]) if attribute == "wheel_profile" else getattr(self, attribute)
 
     def get_real(self, attribute: str, index: int) -> float:
         """A parameter (index -1), a wheel_phase, an input or an output element at the current time."""
@@ -252,7 +257,8 @@ class ContactRailModel:
         except ValueError as err:
             raise Refused(f"invalid parameters: {err}") from None
         return ContactRail(self.kernel, self.contract, self.contacts, parameters, roughness,
-                           cross_coupling=self.cross_coupling, method=self.method, wheel_profiles=profiles)
+                           cross_coupling=self.cross_coupling, method=self.method, wheel_profiles=profiles,
+                           vehicle_integration=VEHICLE_INTEGRATIONS[self.trapezoidal_vehicle])
 
     def _wheel_profiles(self) -> tuple[WheelProfile | None, ...]:
         """Per contact the compiled-in wheel profile at its wheel_phase where wheel_profile is set, else None (every
@@ -279,8 +285,12 @@ class ContactRailModel:
         stream = self.rail.stream
         header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, CONTRACTS.index(self.contract), self.contacts,
                                    self.kernel.n_lags, stream.head, stream.interval, self.steps_done,
-                                   int(self.cross_coupling), kernel_hash_bytes(self.kernel))
+                                   self._flags(), kernel_hash_bytes(self.kernel))
         return header + self._values().astype("<f8").tobytes()
+
+    def _flags(self) -> int:
+        """The header's flags: bit k set where FLAGS[k] is."""
+        return sum(1 << k for k, name in enumerate(FLAGS) if getattr(self, name))
 
     def _values(self) -> np.ndarray:
         rail, stream = self.rail, self.rail.stream
@@ -307,7 +317,7 @@ class ContactRailModel:
         expected = STATE_HEADER.size + 8 * sum(self._parts())
         if len(data) != expected:
             raise Refused(f"FMU state rejected: {len(data)} bytes, expected {expected}")
-        magic, version, contract, contacts, n_lags, head, interval, steps_done, cross, kernel = \
+        magic, version, contract, contacts, n_lags, head, interval, steps_done, flags, kernel = \
             STATE_HEADER.unpack(data[: STATE_HEADER.size])
         values = np.frombuffer(data, dtype="<f8", offset=STATE_HEADER.size)
         if magic != STATE_MAGIC or version != STATE_VERSION:
@@ -317,16 +327,17 @@ class ContactRailModel:
             raise Refused("FMU state rejected: it belongs to another contract, kernel or number of contacts")
         if not (np.all(np.isfinite(values)) and 0 <= head < n_lags and interval >= 1 and steps_done >= 0):
             raise Refused("FMU state rejected: non-finite values or counters out of range (corrupt state)")
-        self._unpack(values, head, interval, steps_done, bool(cross))
+        self._unpack(values, head, interval, steps_done, flags)
 
-    def _unpack(self, values: np.ndarray, head: int, interval: int, steps_done: int, cross: bool) -> None:
+    def _unpack(self, values: np.ndarray, head: int, interval: int, steps_done: int, flags: int) -> None:
         n, m, names = self.contacts, self.kernel.n_lags, CONTRACT_INPUTS[self.contract]
         parts = iter(np.split(values, np.cumsum(self._parts())[:-1]))
         self.parameters = dict(zip(PARAMETERS, next(parts).tolist()))
         self.wheel_phase, self.wheel_profile = next(parts).copy(), next(parts) != 0
         self.inputs = dict(zip(names, next(parts).reshape(len(names), n).copy()))
         started_with, previous_x = next(parts).copy(), next(parts).copy()
-        self.cross_coupling = cross
+        for k, name in enumerate(FLAGS):
+            setattr(self, name, bool(flags >> k & 1))
         self.rail = rail = self._rail()  # the restored parameters; its state is the saved one, not a start
         rail.state = Unsprung(*(next(parts).copy() for _ in fields(Unsprung)))
         rail.exchange = Exchange(*(next(parts).copy() for _ in range(len(fields(Exchange)) - 1)))  # all but span

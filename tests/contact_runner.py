@@ -70,11 +70,11 @@ def late_inputs(fmu: str, h: float, contacts: int, inputs: dict[str, float], out
 
 
 def vehicle_cosim(rail: str, vehicle: str, contract: str, h: float, steps: int, contacts: int = 2,
-                  vehicle_start: dict[str, float] | None = None) -> dict:
+                  vehicle_start: dict | None = None, rail_start: dict | None = None) -> dict:
     """The example's fixed-step (Jacobi) fmpy master (examples/vehicle_coupling.py): the rail's F (N) after each
-    step (time (k + 1) h), per contact."""
+    step (time (k + 1) h), per contact; vehicle_start, rail_start: the FMUs' parameters."""
     run_vehicle = runpy.run_path(str(EXAMPLES / "vehicle_coupling.py"))["run_vehicle"]
-    return run_vehicle(rail, vehicle, contract, h, steps, contacts, vehicle_start)
+    return run_vehicle(rail, vehicle, contract, h, steps, contacts, vehicle_start, rail_start)
 
 
 def swapped_states(python: str, native: str, h: float, contacts: int, outputs: list[str]) -> dict:

@@ -66,7 +66,18 @@ _WHEEL_INPUT = {"S": "suspension force of the vehicle on wheel {i}, positive pus
                      "(the wheel's start position is taken as that equilibrium)"}
 ARRAYS = ("za", "vza", "S", "S_mean", "S_apply", "z", "vz", "F", "F_mean", "F_apply", "w", "x", "v", "r_wheel")  # per-contact attributes
 #: the native model's attributes: parameters first, then signals, then the per-contact parameters of a wheel profile
-ATTRIBUTES = (*PARAMETERS, "cross_coupling", *ARRAYS, "wheel_phase", "wheel_profile")
+ATTRIBUTES = (*PARAMETERS, "cross_coupling", *ARRAYS, "wheel_phase", "wheel_profile", "trapezoidal_vehicle")
+#: hertz: how the vehicle integrates the F_apply it holds (railgreen.contact.VEHICLE_INTEGRATIONS, held_output)
+TRAPEZOIDAL_VEHICLE = (
+    "how the vehicle integrates the F_apply[i] it holds over a step. false (default): it applies the held force over "
+    "the whole step (an exact zero-order hold, RK4 or any one-step method with the input held). true: it takes one "
+    "step of Newmark's average acceleration (trapezoidal rule) per communication step, the acceleration at the "
+    "step's start being the previous step's end (computed with the force held then) and the one at its end with "
+    "the newly held force, so that it applies the mean of its last two held forces; F_apply[i] is then chosen so "
+    "that this mean is the force it must apply (F_apply may then alternate about that force). A trapezoidal "
+    "vehicle with n sub-steps per communication step applies the held force over all but the first half sub-step: "
+    "false is the nearer setting, exact as n grows")
+
 
 
 def contact_variables(contract: str, n_contacts: int, initial_positions: tuple[float, ...],
@@ -82,6 +93,9 @@ def contact_variables(contract: str, n_contacts: int, initial_positions: tuple[f
            for name in _CONTRACT_PARAMETERS[contract]]
     out.append(Variable("cross_coupling", "Boolean", "parameter", "include the waves each contact sends to the others",
                         start=True, variability="fixed", initial="exact", attribute="cross_coupling", index=-1))
+    if contract == "hertz":
+        out.append(Variable("trapezoidal_vehicle", "Boolean", "parameter", TRAPEZOIDAL_VEHICLE, start=False,
+                            variability="fixed", initial="exact", attribute="trapezoidal_vehicle", index=-1))
     if wheel_table[0]:
         out += _wheel_profile_variables(n_contacts, wheel_table)
     for name in CONTRACT_INPUTS[contract]:

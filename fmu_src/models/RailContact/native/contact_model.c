@@ -28,9 +28,12 @@ void rg_model_free(rg_model *m)
     rg_stream_free(&m->stream);
 }
 
-/* The model field of a Boolean parameter: cross_coupling or a contact's wheel_profile. */
+/* The model field of a Boolean parameter: cross_coupling, trapezoidal_vehicle or a contact's wheel_profile. */
 static int *flag_of(rg_model *m, const rg_variable *var)
 {
+    if (var->attribute == RG_ATTR_TRAPEZOIDAL_VEHICLE) {
+        return &m->trapezoidal_vehicle;
+    }
     return var->attribute == RG_ATTR_WHEEL_PROFILE ? &m->wheel_profile[var->index] : &m->cross_coupling;
 }
 
@@ -232,6 +235,7 @@ static rg_verdict apply_parameters(rg_model *m, char *why)
                                        p[RG_ATTR_ROUGHNESS_AMPLITUDE], p[RG_ATTR_ROUGHNESS_WAVELENGTH]};
     m->rail.wheel = (rg_wheel_profile){{RG_WHEEL_S, RG_WHEEL_R, RG_WHEEL_POINTS}, m->wheel_profile, m->wheel_phase};
     m->stream.cross_coupling = m->cross_coupling;
+    m->rail.trapezoidal_vehicle = m->trapezoidal_vehicle;
     return RG_DONE;
 }
 
@@ -383,7 +387,8 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
 static void rail_arrays(rg_contact_rail *r, double *arrays[RAIL_ARRAYS])
 {
     double *at[RAIL_ARRAYS] = {r->z,    r->vz,   r->az,   r->force,      r->suspension, r->mean,   r->previous_mean,
-                               r->applied, r->given, r->debt, r->proxy_load, r->before, r->offset, r->w, r->origin};
+                               r->applied, r->given, r->debt, r->proxy_load, r->before, r->effective, r->offset,
+                               r->w, r->origin};
     memcpy(arrays, at, sizeof at);
 }
 
@@ -444,13 +449,13 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
     }
     uint32_t words[4] = {RG_CONTACT_STATE_VERSION, (uint32_t)RG_CONTRACT_INDEX, (uint32_t)N, (uint32_t)m->kernel->n_lags};
     int64_t counters[3] = {m->stream.head, m->stream.interval, m->steps_done};
-    int32_t cross = m->cross_coupling;
+    int32_t flags = (m->cross_coupling ? 1 : 0) | (m->trapezoidal_vehicle ? 2 : 0);
     double now[RG_INPUT_COUNT * N], *arrays[RAIL_ARRAYS], *stream[5], span_time[2] = {m->rail.span, m->rail.time};
     size_t at = 0, sizes[5];
     put(bytes, &at, RG_CONTACT_STATE_MAGIC, 8);
     put(bytes, &at, words, sizeof words);
     put(bytes, &at, counters, sizeof counters);
-    put(bytes, &at, &cross, sizeof cross);
+    put(bytes, &at, &flags, sizeof flags);
     put(bytes, &at, m->kernel->hash, RG_CONTACT_HASH_LENGTH);
     current(m, now);
     put(bytes, &at, m->parameters, sizeof m->parameters);
@@ -487,12 +492,12 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
         return RG_REFUSED;
     }
     int64_t counters[3];
-    int32_t cross;
+    int32_t flags;
     double now[RG_INPUT_COUNT * N], started_with[RG_INPUT_COUNT * N], previous_x[N], *arrays[RAIL_ARRAYS], *stream[5];
     double span_time[2];
     size_t at = 8 + 4 * sizeof(uint32_t), sizes[5];
     take(bytes, &at, counters, sizeof counters);
-    take(bytes, &at, &cross, sizeof cross);
+    take(bytes, &at, &flags, sizeof flags);
     at += RG_CONTACT_HASH_LENGTH;
     take(bytes, &at, m->parameters, sizeof m->parameters);
     take_wheel_parameters(m, bytes, &at);
@@ -502,7 +507,8 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     for (int k = 0; k < RG_INPUT_COUNT; k++) {
         memcpy(m->signals[RG_SIGNAL(CONTRACT_INPUTS[k])], now + k * N, N * sizeof(double));
     }
-    m->cross_coupling = cross != 0;
+    m->cross_coupling = (flags & 1) != 0;
+    m->trapezoidal_vehicle = (flags & 2) != 0;
     if (apply_parameters(m, why) != RG_DONE) { /* the restored parameters; the state is the saved one, no start */
         return RG_REFUSED;
     }

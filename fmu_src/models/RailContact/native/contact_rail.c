@@ -17,7 +17,7 @@ int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_strea
     rail->stream = stream;
     double **fields[] = {&rail->z,    &rail->vz,    &rail->az,     &rail->force,      &rail->suspension,
                          &rail->mean, &rail->previous_mean, &rail->applied, &rail->given, &rail->debt,
-                         &rail->proxy_load, &rail->before, &rail->offset, &rail->w, &rail->origin};
+                         &rail->proxy_load, &rail->before, &rail->effective, &rail->offset, &rail->w, &rail->origin};
     for (size_t f = 0; f < sizeof fields / sizeof fields[0]; f++) {
         if ((*fields[f] = calloc((size_t)n, sizeof(double))) == NULL) {
             return -1;
@@ -31,7 +31,8 @@ void rg_contact_free(rg_contact_rail *rail)
 {
     double *fields[] = {rail->z,    rail->vz,   rail->az,         rail->force,  rail->suspension,
                         rail->mean, rail->previous_mean, rail->applied, rail->given, rail->debt,
-                        rail->proxy_load, rail->before, rail->offset, rail->w, rail->origin, rail->work};
+                        rail->proxy_load, rail->before, rail->effective, rail->offset, rail->w, rail->origin,
+                        rail->work};
     for (size_t f = 0; f < sizeof fields / sizeof fields[0]; f++) {
         free(fields[f]);
     }
@@ -214,7 +215,7 @@ void rg_contact_start(rg_contact_rail *rail, const rg_contact_inputs *in)
         rail->force[i] = load[i];
         rail->suspension[i] = suspension;
         double exchanged = rail->contract == RG_SUSPENSION ? suspension : load[i];
-        rail->mean[i] = rail->previous_mean[i] = rail->applied[i] = rail->given[i] = exchanged;
+        rail->mean[i] = rail->previous_mean[i] = rail->applied[i] = rail->given[i] = rail->effective[i] = exchanged;
         rail->debt[i] = 0.0;
         rail->proxy_load[i] = load[i];
         rail->before[i] = rail->contract == RG_HERTZ ? vz0 : rail->contract == RG_WHEEL ? in->S[i] : load[i];
@@ -239,15 +240,17 @@ static void start_proxy(rg_contact_rail *rail, const rg_contact_inputs *in)
     }
 }
 
-/* After a step: its mean force and the force a Jacobi master's vehicle applies over the next (railgreen.contact). */
+/* After a step: its mean force and the force a Jacobi master's vehicle applies over the next, in effect and held
+ * (railgreen.contact: ContactRail._exchange, held_output). */
 static void exchange(rg_contact_rail *rail, const rg_contact_inputs *in, const double *mean, double span)
 {
     for (int i = 0; i < rail->n; i++) {
-        rail->given[i] = rail->applied[i];
+        rail->given[i] = rail->effective[i];
         rail->debt[i] = rail->debt[i] + span * (rail->given[i] - mean[i]);
         rail->previous_mean[i] = rail->mean[i];
         rail->mean[i] = mean[i];
-        rail->applied[i] = 2 * mean[i] - rail->previous_mean[i] - rail->debt[i] / span;
+        rail->effective[i] = 2 * mean[i] - rail->previous_mean[i] - rail->debt[i] / span;
+        rail->applied[i] = rail->trapezoidal_vehicle ? 2 * rail->effective[i] - rail->applied[i] : rail->effective[i];
         if (rail->contract == RG_HERTZ) {
             rail->before[i] = in->vz[i];
         } else if (rail->contract == RG_WHEEL) {

@@ -49,8 +49,9 @@ typedef struct {
     rg_roughness roughness;
     rg_wheel_profile wheel;
     rg_stream *stream;
+    int trapezoidal_vehicle;                    /* the vehicle integrates the held force by the trapezoidal rule */
     double *z, *vz, *az, *force, *suspension;   /* the state at the last sample (railgreen.contact.Unsprung) */
-    double *mean, *previous_mean, *applied, *given, *debt, *proxy_load, *before; /* railgreen.contact.Exchange */
+    double *mean, *previous_mean, *applied, *given, *debt, *proxy_load, *before, *effective; /* contact.Exchange */
     double *offset, *w, *origin;                /* origin: x_start, m (a wheel's rolled distance is x - x_start) */
     double span, time;                          /* s: the last communication step, since the start */
     double *work;                               /* scratch: 2 n^2 + 8 n */

@@ -1,7 +1,8 @@
 /*
  * railgreen native runtime: the RailContact FMU state bytes, one layout for both runtimes (the Python one writes
  * it in contact_model.py, ContactRailModel.to_bytes): a little-endian header "<8s4I3qi64s" (magic, version,
- * contract, contacts, n_lags, head, interval, steps_done, cross_coupling, kernel hash), then float64 values:
+ * contract, contacts, n_lags, head, interval, steps_done, flags (1: cross_coupling, 2: trapezoidal_vehicle), kernel
+ * hash), then float64 values:
  * parameters, the contacts' wheel_phase and wheel_profile (0 or 1), inputs, the inputs the model started from, x at the last communication point, the rail's per-contact
  * arrays (RG_CONTACT_RAIL_ARRAYS of them), its last step and time, the stream's rings, inputs, anchor and far field.
  * Checked here without a model, so the Python runtime's shim refuses damaged bytes as the native runtime does.
@@ -13,9 +14,9 @@
 #include <stdint.h>
 
 #define RG_CONTACT_STATE_MAGIC "RGCONTC" /* and a NUL: 8 bytes */
-#define RG_CONTACT_STATE_VERSION 3u      /* railgreen.contact_model.STATE_VERSION */
+#define RG_CONTACT_STATE_VERSION 4u      /* railgreen.contact_model.STATE_VERSION */
 #define RG_CONTACT_STATE_HEADER 116      /* bytes of "<8s4I3qi64s" (railgreen.contact_model.STATE_HEADER) */
-#define RG_CONTACT_RAIL_ARRAYS 15        /* z, vz, az, force, suspension, the Exchange but its span, offset, w, origin */
+#define RG_CONTACT_RAIL_ARRAYS 16        /* z, vz, az, force, suspension, the Exchange but its span, offset, w, origin */
 #define RG_CONTACT_WHEEL_ARRAYS 2        /* wheel_phase, wheel_profile */
 #define RG_CONTACT_HASH_LENGTH 64
 
