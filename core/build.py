@@ -23,7 +23,7 @@ import tempfile
 import time
 import uuid
 import zipfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -31,17 +31,17 @@ from . import __version__, fmus
 from .fmus.fmi.model_description import can_interpolate_inputs, fmi3_groups, model_description, model_description3
 from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c_string, compile_library,
                               config_header, model_sources, platform_of)
-from .fmus.fmi.variables import Variable
+from .fmus.fmi.variables import SLEEPER_KERNEL_FILES, Variable
 from .contact import CONTRACT_INPUTS, CONTRACTS, read_roughness, read_wheel_roughness
 from .contact_model import LONGEST_MAX_STEP, START_TOLERANCE, Table
 from .fmus.models.RailContact import variables as railcontact
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
 from .far_field import FarField
-from .kernel import GreenKernel, KernelSettings
+from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings
 from .kernel_build import cached_kernel
 from .streaming import METHODS
-from .track import TrackParameters, default_track_path
+from .track import TrackParameters, default_track_path, sleeper_positions
 from .wheel import WheelParameters
 
 PACKAGE = Path(__file__).resolve().parent  # railgreen/
@@ -190,13 +190,14 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
                       cache_dir: Path = DEFAULT_CACHE, initial_positions: tuple[float, ...] | None = None,
                       roughness: Path | None = None, progress: bool = True, runtime: str | None = None,
                       method: str = "fast", platforms: tuple[str, ...] = ("linux64",),
-                      wheel_roughness: Path | None = None) -> dict:
+                      wheel_roughness: Path | None = None, sleepers: tuple[float, ...] = ()) -> dict:
     """Build and validate a RailContact FMU: the rail carrying the contacts of one contract (suspension, wheel,
     hertz; see railgreen.contact), optionally with a rail-fixed roughness table (CSV x,r in m, checked here) and a
     wheel-fixed profile (CSV s,r in m: s the rolled distance from 0 to the circumference, periodic; checked here;
-    the FMU's wheel_profile[i], wheel_phase[i] say which wheels carry it where). runtime: native (the default
-    where a C compiler exists) or python, as for the RailTrack FMU. The summary's wheel_profile: its points and
-    circumference (m), or None."""
+    the FMU's wheel_profile[i], wheel_phase[i] say which wheels carry it where); sleepers: positions (m, at
+    (k + 1/2) d) whose rail-seat force, ballast force and displacement are outputs (a kernel of each quantity is
+    built and shipped). runtime: native (the default where a C compiler exists) or python, as for the RailTrack FMU.
+    The summary's wheel_profile: its points and circumference (m), or None."""
     if contract not in CONTRACTS:
         raise ValueError(f"--contact must be one of {', '.join(CONTRACTS)}, got {contract!r}")
     if contacts < 1:
@@ -210,14 +211,16 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
     wheel_table = read_wheel_roughness(wheel_roughness) if wheel_roughness is not None else ((), ())
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
+    sleepers = sleeper_positions(tuple(sleepers), track.d)
     kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
     positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
+    sleeper_files = sleeper_kernels(track, settings, cache_dir, progress) if sleepers else {}
     wheel_profile = ({"points": len(wheel_table[0]), "circumference": wheel_table[0][-1]} if wheel_table[0] else None)
     spec = contact_spec(contract=contract, contacts=contacts, positions=positions, method=method, kernel=kernel,
                         kernel_file=kernel_file, table=table, roughness=roughness, wheel_table=wheel_table,
-                        wheel_roughness=wheel_roughness,
+                        wheel_roughness=wheel_roughness, sleepers=sleepers, sleeper_files=sleeper_files,
                         description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}) carrying {contacts} "
                                      f"contact(s), contract {contract}; kernel dt {settings.dt} s, {method} method"
                                      + (f", roughness table of {len(table[0])} points" if table[0] else "")
@@ -233,26 +236,49 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
             "seconds": time.perf_counter() - started, "problems": problems}
 
 
+def sleeper_kernels(track: TrackParameters, settings: KernelSettings, cache_dir: Path,
+                    progress: bool) -> dict[str, tuple[GreenKernel, Path]]:
+    """The kernel (and its cached file) of each sleeper quantity, tabulated as the rail's (settings)."""
+    return {quantity: cached_kernel(track, replace(settings, quantity=quantity), cache_dir, progress=progress)
+            for quantity in SLEEPER_QUANTITIES}
+
+
+def far_field_values(kernel: GreenKernel, contacts: int, receivers: int, method: str,
+                     sleeper_files: dict[str, tuple[GreenKernel, Path]], sleepers: int) -> int:
+    """float64 values of the far fields in a state: the rail's (receivers: contacts and observers) and each
+    sleeper quantity's (the contacts and the sleepers); 0 for the exact method."""
+    if method != "fast":
+        return 0
+    return FarField(kernel, contacts, receivers).size() + sum(
+        FarField(k, contacts, contacts + sleepers).size() for k, _ in sleeper_files.values())
+
+
 def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], method: str, kernel: GreenKernel,
                  kernel_file: Path, table: Table, roughness: Path | None, description: str,
-                 wheel_table: Table = ((), ()), wheel_roughness: Path | None = None) -> FmuSpec:
+                 wheel_table: Table = ((), ()), wheel_roughness: Path | None = None, sleepers: tuple[float, ...] = (),
+                 sleeper_files: dict[str, tuple[GreenKernel, Path]] | None = None) -> FmuSpec:
     """What a RailContact FMU is made of, for either runtime: one configuration (JSON for Python, the generated
-    header for C) with the roughness table and the wheel profile compiled into C and resource files for Python."""
+    header for C) with the roughness table and the wheel profile compiled into C and resource files for Python;
+    with sleepers the sleeper quantities' kernels (sleeper_files: :func:`sleeper_kernels`)."""
     inputs = CONTRACT_INPUTS[contract]
-    far_values = FarField(kernel, contacts, contacts).size() if method == "fast" else 0
+    sleeper_files = sleeper_files or {}
+    far_values = far_field_values(kernel, contacts, contacts, method, sleeper_files, len(sleepers))
     config = {"contract": contract, "contract_index": CONTRACTS.index(contract), "contacts": contacts,
               "initial_positions": list(positions), "method": method, "fast": int(method == "fast"),
               "far_values": far_values, "kernel_hash": kernel.metadata["kernel_hash"], "roughness_table": bool(table[0]),
               "roughness_points": len(table[0]), "wheel_table": bool(wheel_table[0]),
               "wheel_points": len(wheel_table[0]), "input_count": len(inputs),
               "parameter_count": len(railcontact.PARAMETERS), "signal_count": len(railcontact.ARRAYS),
-              "longest_max_step": LONGEST_MAX_STEP, "start_tolerance": START_TOLERANCE, "n_lags": kernel.n_lags}
-    resources = {railcontact.KERNEL_FILE: kernel_file}
+              "longest_max_step": LONGEST_MAX_STEP, "start_tolerance": START_TOLERANCE, "n_lags": kernel.n_lags,
+              "sleepers": list(sleepers),
+              "sleeper_kernel_hashes": [k.metadata["kernel_hash"] for k, _ in sleeper_files.values()]}
+    resources = {railcontact.KERNEL_FILE: kernel_file,
+                 **{SLEEPER_KERNEL_FILES[q]: path for q, (_, path) in sleeper_files.items()}}
     if roughness is not None:
         resources[railcontact.ROUGHNESS_FILE] = Path(roughness)
     if wheel_roughness is not None:
         resources[railcontact.WHEEL_ROUGHNESS_FILE] = Path(wheel_roughness)
-    variables = railcontact.contact_variables(contract, contacts, positions, kernel.dt, wheel_table)
+    variables = railcontact.contact_variables(contract, contacts, positions, kernel.dt, wheel_table, sleepers)
     return FmuSpec(name="RailContact", variables=variables,
                    description=description, step=kernel.dt, runtime_modules=CONTACT_RUNTIME, resources=resources,
                    config=config, config_file=railcontact.CONFIG_FILE, attributes=railcontact.ATTRIBUTES,

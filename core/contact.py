@@ -45,7 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .kernel import GreenKernel
+from .kernel import SLEEPER_QUANTITIES, GreenKernel
+from .railtrack import sleeper_streams
 from .streaming import RailStream, format_real
 from .wheel import hertz_root
 
@@ -348,9 +349,12 @@ class ContactRail:
 
     def __init__(self, kernel: GreenKernel, contract: str, contacts: int, parameters: ContactParameters,
                  roughness: Roughness = Roughness(), cross_coupling: bool = True, method: str = "fast",
-                 wheel_profiles: tuple[WheelProfile | None, ...] = (), vehicle_integration: str = "hold") -> None:
+                 wheel_profiles: tuple[WheelProfile | None, ...] = (), vehicle_integration: str = "hold",
+                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = ()) -> None:
         """wheel_profiles: per contact its wheel's profile or None (default: none); vehicle_integration: how the
-        vehicle integrates the S_apply / F_apply it holds over a step (:data:`VEHICLE_INTEGRATIONS`)."""
+        vehicle integrates the S_apply / F_apply it holds over a step (:data:`VEHICLE_INTEGRATIONS`); sleepers:
+        positions (m, at (k + 1/2) d) whose rail-seat force, ballast force and displacement are outputs, from
+        sleeper_kernels (:func:`~railgreen.railtrack.sleeper_streams`)."""
         if contract not in CONTRACTS:
             raise ValueError(f"contract must be one of {CONTRACTS}, got {contract!r}")
         if vehicle_integration not in VEHICLE_INTEGRATIONS:
@@ -362,6 +366,7 @@ class ContactRail:
         self.parameters, self.roughness = parameters, roughness
         self.wheel_profiles = tuple(wheel_profiles) or (None,) * self.contacts
         self.stream = RailStream(kernel, self.contacts, cross_coupling=cross_coupling, method=method)
+        self.sleeper_streams = sleeper_streams(sleeper_kernels, self.contacts, sleepers, method) if sleepers else []
         self.state: Unsprung | None = None
         self.exchange: Exchange | None = None
         self.offset = np.zeros(self.contacts)  # z_eq, m: absolute wheel position of z = 0
@@ -374,7 +379,8 @@ class ContactRail:
         """Static equilibrium at the inputs' positions, the loads having moved at their speeds for ever."""
         p, x, v = self.parameters, inputs["x"], inputs["v"]
         load = inputs["S"] + p.mass * p.gravity if self.contract == "wheel" else np.full(self.contacts, p.static_force)
-        self.stream.start(load, x, static=True, speeds=v)
+        for stream in self.streams():
+            stream.start(load, x, static=True, speeds=v)
         w0 = self.stream.displacements()[: self.contacts]
         self.origin = np.array(x, float)
         r0 = self._roughness(inputs, x)
@@ -452,8 +458,9 @@ class ContactRail:
             force = self._implicit_wheel(inputs, tau, w_known, c0, roughness)
         state.force = force
         self.w = w_known + c0 @ force
-        self.stream.advance(1)
-        self.stream.set_inputs(force, x)
+        for stream in self.streams():
+            stream.advance(1)
+            stream.set_inputs(force, x)
 
     def _roughness(self, inputs: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
         """r (m) at the contacts at positions x: the rail's, the r_wheel input's and the wheel profiles'."""
@@ -497,4 +504,10 @@ class ContactRail:
         state, e = self.state, self.exchange
         values = {"F": state.force, "w": self.w, "z": state.z, "vz": state.vz, "S": state.suspension,
                   "S_mean": e.mean, "F_mean": e.mean, "S_apply": e.applied, "F_apply": e.applied}
-        return {name: np.array(values[name], float) for name in CONTRACT_OUTPUTS[self.contract]}
+        outputs = {name: np.array(values[name], float) for name in CONTRACT_OUTPUTS[self.contract]}
+        return outputs | {name: stream.displacements()[self.contacts:]
+                          for name, stream in zip(SLEEPER_QUANTITIES, self.sleeper_streams)}
+
+    def streams(self) -> list[RailStream]:
+        """The rail's stream and the sleepers' (one per sleeper quantity), fed the same forces."""
+        return [self.stream, *self.sleeper_streams]

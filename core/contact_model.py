@@ -55,7 +55,7 @@ NOT_THE_DATUM = (" at the start is not the equilibrium datum 0 (displacements ar
 STATE_MAGIC = b"RGCONTC\0"
 #: 2: max_step, the last communication point's x; 3: the wheel profile's flags, phases and x_start; 4: the force the
 #: vehicle applies in effect (Exchange.effective), trapezoidal_vehicle among the flags
-STATE_VERSION = 4
+STATE_VERSION = 5  # 5: the sleepers' far fields after the rail's (their number sets the state's length)
 #: magic, version, contract, contacts, n_lags, head, interval, steps_done, flags (FLAGS), kernel hash
 STATE_HEADER = struct.Struct("<8s4I3qi64s")
 FLAGS = ("cross_coupling", "trapezoidal_vehicle")  #: the header's flags, bit k the k-th
@@ -77,14 +77,17 @@ class ContactRailModel:
     """A RailContact FMU's behaviour: N contacts of one contract on one kernel."""
 
     def __init__(self, kernel: GreenKernel, contract: str, contacts: int, initial_positions: tuple[float, ...],
-                 table: Table = ((), ()), method: str = "fast", wheel_table: Table = ((), ())) -> None:
-        """table: the rail-fixed roughness table (x, r); wheel_table: the wheel profile (s, r), both m."""
+                 table: Table = ((), ()), method: str = "fast", wheel_table: Table = ((), ()),
+                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = ()) -> None:
+        """table: the rail-fixed roughness table (x, r); wheel_table: the wheel profile (s, r), both m; sleepers
+        (m) and their kernels: the sleeper outputs (:class:`~railgreen.contact.ContactRail`)."""
         if contract not in CONTRACTS:
             raise ValueError(f"contract must be one of {CONTRACTS}, got {contract!r}")
         if len(initial_positions) != contacts:
             raise ValueError(f"{len(initial_positions)} initial positions for {contacts} contacts")
         self.kernel, self.contract, self.contacts, self.method = kernel, contract, int(contacts), method
         self.start_positions, self.table, self.wheel_table = tuple(float(x) for x in initial_positions), table, wheel_table
+        self.sleepers, self.sleeper_kernels = tuple(float(x) for x in sleepers), tuple(sleeper_kernels)
         self.reset()
 
     def reset(self) -> None:
@@ -258,7 +261,8 @@ class ContactRailModel:
             raise Refused(f"invalid parameters: {err}") from None
         return ContactRail(self.kernel, self.contract, self.contacts, parameters, roughness,
                            cross_coupling=self.cross_coupling, method=self.method, wheel_profiles=profiles,
-                           vehicle_integration=VEHICLE_INTEGRATIONS[self.trapezoidal_vehicle])
+                           vehicle_integration=VEHICLE_INTEGRATIONS[self.trapezoidal_vehicle],
+                           sleepers=self.sleepers, sleeper_kernels=self.sleeper_kernels)
 
     def _wheel_profiles(self) -> tuple[WheelProfile | None, ...]:
         """Per contact the compiled-in wheel profile at its wheel_phase where wheel_profile is set, else None (every
@@ -301,14 +305,14 @@ class ContactRailModel:
                                *rail.exchange.arrays(), rail.offset, rail.w, rail.origin,
                                [rail.exchange.span, rail.time], snapshot["force"].ravel(), snapshot["position"].ravel(),
                                snapshot["inputs"].ravel(), snapshot["anchor"].ravel(),
-                               [] if snapshot["far"] is None else snapshot["far"]])
+                               *([] if s.far is None else s.snapshot()["far"] for s in rail.streams())])
 
     def _parts(self) -> list[int]:
         """The float64 count of each part of a state after its header, in order (:meth:`_values`)."""
         n, m, inputs = self.contacts, self.kernel.n_lags, len(CONTRACT_INPUTS[self.contract]) * self.contacts
         per_contact = len(fields(Unsprung)) + len(fields(Exchange)) - 1 + 3  # Exchange but its span; offset, w, origin
-        far = self.rail.stream.far.size() if self.rail.stream.far is not None else 0
-        return [len(PARAMETERS), n, n, inputs, inputs, n, *[n] * per_contact, 2, n * m, n * m, 2 * n, 2 * n, far]
+        fars = [stream.far.size() for stream in self.rail.streams() if stream.far is not None]  # rail's, sleepers'
+        return [len(PARAMETERS), n, n, inputs, inputs, n, *[n] * per_contact, 2, n * m, n * m, 2 * n, 2 * n, *fars]
 
     def restore(self, data: bytes) -> None:
         """Continue from :meth:`to_bytes` output; Refused (model unchanged) for anything else."""
@@ -343,8 +347,9 @@ class ContactRailModel:
         rail.exchange = Exchange(*(next(parts).copy() for _ in range(len(fields(Exchange)) - 1)))  # all but span
         rail.offset, rail.w, rail.origin = (next(parts).copy() for _ in range(3))
         rail.exchange.span, rail.time = next(parts).tolist()
-        force, position, inputs, anchor, far = (next(parts) for _ in range(5))
-        rail.stream.restore({"force": force.reshape(n, m), "position": position.reshape(n, m),
-                             "inputs": inputs.reshape(2, n), "anchor": anchor.reshape(2, n), "head": head,
-                             "interval": interval, "far": far if far.size else None})
+        force, position, inputs, anchor = (next(parts) for _ in range(4))
+        for stream in rail.streams():  # their rings are the rail's: the same forces at the same positions
+            stream.restore({"force": force.reshape(n, m), "position": position.reshape(n, m),
+                            "inputs": inputs.reshape(2, n), "anchor": anchor.reshape(2, n), "head": head,
+                            "interval": interval, "far": next(parts, None)})
         self.started_with, self.previous_x, self.steps_done, self.problem = started_with, previous_x, steps_done, ""

@@ -13,11 +13,11 @@ from pythonfmu.enums import Fmi2Status
 
 from ....contact import read_roughness, read_wheel_roughness
 from ....contact_model import ContactRailModel
-from ....kernel import GreenKernel
+from ....kernel import SLEEPER_QUANTITIES, GreenKernel
 from ....railtrack import Refused
 from ...fmi.adapter import fmi_variable
 from ...fmi.model_slave import ModelSlave
-from ...fmi.variables import Variable
+from ...fmi.variables import SLEEPER_KERNEL_FILES, Variable
 from .variables import CONFIG_FILE, KERNEL_FILE, ROUGHNESS_FILE, WHEEL_ROUGHNESS_FILE, contact_variables
 
 
@@ -35,10 +35,15 @@ class RailContact(ModelSlave):
                                   fast_only=config["method"] == "fast")
         table = read_roughness(resources / ROUGHNESS_FILE) if config["roughness_table"] else ((), ())
         wheel_table = read_wheel_roughness(resources / WHEEL_ROUGHNESS_FILE) if config["wheel_table"] else ((), ())
-        positions = tuple(config["initial_positions"])
+        positions, sleepers = tuple(config["initial_positions"]), tuple(config["sleepers"])
+        sleeper_kernels = tuple(GreenKernel.load(resources / SLEEPER_KERNEL_FILES[quantity], expected_hash=expected,
+                                                 fast_only=config["method"] == "fast")
+                                for quantity, expected in zip(SLEEPER_QUANTITIES, config["sleeper_kernel_hashes"]))
         self.model = ContactRailModel(kernel, config["contract"], config["contacts"], positions, table,
-                                      method=config["method"], wheel_table=wheel_table)
-        for var in contact_variables(config["contract"], config["contacts"], positions, kernel.dt, wheel_table):
+                                      method=config["method"], wheel_table=wheel_table, sleepers=sleepers,
+                                      sleeper_kernels=sleeper_kernels)
+        for var in contact_variables(config["contract"], config["contacts"], positions, kernel.dt, wheel_table,
+                                     sleepers):
             self.register_variable(self._fmi_variable(var))
 
     def _fmi_variable(self, var: Variable):

@@ -4,8 +4,9 @@ generator. Value references are the positions in this list."""
 from __future__ import annotations
 
 from ....contact import CONTRACT_INPUTS, CONTRACT_OUTPUTS
+from ....kernel import SLEEPER_QUANTITIES
 from ....contact_model import LIMITS, LONGEST_MAX_STEP, PARAMETER_DEFAULTS, PARAMETERS, Table, wheel_profile_defaults
-from ...fmi.variables import Variable
+from ...fmi.variables import Variable, sleeper_variables
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel
 CONFIG_FILE = "railcontact.json"  # resources/: contract, contacts, initial positions, kernel hash, method
@@ -66,7 +67,8 @@ _WHEEL_INPUT = {"S": "suspension force of the vehicle on wheel {i}, positive pus
                      "(the wheel's start position is taken as that equilibrium)"}
 ARRAYS = ("za", "vza", "S", "S_mean", "S_apply", "z", "vz", "F", "F_mean", "F_apply", "w", "x", "v", "r_wheel")  # per-contact attributes
 #: the native model's attributes: parameters first, then signals, then the per-contact parameters of a wheel profile
-ATTRIBUTES = (*PARAMETERS, "cross_coupling", *ARRAYS, "wheel_phase", "wheel_profile", "trapezoidal_vehicle")
+ATTRIBUTES = (*PARAMETERS, "cross_coupling", *ARRAYS, "wheel_phase", "wheel_profile", "trapezoidal_vehicle",
+              *SLEEPER_QUANTITIES)
 #: hertz: how the vehicle integrates the F_apply it holds (railgreen.contact.VEHICLE_INTEGRATIONS, held_output)
 TRAPEZOIDAL_VEHICLE = (
     "how the vehicle integrates the F_apply[i] it holds over a step. false (default): it applies the held force over "
@@ -81,11 +83,11 @@ TRAPEZOIDAL_VEHICLE = (
 
 
 def contact_variables(contract: str, n_contacts: int, initial_positions: tuple[float, ...],
-                      dt: float, wheel_table: Table = ((), ())) -> list[Variable]:
+                      dt: float, wheel_table: Table = ((), ()), sleepers: tuple[float, ...] = ()) -> list[Variable]:
     """All variables of a RailContact FMU of a contract with n contacts on a kernel of time step dt (s: the least
-    max_step); with a wheel profile (s, r; m) per contact wheel_profile[i] and wheel_phase[i]. Outputs have no
-    direct feedthrough: after doStep(t, h) they are the values at t + h, computed from the inputs of t
-    (extrapolated)."""
+    max_step); with a wheel profile (s, r; m) per contact wheel_profile[i] and wheel_phase[i]; with sleepers (m)
+    their Q_pad[k], Q_ballast[k], z_sleeper[k]. Outputs have no direct feedthrough: after doStep(t, h) they are
+    the values at t + h, computed from the inputs of t (extrapolated)."""
     defaults = PARAMETER_DEFAULTS
     bounds = {"max_step": {"limit": LONGEST_MAX_STEP, "minimum": dt}}  # declared min/max (the model checks them)
     out = [Variable(name, "Real", "parameter", _PARAMETERS[name][1], unit=_PARAMETERS[name][0], start=defaults[name],
@@ -107,7 +109,7 @@ def contact_variables(contract: str, n_contacts: int, initial_positions: tuple[f
         out += [Variable(f"{name}[{i + 1}]", "Real", "output", _signal_text(name, i, inputs=False),
                          unit=_SIGNALS[name][0], initial="calculated", attribute=name, index=i)
                 for i in range(n_contacts)]
-    return out
+    return out + sleeper_variables(sleepers, lambda quantity, k: (quantity, k))
 
 
 def _wheel_profile_variables(n_contacts: int, wheel_table: Table) -> list[Variable]:

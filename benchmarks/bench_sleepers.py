@@ -1,0 +1,114 @@
+"""The sleeper outputs against the independent FE model: rail-seat force Q_pad, ballast force Q_ballast and sleeper
+displacement z_sleeper at three sleepers under a moving load, from their kernels (the FMUs' RailStream, default
+settings) and from railgreen.fe_newmark (the appendix typed literally, 64 elements a span, Newmark at the same dt).
+
+    python benchmarks/bench_sleepers.py            # about 4 min (the three sleeper kernels build once, ~45 s each)
+
+Cases, both from rest (the kernel's history and the FE model start at rest alike): a 100 kN load ramped up over
+20 ms, then constant, moving at 40 m/s from x = -2 m over the sleepers at -d/2, d/2, 3d/2; and a 100 kN harmonic
+load (150 Hz, 500 Hz) moving the same way. Errors: the largest difference over the run, of the FE peak, raw and
+after the same zero-phase low-pass (8th-order Butterworth at 2 kHz) of both: a point load passing over a sleeper
+makes the pad's damping force jump (c_pad v F / (kappa G A), 1.2 kN here: the Timoshenko rail's shear slope jump
+under the load), a feature no band-limited kernel resolves and the FE model resolves only to its element; the
+low-passed figure compares what both represent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import butter, sosfiltfilt
+
+from railgreen import paper_track
+from railgreen.fe_newmark import build_fe_newmark
+from railgreen.kernel import KernelSettings, SLEEPER_QUANTITIES
+from railgreen.kernel_build import cached_kernel
+from railgreen.streaming import RailStream
+
+SPEED, X0, LOAD = 40.0, -2.0, 1e5  # m/s, m, N
+RAMP = 0.02  # s: the constant load's smooth rise
+LOW_PASS = 2000.0  # Hz
+
+
+def load_history(t: np.ndarray, f_hz: float) -> np.ndarray:
+    """The load (N) at times t (s): ramped constant (f_hz = 0) or harmonic."""
+    if f_hz:
+        return LOAD * np.sin(2 * np.pi * f_hz * t)
+    rise = np.minimum(t / RAMP, 1.0)
+    return LOAD * rise * rise * (3 - 2 * rise)
+
+
+def kernel_run(kernels: dict, sleepers: np.ndarray, force: np.ndarray, position: np.ndarray) -> dict:
+    """Each sleeper quantity at the sleepers, sample by sample, from its kernel."""
+    out = {}
+    for quantity, kernel in kernels.items():
+        stream = RailStream(kernel, 1, tuple(sleepers))
+        stream.start(np.zeros(1), position[:1] - SPEED * kernel.dt, static=False)
+        rows = []
+        for f, x in zip(force, position):
+            stream.advance(1)
+            stream.set_inputs(np.array([f]), np.array([x]))
+            rows.append(stream.displacements()[1:])
+        out[quantity] = np.array(rows)
+    return out
+
+
+def fe_run(track, sleepers: np.ndarray, force: np.ndarray, position: np.ndarray, dt: float, per_bay: int) -> dict:
+    """The same quantities from the FE model's rail and sleeper DOFs (pad and ballast Kelvin elements)."""
+    fe = build_fe_newmark(track, n_bays=120, per_bay=per_bay, dt=dt)
+    mesh = fe.mesh
+    nearest = [int(np.argmin(np.abs(mesh.x0 + mesh.h * mesh.sleeper_nodes - x))) for x in sleepers]
+    rail, sleeper = mesh.rail[mesh.sleeper_nodes[nearest], 1], mesh.sleeper[nearest, 1]
+    rows = []
+    for f, x in zip(force, position):
+        fe.step(np.array([x]), np.array([f]))
+        w, z, vw, vz = fe.u[rail], fe.u[sleeper], fe.v[rail], fe.v[sleeper]
+        rows.append([track.k_rz * (w - z) + track.c_rz * (vw - vz), track.k_bz * z + track.c_bz * vz, z])
+    rows = np.array(rows)
+    return {quantity: rows[:, q] for q, quantity in enumerate(SLEEPER_QUANTITIES)}
+
+
+def errors(kernel: np.ndarray, fe: np.ndarray, dt: float) -> tuple[float, float]:
+    """(raw, low-passed) largest difference over the FE peak, worst sleeper."""
+    sos = butter(8, LOW_PASS, fs=1 / dt, output="sos")
+    peak = np.abs(fe).max(axis=0)
+    raw = np.abs(kernel - fe).max(axis=0) / peak
+    smooth = np.abs(sosfiltfilt(sos, kernel, axis=0) - sosfiltfilt(sos, fe, axis=0)).max(axis=0) / peak
+    return float(raw.max()), float(smooth.max())
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=0.12, help="s (default 0.12: the load passes 3 sleepers)")
+    parser.add_argument("--frequencies", default="0,150,500", help="Hz, 0: the ramped constant load")
+    parser.add_argument("--per-bay", type=int, default=64, help="FE elements a span")
+    parser.add_argument("--cache-dir", type=Path, default=Path(".cache") / "kernels")
+    args = parser.parse_args(argv)
+    track, settings = paper_track(), KernelSettings()
+    started = time.perf_counter()
+    kernels = {q: cached_kernel(track, replace(settings, quantity=q), args.cache_dir)[0] for q in SLEEPER_QUANTITIES}
+    print(f"sleeper kernels ready in {time.perf_counter() - started:.0f} s")
+    sleepers = np.array([-0.5, 0.5, 1.5]) * track.d
+    dt = settings.dt
+    t = dt * np.arange(1, int(round(args.duration / dt)) + 1)
+    position = X0 + SPEED * t
+    print("| load | quantity | FE peak | raw error / peak | low-passed (2 kHz) error / peak |")
+    print("|---|---|---|---|---|")
+    for f_hz in (float(f) for f in args.frequencies.split(",")):
+        force = load_history(t, f_hz)
+        ours, fe = kernel_run(kernels, sleepers, force, position), fe_run(track, sleepers, force, position, dt,
+                                                                          args.per_bay)
+        for quantity in SLEEPER_QUANTITIES:
+            raw, smooth = errors(ours[quantity], fe[quantity], dt)
+            unit = "m" if quantity == "z_sleeper" else "N"
+            label = f"{f_hz:g} Hz" if f_hz else "constant"
+            print(f"| {label} | {quantity} | {np.abs(fe[quantity]).max():.4g} {unit} | {100 * raw:.3f} % | "
+                  f"{100 * smooth:.3f} % |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
