@@ -10,7 +10,8 @@ load (150 Hz, 500 Hz) moving the same way. Errors: the largest difference over t
 after the same zero-phase low-pass (8th-order Butterworth at 2 kHz) of both: a point load passing over a sleeper
 makes the pad's damping force jump (c_pad v F / (kappa G A), 1.2 kN here: the Timoshenko rail's shear slope jump
 under the load), a feature no band-limited kernel resolves and the FE model resolves only to its element; the
-low-passed figure compares what both represent.
+low-passed figure compares what both represent. The FE model's own raw Q_pad is not converged at that instant either:
+the last line prints its difference between 64 and 2 x 64 elements a span.
 """
 
 from __future__ import annotations
@@ -108,6 +109,10 @@ def main(argv: list[str] | None = None) -> None:
             label = f"{f_hz:g} Hz" if f_hz else "constant"
             print(f"| {label} | {quantity} | {np.abs(fe[quantity]).max():.4g} {unit} | {100 * raw:.3f} % | "
                   f"{100 * smooth:.3f} % |", flush=True)
+    finer = fe_run(track, sleepers, force, position, dt, 2 * args.per_bay)["Q_pad"]
+    own, _ = errors(fe["Q_pad"], finer, dt)
+    print(f"FE's own raw Q_pad, {args.per_bay} vs {2 * args.per_bay} elements a span (last load): {100 * own:.3f} % of "
+          "its peak")
 
 
 if __name__ == "__main__":

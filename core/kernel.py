@@ -70,6 +70,8 @@ KERNEL_QUANTITIES = {
     "Q_ballast": ("N", "vertical ballast force (sleeper on ballast), positive pressing the ballast"),
 }
 SLEEPER_QUANTITIES = ("Q_pad", "Q_ballast", "z_sleeper")
+#: how kernels of the other quantities are tabulated (part of their cache key): 2, time derivatives as lag derivatives
+QUANTITY_RULE = 2
 FILE_MAGIC = b"RGKERNEL"
 FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
 #: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1, poles Q, near lags L), d, dt,
@@ -147,6 +149,8 @@ class KernelSettings:
         settings = asdict(self)
         if self.quantity == "w":  # the displacement kernel keeps the key it had before kernels of other quantities
             del settings["quantity"]
+        else:
+            settings["quantity_rule"] = QUANTITY_RULE
         payload = json.dumps({"track": track_hash, "settings": settings, "format": FORMAT_VERSION}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
 

@@ -118,14 +118,40 @@ def fit_far_field(arrays: dict[str, np.ndarray], settings: KernelSettings, spaci
                              "max_error_over_peak": float(np.max(np.abs(error)) / peak)}
 
 
-def quantity_factor(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> np.ndarray:
-    """What the receptance is multiplied by for a kernel of `quantity` (kernel.KERNEL_QUANTITIES), (nf,): 1 for w,
-    j omega for v, -omega^2 for a, the sleeper's transfer from the rail displacement at its seat for the sleeper
-    quantities (supports.sleeper_quantity_factor). f = 0 is the static row."""
+def quantity_parts(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> tuple[np.ndarray, float, str | None]:
+    """(R, c, base): a `quantity` kernel (kernel.KERNEL_QUANTITIES) is that of the receptance times R(f) (nf,), plus
+    c times the lag derivative (:func:`_lag_derivative`) of the `base` quantity's kernel. The time derivative of a
+    moving load's response is the discrete kernel's lag derivative, not the band-limited j omega H: that misses the
+    band-limited g(x, xi, 0) F(t) term, which carries the kink of the response as a load passes the receiver (the
+    rail's shear slope jump under it; for Q_pad the pad damper's jump c_pad v F / (kappa G A))."""
     omega = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    if quantity == "Q_pad":  # K_vv = j omega c_pad + a bounded remainder
+        return sleeper_quantity_factor(track, quantity, omega) - 1j * omega * track.c_rz, track.c_rz, "w"
     if quantity in SLEEPER_QUANTITIES:
-        return sleeper_quantity_factor(track, quantity, omega)
-    return {"w": np.ones_like(omega, complex), "v": 1j * omega, "a": -(omega**2) + 0j}[quantity]
+        return sleeper_quantity_factor(track, quantity, omega), 0.0, None
+    return {"w": (np.ones_like(omega, complex), 0.0, None), "v": (np.zeros_like(omega, complex), 1.0, "w"),
+            "a": (np.zeros_like(omega, complex), 1.0, "v")}[quantity]
+
+
+def _lag_derivative(table: np.ndarray, dt: float) -> np.ndarray:
+    """d/dt of a discrete kernel (M, ...) along its lags: the second-order backward difference (3 K_l - 4 K_(l-1) +
+    K_(l-2)) / (2 dt) with nothing before lag 0, i.e. what differencing the response's samples gives; the last lag
+    takes what makes the static sum 0 (a load standing for ever moves nothing)."""
+    padded = np.concatenate([np.zeros((2,) + table.shape[1:]), table])
+    derivative = (3 * padded[2:] - 4 * padded[1:-1] + padded[:-2]) / (2 * dt)
+    derivative[-1] -= derivative.sum(axis=0)
+    return derivative
+
+
+def quantity_table(track: TrackParameters, quantity: str, receptance: np.ndarray, band: Band,
+                   settings: KernelSettings) -> np.ndarray:
+    """The discrete kernel (M, ...) of `quantity` from the displacement receptance (nf, ...) on the band's grid."""
+    factor, coefficient, base = quantity_parts(track, quantity, band.frequencies)
+    shape = (-1,) + (1,) * (receptance.ndim - 1)
+    table = _discrete(receptance * factor.reshape(shape), band, settings)
+    if base is not None:
+        table += coefficient * _lag_derivative(quantity_table(track, base, receptance, band, settings), settings.dt)
+    return table
 
 
 def _reference_foundation(track: TrackParameters, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -150,7 +176,6 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     band = Band(settings.f_max, settings.df)
     f = band.frequencies
     omega, foundation = _reference_foundation(track, f)
-    factor = quantity_factor(track, settings.quantity, f)
     r_nodes = settings.reference_step * np.arange(math.ceil((bays + 1) * d / settings.reference_step) + 1)
     started = time.perf_counter()
     bar = tqdm(total=6, desc="kernel", unit="stage", disable=not progress)
@@ -159,11 +184,11 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     bar.update()
     pair_distance = np.abs(receivers[:, None] - sources[None, :]).ravel()
     reference_pairs = beam_on_foundation_receptance(track, pair_distance, omega, foundation).reshape(full.shape)
-    support = _discrete((full - reference_pairs) * factor[:, None, None], band, settings)
+    support = quantity_table(track, settings.quantity, full - reference_pairs, band, settings)
     support = support.reshape(settings.n_lags, offsets.size, nodes.size, half).transpose(0, 1, 3, 2)
     bar.update()
-    reference = _discrete(beam_on_foundation_receptance(track, r_nodes, omega, foundation) * factor[:, None], band,
-                          settings)
+    reference = quantity_table(track, settings.quantity, beam_on_foundation_receptance(track, r_nodes, omega, foundation),
+                               band, settings)
     bar.update()
     time_basis, space_basis, svd_error = _compress(support, settings.svd_tolerance)
     reference_time, reference_space, reference_error = _compress(reference, settings.svd_tolerance)
@@ -213,8 +238,8 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     receivers = rng.uniform(-settings.influence_range + 1.5 * d, settings.influence_range - 1.5 * d, ACCURACY_SAMPLES)
     receivers[:4] = sources[:4] + rng.uniform(-0.02, 0.02, 4)  # near the x = xi kink
     band = Band(settings.f_max, settings.df)
-    factor = quantity_factor(track, settings.quantity, band.frequencies)[:, None, None]
-    direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies) * factor, band, settings)
+    direct = quantity_table(track, settings.quantity, receptance_with_static(track, receivers, sources, band.frequencies),
+                            band, settings)
     direct *= range_taper(np.abs(receivers[:, None] - sources[None, :]), settings.influence_range, settings.taper)
     lags = np.arange(settings.n_lags)[:, None, None]
     table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)
