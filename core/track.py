@@ -153,6 +153,8 @@ class TrackParameters:
         """Build from ``{section: {key: number or quantity string}}``; errors name the field."""
         known = {(f.section, f.key) for f in FIELDS}
         for section, table in data.items():
+            if section == DEFECT_TABLE:
+                continue  # local defects: read_defects
             if not isinstance(table, dict):
                 raise TrackParameterError(f"{source}: [{section}] must be a table of parameters")
             for key in table:
@@ -191,6 +193,68 @@ class TrackParameters:
                 lines.append(f"{'' if not lines else chr(10)}[{section}]")
             lines.append(f"{f.key} = {float(getattr(self, f.attribute))!r}  # {f.unit}, {f.description}")
         Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+DEFECT_TABLE = "defect"  # [[defect]]: the track file's local defects (read_defects)
+#: a [[defect]] table's keys: (dimension, default, lowest allowed value, whether that lowest value is allowed, meaning)
+DEFECT_KEYS = {
+    "pad_factor": (ONE, 1.0, 0.0, False, "scales the sleeper's vertical pad stiffness and damping"),
+    "ballast_factor": (ONE, 1.0, 0.0, True, "scales the sleeper's vertical ballast stiffness and damping"),
+    "gap": (LENGTH, None, 0.0, True, "a hanging sleeper: the ballast carries load (in compression only) once the "
+                                     "sleeper has moved down by the gap"),
+}
+
+
+@dataclass(frozen=True)
+class Defect:
+    """A local defect of one sleeper's vertical support: its sleeper (m, at (k + 1/2) d), the factors on its vertical
+    pad and ballast (stiffness and damping), and a gap (m) under it (None: the ballast is linear and can pull; 0: a
+    ballast that cannot pull). The rotational and longitudinal elements stay intact."""
+
+    sleeper: float
+    pad_factor: float = 1.0
+    ballast_factor: float = 1.0
+    gap: float | None = None
+
+    def support(self, track: TrackParameters) -> TrackParameters:
+        """The track's parameters with this sleeper's vertical pad and ballast scaled."""
+        return track.replace(k_rz=track.k_rz * self.pad_factor, c_rz=track.c_rz * self.pad_factor,
+                             k_bz=track.k_bz * self.ballast_factor, c_bz=track.c_bz * self.ballast_factor)
+
+
+def read_defects(path: str | Path, spacing: float) -> tuple[Defect, ...]:
+    """The [[defect]] tables of a track file (units as elsewhere: ``sleeper = "0.349 m"``, ``gap = "1 mm"``); errors
+    name the defect and the key."""
+    data = tomllib.loads(Path(path).read_text(encoding="utf-8")).get(DEFECT_TABLE, [])
+    if not isinstance(data, list):
+        raise TrackParameterError(f"{path}: defects are [[{DEFECT_TABLE}]] tables (an array of tables)")
+    defects = [_defect(table, spacing, f"{path}: defect {n + 1}") for n, table in enumerate(data)]
+    positions = [d.sleeper for d in defects]
+    for n, x in enumerate(positions):
+        if x in positions[:n]:
+            raise TrackParameterError(f"{path}: defect {n + 1}: the sleeper at {x:.6g} m has a defect already")
+    return tuple(defects)
+
+
+def _defect(table: dict, spacing: float, where: str) -> Defect:
+    unknown = set(table) - set(DEFECT_KEYS) - {"sleeper"}
+    if unknown:
+        raise TrackParameterError(f"{where}: unknown key(s) {', '.join(sorted(unknown))} (known: sleeper, "
+                                  f"{', '.join(DEFECT_KEYS)})")
+    if "sleeper" not in table:
+        raise TrackParameterError(f'{where}: missing sleeper (its position, e.g. sleeper = "0.349 m")')
+    try:
+        sleeper = sleeper_positions((to_si(table["sleeper"], LENGTH),), spacing)[0]
+        values = {key: to_si(table[key], dimension) if key in table else default
+                  for key, (dimension, default, *_rest) in DEFECT_KEYS.items()}
+    except (UnitError, ValueError) as err:
+        raise TrackParameterError(f"{where}: {err}") from None
+    for key, (_, _, lowest, allowed, meaning) in DEFECT_KEYS.items():
+        value = values[key]
+        if value is not None and not (math.isfinite(value) and (value >= lowest if allowed else value > lowest)):
+            raise TrackParameterError(f"{where}: {key} = {value:g} must be {'>=' if allowed else '>'} {lowest:g} "
+                                      f"({meaning})")
+    return Defect(sleeper, **values)
 
 
 #: how far (m) a sleeper position given by a user may be from (k + 1/2) d: a typed decimal of a multiple of d
