@@ -217,9 +217,14 @@ class Defect:
     gap: float | None = None
 
     def support(self, track: TrackParameters) -> TrackParameters:
-        """The track's parameters with this sleeper's vertical pad and ballast scaled."""
-        return track.replace(k_rz=track.k_rz * self.pad_factor, c_rz=track.c_rz * self.pad_factor,
-                             k_bz=track.k_bz * self.ballast_factor, c_bz=track.c_bz * self.ballast_factor)
+        """The track's parameters with this sleeper's vertical pad and ballast scaled: one sleeper's support, not a
+        periodic track's (its ballast may be 0, so TrackParameters' checks are not run on it)."""
+        scaled = {**dataclasses.asdict(track), "k_rz": track.k_rz * self.pad_factor, "c_rz": track.c_rz * self.pad_factor,
+                  "k_bz": track.k_bz * self.ballast_factor, "c_bz": track.c_bz * self.ballast_factor}
+        support = object.__new__(TrackParameters)
+        for name, value in scaled.items():
+            object.__setattr__(support, name, value)
+        return support
 
 
 def read_defects(path: str | Path, spacing: float) -> tuple[Defect, ...]:
