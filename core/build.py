@@ -33,7 +33,8 @@ from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c
                               config_header, model_sources, platform_of)
 from .fmus.fmi.variables import SLEEPER_KERNEL_FILES, Variable
 from .contact import CONTRACT_INPUTS, CONTRACTS, read_roughness, read_wheel_roughness
-from .contact_model import LONGEST_MAX_STEP, START_TOLERANCE, Table
+from .contact_model import LONGEST_MAX_STEP, START_TOLERANCE, Table, defect_rows
+from .defects import SupportParameters
 from .fmus.models.RailContact import variables as railcontact
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
@@ -41,7 +42,7 @@ from .far_field import FarField
 from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings
 from .kernel_build import cached_kernel
 from .streaming import METHODS
-from .track import TrackParameters, default_track_path, sleeper_positions
+from .track import Defect, TrackParameters, default_track_path, read_defects, sleeper_positions
 from .wheel import WheelParameters
 
 PACKAGE = Path(__file__).resolve().parent  # railgreen/
@@ -53,7 +54,7 @@ RUNTIMES = ("python", "native")
 DEFAULT_CACHE = Path(".cache") / "kernels"  # below the folder the build runs in
 RAILTRACK_RUNTIME = ("kernel.py", "far_field.py", "streaming.py", "railtrack.py")  # railgreen modules the Python runtime vendors
 WHEEL_RUNTIME = ("wheel.py",)  # the wheel needs no rail runtime
-CONTACT_RUNTIME = (*RAILTRACK_RUNTIME, "wheel.py", "contact.py", "contact_model.py")
+CONTACT_RUNTIME = (*RAILTRACK_RUNTIME, "wheel.py", "defects.py", "contact.py", "contact_model.py")
 
 
 @dataclass(frozen=True)
@@ -217,13 +218,15 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
     sleeper_files = sleeper_kernels(track, settings, cache_dir, progress) if sleepers else {}
+    defects = support_rows(track, read_defects(track_file, track.d))
     wheel_profile = ({"points": len(wheel_table[0]), "circumference": wheel_table[0][-1]} if wheel_table[0] else None)
     spec = contact_spec(contract=contract, contacts=contacts, positions=positions, method=method, kernel=kernel,
                         kernel_file=kernel_file, table=table, roughness=roughness, wheel_table=wheel_table,
                         wheel_roughness=wheel_roughness, sleepers=sleepers, sleeper_files=sleeper_files,
-                        description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}) carrying {contacts} "
+                        defects=defects, description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}) carrying {contacts} "
                                      f"contact(s), contract {contract}; kernel dt {settings.dt} s, {method} method"
                                      + (f", roughness table of {len(table[0])} points" if table[0] else "")
+                                     + (f", {len(defects) - 1} defective sleeper(s)" if defects else "")
                                      + (f", wheel profile of {wheel_profile['points']} points (circumference "
                                         f"{wheel_profile['circumference']:g} m)" if wheel_profile else "")))
     tag = build_tag(spec, runtime)
@@ -234,6 +237,14 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
     return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
             "runtime": runtime, "contract": contract, "kernel_file": str(kernel_file), "wheel_profile": wheel_profile,
             "seconds": time.perf_counter() - started, "problems": problems}
+
+
+def support_rows(track: TrackParameters, defects: tuple[Defect, ...]) -> tuple[tuple[float, ...], ...]:
+    """The defects' configuration rows (railgreen.contact_model.defect_rows): the intact vertical chain of the
+    track's sleepers, then each defective sleeper's."""
+    def chain(t: TrackParameters, gap: float | None = None) -> SupportParameters:
+        return SupportParameters(t.k_rz, t.c_rz, t.M_s, t.k_bz, t.c_bz, gap)
+    return defect_rows(chain(track), tuple((d.sleeper, chain(d.support(track), d.gap)) for d in defects))
 
 
 def sleeper_kernels(track: TrackParameters, settings: KernelSettings, cache_dir: Path,
@@ -256,13 +267,15 @@ def far_field_values(kernel: GreenKernel, contacts: int, receivers: int, method:
 def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], method: str, kernel: GreenKernel,
                  kernel_file: Path, table: Table, roughness: Path | None, description: str,
                  wheel_table: Table = ((), ()), wheel_roughness: Path | None = None, sleepers: tuple[float, ...] = (),
-                 sleeper_files: dict[str, tuple[GreenKernel, Path]] | None = None) -> FmuSpec:
+                 sleeper_files: dict[str, tuple[GreenKernel, Path]] | None = None,
+                 defects: tuple[tuple[float, ...], ...] = ()) -> FmuSpec:
     """What a RailContact FMU is made of, for either runtime: one configuration (JSON for Python, the generated
     header for C) with the roughness table and the wheel profile compiled into C and resource files for Python;
     with sleepers the sleeper quantities' kernels (sleeper_files: :func:`sleeper_kernels`)."""
     inputs = CONTRACT_INPUTS[contract]
     sleeper_files = sleeper_files or {}
-    far_values = far_field_values(kernel, contacts, contacts, method, sleeper_files, len(sleepers))
+    sources = contacts + max(len(defects) - 1, 0)  # the defective sleepers' forces are the streams' sources too
+    far_values = far_field_values(kernel, sources, sources, method, sleeper_files, len(sleepers))
     config = {"contract": contract, "contract_index": CONTRACTS.index(contract), "contacts": contacts,
               "initial_positions": list(positions), "method": method, "fast": int(method == "fast"),
               "far_values": far_values, "kernel_hash": kernel.metadata["kernel_hash"], "roughness_table": bool(table[0]),
@@ -270,7 +283,7 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
               "wheel_points": len(wheel_table[0]), "input_count": len(inputs),
               "parameter_count": len(railcontact.PARAMETERS), "signal_count": len(railcontact.ARRAYS),
               "longest_max_step": LONGEST_MAX_STEP, "start_tolerance": START_TOLERANCE, "n_lags": kernel.n_lags,
-              "sleepers": list(sleepers),
+              "sleepers": list(sleepers), "defects": [list(row) for row in defects],
               "sleeper_kernel_hashes": [k.metadata["kernel_hash"] for k, _ in sleeper_files.values()]}
     resources = {railcontact.KERNEL_FILE: kernel_file,
                  **{SLEEPER_KERNEL_FILES[q]: path for q, (_, path) in sleeper_files.items()}}

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .defects import MAX_SWITCHES, Defects, eliminate
 from .kernel import SLEEPER_QUANTITIES, GreenKernel
 from .railtrack import sleeper_streams
 from .streaming import RailStream, format_real
@@ -350,11 +351,16 @@ class ContactRail:
     def __init__(self, kernel: GreenKernel, contract: str, contacts: int, parameters: ContactParameters,
                  roughness: Roughness = Roughness(), cross_coupling: bool = True, method: str = "fast",
                  wheel_profiles: tuple[WheelProfile | None, ...] = (), vehicle_integration: str = "hold",
-                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = ()) -> None:
+                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = (),
+                 defects: Defects | None = None) -> None:
         """wheel_profiles: per contact its wheel's profile or None (default: none); vehicle_integration: how the
         vehicle integrates the S_apply / F_apply it holds over a step (:data:`VEHICLE_INTEGRATIONS`); sleepers:
         positions (m, at (k + 1/2) d) whose rail-seat force, ballast force and displacement are outputs, from
-        sleeper_kernels (:func:`~railgreen.railtrack.sleeper_streams`)."""
+        sleeper_kernels (:func:`~railgreen.railtrack.sleeper_streams`); defects: the track's defective sleepers
+        (railgreen.defects), whose forces are sources of the streams after the contacts'."""
+        self.defects = defects if defects is not None and defects.count else None
+        if self.defects is not None and not cross_coupling:
+            raise ValueError("defects need cross_coupling: a defective sleeper's force acts on every contact")
         if contract not in CONTRACTS:
             raise ValueError(f"contract must be one of {CONTRACTS}, got {contract!r}")
         if vehicle_integration not in VEHICLE_INTEGRATIONS:
@@ -365,8 +371,12 @@ class ContactRail:
         self.kernel, self.contract, self.contacts = kernel, contract, int(contacts)
         self.parameters, self.roughness = parameters, roughness
         self.wheel_profiles = tuple(wheel_profiles) or (None,) * self.contacts
-        self.stream = RailStream(kernel, self.contacts, cross_coupling=cross_coupling, method=method)
-        self.sleeper_streams = sleeper_streams(sleeper_kernels, self.contacts, sleepers, method) if sleepers else []
+        sources = self.contacts + self.defect_count
+        self.stream = RailStream(kernel, sources, cross_coupling=cross_coupling, method=method)
+        self.sleeper_streams = sleeper_streams(sleeper_kernels, sources, sleepers, method) if sleepers else []
+        self.sleepers = np.array(sleepers, float)
+        self.defect_force = np.zeros(self.defect_count)  # R (N, down on the rail) at the last sample
+        self.defect_values = np.zeros((3, self.defect_count))  # the defective sleepers' Q_pad, Q_ballast (N), z (m)
         self.state: Unsprung | None = None
         self.exchange: Exchange | None = None
         self.offset = np.zeros(self.contacts)  # z_eq, m: absolute wheel position of z = 0
@@ -379,9 +389,13 @@ class ContactRail:
         """Static equilibrium at the inputs' positions, the loads having moved at their speeds for ever."""
         p, x, v = self.parameters, inputs["x"], inputs["v"]
         load = inputs["S"] + p.mass * p.gravity if self.contract == "wheel" else np.full(self.contacts, p.static_force)
+        forces, positions, speeds = self._sources(load, x, v)
         for stream in self.streams():
-            stream.start(load, x, static=True, speeds=v)
+            stream.start(forces, positions, static=True, speeds=speeds)
         w0 = self.stream.displacements()[: self.contacts]
+        if self.defects is not None:
+            self.defects.start(self.stream.displacements()[self.contacts:])
+            self.defect_force[:] = 0.0
         self.origin = np.array(x, float)
         r0 = self._roughness(inputs, x)
         rolled = np.zeros(self.contacts)
@@ -445,22 +459,67 @@ class ContactRail:
 
     def _advance_sample(self, inputs: dict[str, np.ndarray], tau: float) -> None:
         """One kernel sample, tau s after the communication point: solve each contact with the rail, then commit."""
-        p, state = self.parameters, self.state
         x = inputs["x"] + inputs["v"] * tau
-        c0, c1 = self.stream.compliance_matrices(inputs["v"])
-        w_known = self.stream.predicted(0, inputs["v"]) + c1 @ state.force
+        forces, positions, speeds = self._sources(self.state.force, x, inputs["v"])
+        c0, c1 = self.stream.compliance_matrices(speeds)
+        w_known = self.stream.predicted(0, speeds) + c1 @ forces
         roughness = self._roughness(inputs, x)
+        if self.defects is None:
+            force = self._contact_solve(inputs, tau, w_known, c0, roughness)
+            self.w = w_known + c0 @ force
+        else:
+            force = self._solve_with_defects(inputs, tau, w_known, c0, roughness)
+        self.state.force = force
+        for stream in self.streams():
+            stream.advance(1)
+            stream.set_inputs(*self._sources(force, x, inputs["v"])[:2])
+
+    def _contact_solve(self, inputs: dict[str, np.ndarray], tau: float, w_known: np.ndarray, c0: np.ndarray,
+                       roughness: np.ndarray) -> np.ndarray:
+        """The contact forces (N) of one sample with the rail's w = w_known + c0 F at the contacts (the wheels'
+        state moves on)."""
+        p, state = self.parameters, self.state
         if self.contract == "hertz" and p.mass == 0:
             z, vz = inputs["z"] + inputs["vz"] * tau, np.array(inputs["vz"], float)
             force = contact_forces(z + self.offset - w_known + roughness, c0, p.hertz_constant, state.force)
             state.z, state.vz = z, vz
-        else:
-            force = self._implicit_wheel(inputs, tau, w_known, c0, roughness)
-        state.force = force
-        self.w = w_known + c0 @ force
-        for stream in self.streams():
-            stream.advance(1)
-            stream.set_inputs(force, x)
+            return force
+        return self._implicit_wheel(inputs, tau, w_known, c0, roughness)
+
+    def _solve_with_defects(self, inputs: dict[str, np.ndarray], tau: float, w_known: np.ndarray, c0: np.ndarray,
+                            roughness: np.ndarray) -> np.ndarray:
+        """One sample's contact forces with the defects' (railgreen.defects): R affine in F for the ballast states
+        tried, the contacts solved with it, the states switched where the result contradicts them."""
+        n, dt, defects = self.contacts, self.kernel.dt, self.defects
+        wheels = [np.array(getattr(self.state, f.name), float) for f in fields(Unsprung)]
+        touching = defects.guess()
+        for _ in range(MAX_SWITCHES):
+            self.state = Unsprung(*(a.copy() for a in wheels))
+            a, b = defects.affine(dt, touching)
+            shift, gain = eliminate(a, b, w_known, c0, n)
+            known, compliance = w_known[:n] + c0[:n, n:] @ shift, c0[:n, :n] + c0[:n, n:] @ gain
+            force = self._contact_solve(inputs, tau, known, compliance, roughness)
+            reaction = shift + gain @ force
+            seat = w_known[n:] + c0[n:] @ np.concatenate([force, reaction])
+            wrong = defects.contradicted(dt, seat, touching)
+            if not wrong.any():
+                break
+            touching = touching ^ wrong
+        self.w = known + compliance @ force
+        self.defect_force = reaction
+        self.defect_values = defects.commit(dt, seat, touching)
+        return force
+
+    @property
+    def defect_count(self) -> int:
+        return 0 if self.defects is None else self.defects.count
+
+    def _sources(self, force: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The streams' sources: the contacts' (force N, position m, speed m/s), then the defects' (standing)."""
+        if self.defects is None:
+            return force, x, v
+        return (np.concatenate([force, self.defect_force]), np.concatenate([x, self.defects.positions]),
+                np.concatenate([v, np.zeros(self.defect_count)]))
 
     def _roughness(self, inputs: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
         """r (m) at the contacts at positions x: the rail's, the r_wheel input's and the wheel profiles'."""
@@ -505,8 +564,19 @@ class ContactRail:
         values = {"F": state.force, "w": self.w, "z": state.z, "vz": state.vz, "S": state.suspension,
                   "S_mean": e.mean, "F_mean": e.mean, "S_apply": e.applied, "F_apply": e.applied}
         outputs = {name: np.array(values[name], float) for name in CONTRACT_OUTPUTS[self.contract]}
-        return outputs | {name: stream.displacements()[self.contacts:]
-                          for name, stream in zip(SLEEPER_QUANTITIES, self.sleeper_streams)}
+        return outputs | self._sleeper_outputs()
+
+    def _sleeper_outputs(self) -> dict[str, np.ndarray]:
+        """Q_pad, Q_ballast (N), z_sleeper (m) at the sleepers: the kernels' (the intact sleepers see the defects'
+        forces among the others), and a defective sleeper's own chain where the sleeper is one."""
+        out = {name: stream.displacements()[self.stream.n_contacts:]
+               for name, stream in zip(SLEEPER_QUANTITIES, self.sleeper_streams)}
+        if self.defects is not None and out:
+            for j, x in enumerate(self.defects.positions):
+                for k in np.flatnonzero(self.sleepers == x):
+                    for q, name in enumerate(SLEEPER_QUANTITIES):
+                        out[name][k] = self.defect_values[q, j]
+        return out
 
     def streams(self) -> list[RailStream]:
         """The rail's stream and the sleepers' (one per sleeper quantity), fed the same forces."""

@@ -34,6 +34,7 @@ import numpy as np
 
 from .contact import (CONTRACT_INPUTS, CONTRACTS, VEHICLE_INTEGRATIONS, ContactParameters, ContactRail, Exchange,
                       Roughness, Unsprung, WheelProfile)
+from .defects import Defects, SupportParameters
 from .kernel import GreenKernel
 from .railtrack import Refused, ValueKept, contact_speed, kernel_hash_bytes, limit_reason, samples_of_step
 from .streaming import format_real
@@ -62,6 +63,26 @@ FLAGS = ("cross_coupling", "trapezoidal_vehicle")  #: the header's flags, bit k 
 Table = tuple[tuple[float, ...], tuple[float, ...]]  # a profile's points and values, m (empty: none)
 
 
+def defects_of(rows: tuple[tuple[float, ...], ...]) -> Defects | None:
+    """The defective sleepers from their configuration rows (:func:`defect_rows`; None without any)."""
+    if len(rows) < 2:
+        return None
+    intact = SupportParameters(*rows[0][1:6])
+    return Defects.of(tuple(row[0] for row in rows[1:]), intact,
+                      tuple(SupportParameters(*row[1:6], gap=row[6] if row[6] >= 0 else None) for row in rows[1:]))
+
+
+def defect_rows(intact: SupportParameters, defects: tuple[tuple[float, SupportParameters], ...]
+                ) -> tuple[tuple[float, ...], ...]:
+    """The configuration both runtimes read: (0, the intact support) then per defect (its sleeper's x (m), its
+    support: k_pad, c_pad, mass, k_ballast, c_ballast, gap (m; -1: a linear ballast)); () without defects."""
+    if not defects:
+        return ()
+    def row(x: float, p: SupportParameters) -> tuple[float, ...]:
+        return (x, p.k_pad, p.c_pad, p.mass, p.k_ballast, p.c_ballast, -1.0 if p.gap is None else p.gap)
+    return (row(0.0, intact), *(row(x, p) for x, p in defects))
+
+
 def wheel_profile_defaults(contacts: int) -> np.ndarray:
     """Which contacts carry the wheel profile by default: contact 1 only (a flat is on one wheel; a master sets
     wheel_profile[i] for others, each with its own wheel_phase[i])."""
@@ -78,9 +99,11 @@ class ContactRailModel:
 
     def __init__(self, kernel: GreenKernel, contract: str, contacts: int, initial_positions: tuple[float, ...],
                  table: Table = ((), ()), method: str = "fast", wheel_table: Table = ((), ()),
-                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = ()) -> None:
+                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = (),
+                 defects: tuple[tuple[float, ...], ...] = ()) -> None:
         """table: the rail-fixed roughness table (x, r); wheel_table: the wheel profile (s, r), both m; sleepers
-        (m) and their kernels: the sleeper outputs (:class:`~railgreen.contact.ContactRail`)."""
+        (m) and their kernels: the sleeper outputs (:class:`~railgreen.contact.ContactRail`); defects: the intact
+        sleeper's support then each defective one's, as :func:`defect_rows` gives them."""
         if contract not in CONTRACTS:
             raise ValueError(f"contract must be one of {CONTRACTS}, got {contract!r}")
         if len(initial_positions) != contacts:
@@ -88,6 +111,7 @@ class ContactRailModel:
         self.kernel, self.contract, self.contacts, self.method = kernel, contract, int(contacts), method
         self.start_positions, self.table, self.wheel_table = tuple(float(x) for x in initial_positions), table, wheel_table
         self.sleepers, self.sleeper_kernels = tuple(float(x) for x in sleepers), tuple(sleeper_kernels)
+        self.defect_rows = tuple(tuple(float(v) for v in row) for row in defects)
         self.reset()
 
     def reset(self) -> None:
@@ -262,7 +286,8 @@ class ContactRailModel:
         return ContactRail(self.kernel, self.contract, self.contacts, parameters, roughness,
                            cross_coupling=self.cross_coupling, method=self.method, wheel_profiles=profiles,
                            vehicle_integration=VEHICLE_INTEGRATIONS[self.trapezoidal_vehicle],
-                           sleepers=self.sleepers, sleeper_kernels=self.sleeper_kernels)
+                           sleepers=self.sleepers, sleeper_kernels=self.sleeper_kernels,
+                           defects=defects_of(self.defect_rows))
 
     def _wheel_profiles(self) -> tuple[WheelProfile | None, ...]:
         """Per contact the compiled-in wheel profile at its wheel_phase where wheel_profile is set, else None (every
@@ -303,7 +328,9 @@ class ContactRailModel:
         return np.concatenate([[self.parameters[name] for name in PARAMETERS], self.wheel_phase, self.wheel_profile,
                                self._current(), self.started_with, self.previous_x, *unsprung,
                                *rail.exchange.arrays(), rail.offset, rail.w, rail.origin,
-                               [rail.exchange.span, rail.time], snapshot["force"].ravel(), snapshot["position"].ravel(),
+                               [rail.exchange.span, rail.time], rail.defect_force, rail.defect_values.ravel(),
+                               rail.defects.state() if rail.defects else [],
+                               snapshot["force"].ravel(), snapshot["position"].ravel(),
                                snapshot["inputs"].ravel(), snapshot["anchor"].ravel(),
                                *([] if s.far is None else s.snapshot()["far"] for s in rail.streams())])
 
@@ -312,7 +339,10 @@ class ContactRailModel:
         n, m, inputs = self.contacts, self.kernel.n_lags, len(CONTRACT_INPUTS[self.contract]) * self.contacts
         per_contact = len(fields(Unsprung)) + len(fields(Exchange)) - 1 + 3  # Exchange but its span; offset, w, origin
         fars = [stream.far.size() for stream in self.rail.streams() if stream.far is not None]  # rail's, sleepers'
-        return [len(PARAMETERS), n, n, inputs, inputs, n, *[n] * per_contact, 2, n * m, n * m, 2 * n, 2 * n, *fars]
+        d = self.rail.defect_count
+        sources = n + d  # the streams' rings hold the contacts' samples, then the defects'
+        return [len(PARAMETERS), n, n, inputs, inputs, n, *[n] * per_contact, 2, d, 3 * d, 12 * d,
+                sources * m, sources * m, 2 * sources, 2 * sources, *fars]
 
     def restore(self, data: bytes) -> None:
         """Continue from :meth:`to_bytes` output; Refused (model unchanged) for anything else."""
@@ -347,6 +377,11 @@ class ContactRailModel:
         rail.exchange = Exchange(*(next(parts).copy() for _ in range(len(fields(Exchange)) - 1)))  # all but span
         rail.offset, rail.w, rail.origin = (next(parts).copy() for _ in range(3))
         rail.exchange.span, rail.time = next(parts).tolist()
+        rail.defect_force, rail.defect_values = next(parts).copy(), next(parts).reshape(3, -1).copy()
+        chains = next(parts)
+        if rail.defects is not None:
+            rail.defects.load(chains)
+        n = n + rail.defect_count  # the streams' sources
         force, position, inputs, anchor = (next(parts) for _ in range(4))
         for stream in rail.streams():  # their rings are the rail's: the same forces at the same positions
             stream.restore({"force": force.reshape(n, m), "position": position.reshape(n, m),
