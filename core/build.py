@@ -34,7 +34,7 @@ from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c
 from .fmus.fmi.variables import SLEEPER_KERNEL_FILES, Variable
 from .contact import CONTRACT_INPUTS, CONTRACTS, read_roughness, read_wheel_roughness
 from .contact_model import LONGEST_MAX_STEP, START_TOLERANCE, Table, defect_rows
-from .defects import SupportParameters
+from .defects import MAX_SWITCHES, SupportParameters
 from .fmus.models.RailContact import variables as railcontact
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
@@ -217,6 +217,9 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
     positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
+    if sleepers and runtime == "native":
+        raise ValueError("--sleepers: RailContact's native runtime has no sleeper outputs yet; build it with "
+                         "--runtime python (RailTrack has them in both runtimes)")
     sleeper_files = sleeper_kernels(track, settings, cache_dir, progress) if sleepers else {}
     defects = support_rows(track, read_defects(track_file, track.d))
     wheel_profile = ({"points": len(wheel_table[0]), "circumference": wheel_table[0][-1]} if wheel_table[0] else None)
@@ -283,7 +286,8 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
               "wheel_points": len(wheel_table[0]), "input_count": len(inputs),
               "parameter_count": len(railcontact.PARAMETERS), "signal_count": len(railcontact.ARRAYS),
               "longest_max_step": LONGEST_MAX_STEP, "start_tolerance": START_TOLERANCE, "n_lags": kernel.n_lags,
-              "sleepers": list(sleepers), "defects": [list(row) for row in defects],
+              "sleepers": list(sleepers), "defects": max(len(defects) - 1, 0),
+              "defect_rows": [list(row) for row in defects], "max_switches": MAX_SWITCHES,
               "sleeper_kernel_hashes": [k.metadata["kernel_hash"] for k, _ in sleeper_files.values()]}
     resources = {railcontact.KERNEL_FILE: kernel_file,
                  **{SLEEPER_KERNEL_FILES[q]: path for q, (_, path) in sleeper_files.items()}}
@@ -296,11 +300,11 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
                    description=description, step=kernel.dt, runtime_modules=CONTACT_RUNTIME, resources=resources,
                    config=config, config_file=railcontact.CONFIG_FILE, attributes=railcontact.ATTRIBUTES,
                    arrays={"roughness_x": table[0], "roughness_r": table[1], "wheel_s": wheel_table[0],
-                           "wheel_r": wheel_table[1],
+                           "wheel_r": wheel_table[1], "defect_table": tuple(v for row in defects for v in row) or (0.0,) * 7,
                            "parameter_defaults": tuple(railcontact.PARAMETER_DEFAULTS.values())},
                    state_check=("contact_state", "rg_contact_state_check(bytes, size, RG_CONTRACT_INDEX, RG_CONTACTS, "
                                                  "RG_INPUT_COUNT, RG_PARAMETER_COUNT, RG_N_LAGS, RG_FAR_VALUES, "
-                                                 "RG_KERNEL_HASH, why, why_size)"),
+                                                 "RG_DEFECTS, RG_KERNEL_HASH, why, why_size)"),
                    macros={"RG_CONTRACT_INPUTS": "{" + ", ".join(f"RG_ATTR_{name.upper()}" for name in inputs) + "}",
                            "RG_CONTRACT_NAME": c_string(contract)})
 

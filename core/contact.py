@@ -395,7 +395,7 @@ class ContactRail:
         w0 = self.stream.displacements()[: self.contacts]
         if self.defects is not None:
             self.defects.start(self.stream.displacements()[self.contacts:])
-            self.defect_force[:] = 0.0
+            self.defect_force[:], self.defect_values[:] = 0.0, 0.0
         self.origin = np.array(x, float)
         r0 = self._roughness(inputs, x)
         rolled = np.zeros(self.contacts)

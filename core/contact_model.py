@@ -281,6 +281,8 @@ class ContactRailModel:
                 raise ValueError(f"max_step must be between the kernel time step {format_real(self.kernel.dt)} s and "
                                  f"{format_real(LONGEST_MAX_STEP)} s, got {format_real(values['max_step'])}")
             profiles = self._wheel_profiles()
+            if self.defect_rows and not self.cross_coupling:
+                raise ValueError("defects need cross_coupling: a defective sleeper's force acts on every contact")
         except ValueError as err:
             raise Refused(f"invalid parameters: {err}") from None
         return ContactRail(self.kernel, self.contract, self.contacts, parameters, roughness,

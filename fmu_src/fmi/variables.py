@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import Callable
 from dataclasses import dataclass
 
 from ...kernel import KERNEL_QUANTITIES, SLEEPER_QUANTITIES

@@ -41,7 +41,7 @@ class RailContact(ModelSlave):
                                 for quantity, expected in zip(SLEEPER_QUANTITIES, config["sleeper_kernel_hashes"]))
         self.model = ContactRailModel(kernel, config["contract"], config["contacts"], positions, table,
                                       method=config["method"], wheel_table=wheel_table, sleepers=sleepers,
-                                      sleeper_kernels=sleeper_kernels, defects=tuple(map(tuple, config["defects"])))
+                                      sleeper_kernels=sleeper_kernels, defects=tuple(map(tuple, config["defect_rows"])))
         for var in contact_variables(config["contract"], config["contacts"], positions, kernel.dt, wheel_table,
                                      sleepers):
             self.register_variable(self._fmi_variable(var))

@@ -13,11 +13,19 @@ int rg_model_init(rg_model *m, const rg_kernel *kernel)
 {
     memset(m, 0, sizeof *m);
     m->kernel = kernel;
-    if (rg_stream_init(&m->stream, kernel, N, 0, NULL, 1, RG_FAST) != 0 ||
+    rg_support supports[RG_DEFECTS + 1];
+    for (int j = 0; j <= RG_DEFECTS; j++) { /* the intact chain, then the defective ones (contact_model.defect_rows) */
+        const double *row = RG_DEFECT_TABLE + 7 * j;
+        supports[j] = (rg_support){row[1], row[2], row[3], row[4], row[5], row[6]};
+        m->defect_x[j] = row[0];
+    }
+    if (rg_stream_init(&m->stream, kernel, N + RG_DEFECTS, 0, NULL, 1, RG_FAST) != 0 ||
         (RG_FAST && m->stream.far.count != (size_t)RG_FAR_VALUES) ||
-        rg_contact_init(&m->rail, (rg_contract)RG_CONTRACT_INDEX, N, &m->stream) != 0) {
+        rg_contact_init(&m->rail, (rg_contract)RG_CONTRACT_INDEX, N, &m->stream, RG_DEFECTS, m->defect_x + 1,
+                        supports) != 0) {
         return -1;
     }
+    m->rail.max_switches = RG_MAX_SWITCHES;
     rg_model_reset(m);
     return 0;
 }
@@ -210,6 +218,8 @@ static const char *invalid_parameter(const rg_model *m, char *text, size_t size)
                  rg_format_real(wavelength).text, rg_format_real(amplitude).text);
     } else if (RG_CONTRACT_INDEX != RG_HERTZ && !(m->parameters[RG_ATTR_MASS] > 0)) {
         snprintf(text, size, "mass must be > 0 for the %s contract (the rail carries the wheel)", RG_CONTRACT_NAME);
+    } else if (RG_DEFECTS > 0 && !m->cross_coupling) {
+        snprintf(text, size, "defects need cross_coupling: a defective sleeper's force acts on every contact");
     } else if (!(m->kernel->dt <= max_step && max_step <= RG_LONGEST_MAX_STEP)) {
         snprintf(text, size, "max_step must be between the kernel time step %s s and %s s, got %s",
                  rg_format_real(m->kernel->dt).text, rg_format_real(RG_LONGEST_MAX_STEP).text,
@@ -394,7 +404,7 @@ static void rail_arrays(rg_contact_rail *r, double *arrays[RAIL_ARRAYS])
 
 size_t rg_model_state_size(const rg_model *m)
 {
-    return rg_contact_state_size(N, RG_INPUT_COUNT, RG_PARAMETER_COUNT, m->kernel->n_lags, RG_FAR_VALUES);
+    return rg_contact_state_size(N, RG_INPUT_COUNT, RG_PARAMETER_COUNT, m->kernel->n_lags, RG_FAR_VALUES, RG_DEFECTS);
 }
 
 static void put(unsigned char *bytes, size_t *at, const void *value, size_t size)
@@ -430,13 +440,41 @@ static void take_wheel_parameters(rg_model *m, const unsigned char *bytes, size_
     }
 }
 
+/* The defects' forces, the defective sleepers' values, then the chains' states (intact ones first). */
+static void put_defects(const rg_contact_rail *r, unsigned char *bytes, size_t *at)
+{
+    int d = r->n_defects;
+    put(bytes, at, r->defect_force, (size_t)d * sizeof(double));
+    put(bytes, at, r->defect_values, 3 * (size_t)d * sizeof(double));
+    for (int j = 0; j < d; j++) {
+        put(bytes, at, r->intact[j].state, sizeof r->intact[j].state);
+    }
+    for (int j = 0; j < d; j++) {
+        put(bytes, at, r->defective[j].state, sizeof r->defective[j].state);
+    }
+}
+
+static void take_defects(rg_contact_rail *r, const unsigned char *bytes, size_t *at)
+{
+    int d = r->n_defects;
+    take(bytes, at, r->defect_force, (size_t)d * sizeof(double));
+    take(bytes, at, r->defect_values, 3 * (size_t)d * sizeof(double));
+    for (int j = 0; j < d; j++) {
+        take(bytes, at, r->intact[j].state, sizeof r->intact[j].state);
+    }
+    for (int j = 0; j < d; j++) {
+        take(bytes, at, r->defective[j].state, sizeof r->defective[j].state);
+    }
+}
+
 /* The stream's arrays in the state's order, and their sizes in bytes. */
 static void stream_arrays(rg_model *m, double *arrays[5], size_t sizes[5])
 {
     rg_stream *s = &m->stream;
-    size_t ring = sizeof(double) * N * (size_t)m->kernel->n_lags;
+    size_t sources = N + RG_DEFECTS, ring = sizeof(double) * sources * (size_t)m->kernel->n_lags;
     double *at[5] = {s->force, s->position, s->inputs, s->anchor, s->far.values};
-    size_t bytes[5] = {ring, ring, 2 * N * sizeof(double), 2 * N * sizeof(double), RG_FAR_VALUES * sizeof(double)};
+    size_t bytes[5] = {ring, ring, 2 * sources * sizeof(double), 2 * sources * sizeof(double),
+                       RG_FAR_VALUES * sizeof(double)};
     memcpy(arrays, at, sizeof at);
     memcpy(sizes, bytes, sizeof bytes);
 }
@@ -468,6 +506,7 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
         put(bytes, &at, arrays[a], N * sizeof(double));
     }
     put(bytes, &at, span_time, sizeof span_time);
+    put_defects(&m->rail, bytes, &at);
     stream_arrays(m, stream, sizes);
     for (int a = 0; a < 5; a++) {
         if (sizes[a] > 0) {
@@ -479,7 +518,7 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
 rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why)
 {
     int bad = rg_contact_state_check(bytes, size, RG_CONTRACT_INDEX, N, RG_INPUT_COUNT, RG_PARAMETER_COUNT,
-                                     m->kernel->n_lags, RG_FAR_VALUES, m->kernel->hash, why, RG_WHY_SIZE);
+                                     m->kernel->n_lags, RG_FAR_VALUES, RG_DEFECTS, m->kernel->hash, why, RG_WHY_SIZE);
     return bad ? RG_REFUSED : RG_DONE;
 }
 
@@ -521,6 +560,7 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     take(bytes, &at, span_time, sizeof span_time);
     m->rail.span = span_time[0];
     m->rail.time = span_time[1];
+    take_defects(&m->rail, bytes, &at);
     stream_arrays(m, stream, sizes);
     for (int a = 0; a < 5; a++) {
         if (sizes[a] > 0) {

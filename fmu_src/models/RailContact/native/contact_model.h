@@ -33,6 +33,7 @@ typedef struct {
     int64_t steps_done;
     double started_with[RG_INPUT_COUNT * RG_CONTACTS];
     double previous_x[RG_CONTACTS]; /* x at the last communication point, m */
+    double defect_x[RG_DEFECTS + 1]; /* [0] unused, then the defective sleepers' positions, m */
     char problem[256];
 } rg_model;
 

@@ -9,12 +9,15 @@
 #define M_PI 3.14159265358979323846
 #endif
 
-int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *stream)
+int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *stream, int n_defects,
+                    const double *defect_x, const rg_support *supports)
 {
     memset(rail, 0, sizeof *rail);
     rail->contract = contract;
     rail->n = n;
     rail->stream = stream;
+    rail->n_defects = n_defects;
+    rail->defect_x = defect_x;
     double **fields[] = {&rail->z,    &rail->vz,    &rail->az,     &rail->force,      &rail->suspension,
                          &rail->mean, &rail->previous_mean, &rail->applied, &rail->given, &rail->debt,
                          &rail->proxy_load, &rail->before, &rail->effective, &rail->offset, &rail->w, &rail->origin};
@@ -23,8 +26,21 @@ int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_strea
             return -1;
         }
     }
-    rail->work = calloc((size_t)(2 * n * n + 8 * n), sizeof(double));
-    return rail->work == NULL ? -1 : 0;
+    size_t sources = (size_t)(n + n_defects), d = (size_t)n_defects + 1; /* (+1: no zero-size allocations) */
+    rail->work = calloc(3 * sources * sources + 10 * sources, sizeof(double));
+    rail->intact = calloc(d, sizeof(rg_chain));
+    rail->defective = calloc(d, sizeof(rg_chain));
+    rail->defect_force = calloc(d, sizeof(double));
+    rail->defect_values = calloc(3 * d, sizeof(double));
+    if (rail->work == NULL || rail->intact == NULL || rail->defective == NULL || rail->defect_force == NULL ||
+        rail->defect_values == NULL) {
+        return -1;
+    }
+    for (int j = 0; j < n_defects; j++) {
+        rail->intact[j].p = supports[0];
+        rail->defective[j].p = supports[j + 1];
+    }
+    return 0;
 }
 
 void rg_contact_free(rg_contact_rail *rail)
@@ -32,11 +48,127 @@ void rg_contact_free(rg_contact_rail *rail)
     double *fields[] = {rail->z,    rail->vz,   rail->az,         rail->force,  rail->suspension,
                         rail->mean, rail->previous_mean, rail->applied, rail->given, rail->debt,
                         rail->proxy_load, rail->before, rail->effective, rail->offset, rail->w, rail->origin,
-                        rail->work};
+                        rail->work, rail->defect_force, rail->defect_values};
     for (size_t f = 0; f < sizeof fields / sizeof fields[0]; f++) {
         free(fields[f]);
     }
+    free(rail->intact);
+    free(rail->defective);
     memset(rail, 0, sizeof *rail);
+}
+
+/* ---- the defective sleepers' chains (railgreen.defects) ------------------------------------------- */
+static int chain_touching(const rg_chain *c)
+{
+    return c->p.gap < 0 || c->state[5] == 1.0;
+}
+
+/* The pad force at the new sample is alpha + beta w, the sleeper's z and dz/dt z[0] + z[1] w, v[0] + v[1] w
+ * (SupportChain.affine). */
+static void chain_affine(const rg_chain *c, double dt, int touching, double *alpha, double *beta, double z_new[2],
+                         double v_new[2])
+{
+    const rg_support *p = &c->p;
+    double z = c->state[0], vz = c->state[1], az = c->state[2], w1 = c->state[3], w2 = c->state[4];
+    double k_b = touching ? p->k_ballast : 0.0, c_b = touching ? p->c_ballast : 0.0;
+    double lift = k_b * (p->gap < 0 ? 0.0 : p->gap);
+    double rate = 1.5 / dt, rate_known = (-2.0 * w1 + 0.5 * w2) / dt;
+    double z_free = z + dt * vz + dt * dt / 4 * az, v_free = vz + dt / 2 * az;
+    double effective = p->mass + (p->k_pad + k_b) * dt * dt / 4 + (p->c_pad + c_b) * dt / 2;
+    double a[2] = {(p->c_pad * rate_known - (p->k_pad + k_b) * z_free - (p->c_pad + c_b) * v_free + lift) / effective,
+                   (p->k_pad + p->c_pad * rate) / effective};
+    z_new[0] = z_free + dt * dt / 4 * a[0];
+    z_new[1] = 0.0 + dt * dt / 4 * a[1];
+    v_new[0] = v_free + dt / 2 * a[0];
+    v_new[1] = 0.0 + dt / 2 * a[1];
+    *alpha = p->c_pad * rate_known - p->k_pad * z_new[0] - p->c_pad * v_new[0];
+    *beta = (p->k_pad + p->c_pad * rate) - p->k_pad * z_new[1] - p->c_pad * v_new[1];
+}
+
+static double chain_ballast(const rg_chain *c, double z, double vz, int touching)
+{
+    const rg_support *p = &c->p;
+    if (p->gap < 0) {
+        return p->k_ballast * z + p->c_ballast * vz;
+    }
+    return touching ? fmax(0.0, p->k_ballast * (z - p->gap) + p->c_ballast * vz) : 0.0;
+}
+
+/* Whether an assumed ballast state holds at the new sample with seat displacement w (SupportChain.consistent). */
+static int chain_consistent(const rg_chain *c, double dt, double w, int touching)
+{
+    if (c->p.gap < 0) {
+        return 1;
+    }
+    double alpha, beta, z[2], v[2];
+    chain_affine(c, dt, touching, &alpha, &beta, z, v);
+    double zn = z[0] + z[1] * w, vn = v[0] + v[1] * w;
+    int carried = zn > c->p.gap && c->p.k_ballast * (zn - c->p.gap) + c->p.c_ballast * vn > 0.0;
+    return carried == touching;
+}
+
+/* Move on with seat displacement w; out: pad force, ballast force, z (SupportChain.commit). */
+static void chain_commit(rg_chain *c, double dt, double w, int touching, double out[3])
+{
+    double alpha, beta, z[2], v[2];
+    chain_affine(c, dt, touching, &alpha, &beta, z, v);
+    double zn = z[0] + z[1] * w, vn = v[0] + v[1] * w, pad = alpha + beta * w;
+    double ballast = chain_ballast(c, zn, vn, touching);
+    double an = (pad - ballast) / c->p.mass;
+    double state[6] = {zn, vn, an, w, c->state[3], touching ? 1.0 : 0.0};
+    memcpy(c->state, state, sizeof state);
+    out[0] = pad;
+    out[1] = chain_ballast(c, zn, vn, touching);
+    out[2] = zn;
+}
+
+/* Static equilibrium under seat displacement w (SupportChain.rest). */
+static void chain_rest(rg_chain *c, double w)
+{
+    const rg_support *p = &c->p;
+    int touching = p->gap < 0 || w > p->gap;
+    double k_b = touching ? p->k_ballast : 0.0;
+    double z = (p->k_pad * w + k_b * (p->gap < 0 ? 0.0 : p->gap)) / (p->k_pad + k_b);
+    double state[6] = {z, 0.0, 0.0, w, w, touching ? 1.0 : 0.0};
+    memcpy(c->state, state, sizeof state);
+}
+
+/* Solve the d x d system a x = b for `columns` right-hand sides (row-major b [d][columns], overwritten by x):
+ * Gaussian elimination with partial pivoting (a is overwritten). */
+static void solve_small(int d, double *a, int columns, double *b)
+{
+    for (int k = 0; k < d; k++) {
+        int pivot = k;
+        for (int i = k + 1; i < d; i++) {
+            if (fabs(a[i * d + k]) > fabs(a[pivot * d + k])) {
+                pivot = i;
+            }
+        }
+        for (int j = 0; j < d && pivot != k; j++) {
+            double t = a[k * d + j]; a[k * d + j] = a[pivot * d + j]; a[pivot * d + j] = t;
+        }
+        for (int j = 0; j < columns && pivot != k; j++) {
+            double t = b[k * columns + j]; b[k * columns + j] = b[pivot * columns + j]; b[pivot * columns + j] = t;
+        }
+        for (int i = k + 1; i < d; i++) {
+            double factor = a[i * d + k] / a[k * d + k];
+            for (int j = k; j < d; j++) {
+                a[i * d + j] -= factor * a[k * d + j];
+            }
+            for (int j = 0; j < columns; j++) {
+                b[i * columns + j] -= factor * b[k * columns + j];
+            }
+        }
+    }
+    for (int k = d - 1; k >= 0; k--) {
+        for (int j = 0; j < columns; j++) {
+            double sum = b[k * columns + j];
+            for (int i = k + 1; i < d; i++) {
+                sum -= a[k * d + i] * b[i * columns + j];
+            }
+            b[k * columns + j] = sum / a[k * d + k];
+        }
+    }
 }
 
 /* ---- roughness, the Hertz root, the contact forces ---------------------------------------------- */
@@ -171,6 +303,23 @@ int rg_contact_forces(int n, const double *base, const double *slopes, double ch
     return -1;
 }
 
+/* The streams' sources: the contacts' force (N), position (m), speed (m/s), then the defects' (standing). */
+static void sources_of(const rg_contact_rail *rail, const double *force, const double *x, const double *v,
+                       double *out_force, double *out_x, double *out_v)
+{
+    int n = rail->n;
+    for (int i = n - 1; i >= 0; i--) { /* (out_force may be force) */
+        out_force[i] = force[i];
+        out_x[i] = x[i];
+        out_v[i] = v[i];
+    }
+    for (int j = 0; j < rail->n_defects; j++) {
+        out_force[n + j] = rail->defect_force[j];
+        out_x[n + j] = rail->defect_x[j];
+        out_v[n + j] = 0.0;
+    }
+}
+
 /* ---- start -------------------------------------------------------------------------------------- */
 static double static_force(const rg_contact_parameters *p)
 {
@@ -189,14 +338,21 @@ static double suspension_force(const rg_contact_rail *rail, const rg_contact_inp
 void rg_contact_start(rg_contact_rail *rail, const rg_contact_inputs *in)
 {
     const rg_contact_parameters *p = &rail->p;
-    int n = rail->n;
-    double load[n], w0[n + rail->stream->n_obs];
+    int n = rail->n, sources = n + rail->n_defects;
+    double load[sources], x[sources], v[sources], w0[sources + rail->stream->n_obs];
     memset(load, 0, sizeof load); /* (filled below: for the compiler, which cannot tell n > 0) */
     for (int i = 0; i < n; i++) {
         load[i] = rail->contract == RG_WHEEL ? in->S[i] + p->mass * p->gravity : static_force(p);
     }
-    rg_stream_start(rail->stream, load, in->x, 1, in->v);
+    sources_of(rail, load, in->x, in->v, load, x, v);
+    rg_stream_start(rail->stream, load, x, 1, v);
     rg_stream_displacements(rail->stream, w0);
+    for (int j = 0; j < rail->n_defects; j++) { /* the streams start without the defects' forces */
+        chain_rest(&rail->intact[j], w0[n + j]);
+        chain_rest(&rail->defective[j], w0[n + j]);
+        rail->defect_force[j] = 0.0;
+        rail->defect_values[j] = rail->defect_values[rail->n_defects + j] = rail->defect_values[2 * rail->n_defects + j] = 0.0;
+    }
     for (int i = 0; i < n; i++) {
         rail->origin[i] = in->x[i];
         double r0 = rg_roughness_value(&rail->roughness, in->x[i]) + in->r_wheel[i] + rg_wheel_value(&rail->wheel, i, 0.0);
@@ -271,6 +427,7 @@ static void implicit_wheels(rg_contact_rail *rail, const rg_contact_inputs *in, 
     double dt = rail->stream->kernel->dt;
     double k = suspended ? p->suspension_stiffness : 0.0, c = suspended ? p->suspension_damping : 0.0;
     double z_free[n], v_free[n], load[n], base[n];
+    memset(base, 0, sizeof base); /* (filled below: for the compiler, which cannot tell n > 0) */
     double effective_mass = p->mass + k * dt * dt / 4 + c * dt / 2;
     double compliance = dt * dt / (4 * effective_mass);
     for (int i = 0; i < n; i++) {
@@ -297,25 +454,14 @@ static void implicit_wheels(rg_contact_rail *rail, const rg_contact_inputs *in, 
     }
 }
 
-/* One kernel sample, tau s after the communication point: solve each contact with the rail, then commit. */
-static void advance_sample(rg_contact_rail *rail, const rg_contact_inputs *in, const double *s_slope, double tau)
+/* The contact forces of one sample with the rail's w = w_known + c0 F at the contacts (c0 n x n); force: in the
+ * guess, out the forces; the wheels' state moves on (ContactRail._contact_solve). */
+static void contact_solve(rg_contact_rail *rail, const rg_contact_inputs *in, const double *s_slope, double tau,
+                          const double *w_known, const double *c0, const double *roughness, double *force,
+                          double *slopes)
 {
     int n = rail->n;
-    const rg_contact_parameters *p = &rail->p;
-    double *c0 = rail->work, *c1 = c0 + n * n, *x = c1 + n * n, *w_known = x + n, *roughness = w_known + n;
-    double *force = roughness + n, *slopes = c1; /* c1 is spent once w_known is known */
-    for (int i = 0; i < n; i++) {
-        x[i] = in->x[i] + in->v[i] * tau;
-    }
-    rg_stream_compliance_matrices(rail->stream, in->v, c0, c1);
-    rg_stream_predicted(rail->stream, 0, in->v, w_known);
-    for (int i = 0; i < n; i++) {
-        w_known[i] = w_known[i] + row_dot(n, c1, i, rail->force);
-        roughness[i] = rg_roughness_value(&rail->roughness, x[i]) + in->r_wheel[i] +
-                       rg_wheel_value(&rail->wheel, i, x[i] - rail->origin[i]);
-        force[i] = rail->force[i];
-    }
-    if (rail->contract == RG_HERTZ && p->mass == 0) {
+    if (rail->contract == RG_HERTZ && rail->p.mass == 0) {
         double base[n];
         memset(base, 0, sizeof base);
         for (int i = 0; i < n; i++) {
@@ -323,16 +469,146 @@ static void advance_sample(rg_contact_rail *rail, const rg_contact_inputs *in, c
             rail->vz[i] = in->vz[i];
             base[i] = rail->z[i] + rail->offset[i] - w_known[i] + roughness[i];
         }
-        rg_contact_forces(n, base, c0, p->hertz_constant, force);
+        rg_contact_forces(n, base, c0, rail->p.hertz_constant, force);
     } else {
         implicit_wheels(rail, in, s_slope, tau, w_known, c0, roughness, force, slopes);
     }
-    for (int i = 0; i < n; i++) {
-        rail->force[i] = force[i];
-        rail->w[i] = w_known[i] + row_dot(n, c0, i, force);
+}
+
+/* R = A + B F per defect for the ballast states `touching` (railgreen.defects: Defects.affine, eliminate), with
+ * w_known and c0 over all s sources: shift[d], gain[d][n]. */
+static void defect_affine(const rg_contact_rail *rail, const int *touching, const double *w_known, const double *c0,
+                          double *shift, double *gain)
+{
+    int n = rail->n, d = rail->n_defects, s = n + d;
+    double dt = rail->stream->kernel->dt, a[d], b[d], system[d * d], rhs[d * (n + 1)];
+    for (int j = 0; j < d; j++) {
+        double alpha_i, beta_i, alpha_d, beta_d, z[2], v[2];
+        chain_affine(&rail->intact[j], dt, 1, &alpha_i, &beta_i, z, v);
+        chain_affine(&rail->defective[j], dt, touching[j], &alpha_d, &beta_d, z, v);
+        a[j] = alpha_i - alpha_d;
+        b[j] = beta_i - beta_d;
     }
+    for (int j = 0; j < d; j++) {
+        for (int k = 0; k < d; k++) {
+            system[j * d + k] = (j == k ? 1.0 : 0.0) - b[j] * c0[(n + j) * s + n + k];
+        }
+        rhs[j * (n + 1)] = a[j] + b[j] * w_known[n + j];
+        for (int i = 0; i < n; i++) {
+            rhs[j * (n + 1) + 1 + i] = b[j] * c0[(n + j) * s + i];
+        }
+    }
+    solve_small(d, system, n + 1, rhs);
+    for (int j = 0; j < d; j++) {
+        shift[j] = rhs[j * (n + 1)];
+        for (int i = 0; i < n; i++) {
+            gain[j * n + i] = rhs[j * (n + 1) + 1 + i];
+        }
+    }
+}
+
+/* One sample's contact forces with the defects' (ContactRail._solve_with_defects): the ballast states tried from the
+ * last ones, switched where the result contradicts them; w at the contacts into rail->w. */
+static void solve_with_defects(rg_contact_rail *rail, const rg_contact_inputs *in, const double *s_slope, double tau,
+                               const double *w_known, const double *c0, const double *roughness, double *force,
+                               double *slopes)
+{
+    int n = rail->n, d = rail->n_defects, s = n + d;
+    double dt = rail->stream->kernel->dt;
+    double saved[5][n], *wheels[5] = {rail->z, rail->vz, rail->az, rail->force, rail->suspension};
+    double shift[d], gain[d * n], known[n], compliance[n * n], reaction[d], seat[d], all[s];
+    int touching[d];
+    for (int k = 0; k < 5; k++) {
+        memcpy(saved[k], wheels[k], sizeof saved[k]);
+    }
+    for (int j = 0; j < d; j++) {
+        touching[j] = chain_touching(&rail->defective[j]);
+    }
+    for (int attempt = 0; attempt < rail->max_switches; attempt++) {
+        for (int k = 0; k < 5; k++) {
+            memcpy(wheels[k], saved[k], sizeof saved[k]);
+        }
+        memcpy(force, rail->force, (size_t)n * sizeof(double));
+        defect_affine(rail, touching, w_known, c0, shift, gain);
+        for (int i = 0; i < n; i++) {
+            double sum = 0.0;
+            for (int j = 0; j < d; j++) {
+                sum += c0[i * s + n + j] * shift[j];
+            }
+            known[i] = w_known[i] + sum;
+            for (int k = 0; k < n; k++) {
+                double coupled = 0.0;
+                for (int j = 0; j < d; j++) {
+                    coupled += c0[i * s + n + j] * gain[j * n + k];
+                }
+                compliance[i * n + k] = c0[i * s + k] + coupled;
+            }
+        }
+        contact_solve(rail, in, s_slope, tau, known, compliance, roughness, force, slopes);
+        for (int j = 0; j < d; j++) {
+            reaction[j] = shift[j] + row_dot(n, gain, j, force);
+        }
+        memcpy(all, force, (size_t)n * sizeof(double));
+        memcpy(all + n, reaction, (size_t)d * sizeof(double));
+        int wrong = 0;
+        for (int j = 0; j < d; j++) {
+            seat[j] = w_known[n + j] + row_dot(s, c0, n + j, all);
+            if (!chain_consistent(&rail->defective[j], dt, seat[j], touching[j])) {
+                touching[j] = !touching[j];
+                wrong = 1;
+            }
+        }
+        if (!wrong) {
+            break;
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        rail->w[i] = known[i] + row_dot(n, compliance, i, force);
+    }
+    for (int j = 0; j < d; j++) {
+        double out[3];
+        rail->defect_force[j] = reaction[j];
+        chain_commit(&rail->intact[j], dt, seat[j], 1, out);
+        chain_commit(&rail->defective[j], dt, seat[j], touching[j], out);
+        for (int q = 0; q < 3; q++) {
+            rail->defect_values[q * d + j] = out[q];
+        }
+    }
+}
+
+/* One kernel sample, tau s after the communication point: solve each contact with the rail, then commit. */
+static void advance_sample(rg_contact_rail *rail, const rg_contact_inputs *in, const double *s_slope, double tau)
+{
+    int n = rail->n, s = n + rail->n_defects;
+    double *c0 = rail->work, *c1 = c0 + s * s, *slopes = c1 + s * s, *x = slopes + s * s, *w_known = x + s;
+    double *roughness = w_known + s, *force = roughness + s, *forces = force + s, *speeds = forces + s;
+    double *positions = speeds + s;
+    for (int i = 0; i < n; i++) {
+        x[i] = in->x[i] + in->v[i] * tau;
+    }
+    sources_of(rail, rail->force, x, in->v, forces, positions, speeds);
+    rg_stream_compliance_matrices(rail->stream, speeds, c0, c1);
+    rg_stream_predicted(rail->stream, 0, speeds, w_known);
+    for (int i = 0; i < s; i++) {
+        w_known[i] = w_known[i] + row_dot(s, c1, i, forces);
+    }
+    for (int i = 0; i < n; i++) {
+        roughness[i] = rg_roughness_value(&rail->roughness, x[i]) + in->r_wheel[i] +
+                       rg_wheel_value(&rail->wheel, i, x[i] - rail->origin[i]);
+        force[i] = rail->force[i];
+    }
+    if (rail->n_defects == 0) {
+        contact_solve(rail, in, s_slope, tau, w_known, c0, roughness, force, slopes);
+        for (int i = 0; i < n; i++) {
+            rail->w[i] = w_known[i] + row_dot(n, c0, i, force);
+        }
+    } else {
+        solve_with_defects(rail, in, s_slope, tau, w_known, c0, roughness, force, slopes);
+    }
+    memcpy(rail->force, force, (size_t)n * sizeof(double));
+    sources_of(rail, force, x, in->v, forces, positions, speeds);
     rg_stream_advance(rail->stream, 1.0);
-    rg_stream_set_inputs(rail->stream, force, x);
+    rg_stream_set_inputs(rail->stream, forces, positions);
 }
 
 void rg_contact_step(rg_contact_rail *rail, const rg_contact_inputs *in, int64_t samples)

@@ -42,9 +42,28 @@ typedef struct {
     const double *za, *vza, *S, *z, *vz, *x, *v, *r_wheel;
 } rg_contact_inputs;
 
+/* One sleeper's vertical pad - sleeper - ballast chain (railgreen.defects.SupportParameters): N/m, N s/m, kg, N/m,
+ * N s/m, and the gap under the sleeper, m (< 0: a linear ballast that also pulls). */
+typedef struct {
+    double k_pad, c_pad, mass, k_ballast, c_ballast, gap;
+} rg_support;
+
+/* A chain and its state (railgreen.defects.SupportChain): z, dz/dt, d2z/dt2 (m, m/s, m/s^2), the seat's last two
+ * displacements (m), the ballast touching (1.0) or not (0.0). */
+typedef struct {
+    rg_support p;
+    double state[6];
+} rg_chain;
+
 typedef struct {
     rg_contract contract;
     int n;
+    int n_defects;           /* defective sleepers: the streams' sources after the n contacts */
+    const double *defect_x;  /* [n_defects], m */
+    rg_chain *intact, *defective; /* [n_defects] each */
+    double *defect_force;    /* [n_defects]: R = Q_intact - Q_defective, N, down on the rail, at the last sample */
+    double *defect_values;   /* [3][n_defects]: the defective sleepers' Q_pad, Q_ballast (N), z (m) */
+    int max_switches;        /* ballast-state switches tried per sample (railgreen.defects.MAX_SWITCHES) */
     rg_contact_parameters p;
     rg_roughness roughness;
     rg_wheel_profile wheel;
@@ -54,11 +73,13 @@ typedef struct {
     double *mean, *previous_mean, *applied, *given, *debt, *proxy_load, *before, *effective; /* contact.Exchange */
     double *offset, *w, *origin;                /* origin: x_start, m (a wheel's rolled distance is x - x_start) */
     double span, time;                          /* s: the last communication step, since the start */
-    double *work;                               /* scratch: 2 n^2 + 8 n */
+    double *work;                               /* scratch: 2 s^2 + 8 s + 3 d s, s = n + d sources */
 } rg_contact_rail;
 
-/* n contacts of a contract on a stream (owned by the caller); 0 on success. */
-int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *stream);
+/* n contacts of a contract on a stream of n + n_defects sources (owned by the caller), the defective sleepers at
+ * defect_x (m; kept) with their supports after the intact one (n_defects + 1 of them); 0 on success. */
+int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *stream, int n_defects,
+                    const double *defect_x, const rg_support *supports);
 void rg_contact_free(rg_contact_rail *rail);
 /* Static equilibrium at the inputs' positions, the loads having moved at their speeds for ever. */
 void rg_contact_start(rg_contact_rail *rail, const rg_contact_inputs *in);

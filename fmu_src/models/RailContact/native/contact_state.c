@@ -5,18 +5,19 @@
 #include <stdio.h>
 #include <string.h>
 
-size_t rg_contact_state_size(int n, int inputs, int parameters, int64_t n_lags, size_t far_values)
+size_t rg_contact_state_size(int n, int inputs, int parameters, int64_t n_lags, size_t far_values, int defects)
 {
-    size_t contacts = (size_t)n, ring = contacts * (size_t)n_lags;
+    size_t contacts = (size_t)n, sources = contacts + (size_t)defects, ring = sources * (size_t)n_lags;
     size_t values = (size_t)parameters + RG_CONTACT_WHEEL_ARRAYS * contacts + 2 * (size_t)inputs * contacts + contacts +
-                    RG_CONTACT_RAIL_ARRAYS * contacts + 2 + 2 * ring + 4 * contacts + far_values;
+                    RG_CONTACT_RAIL_ARRAYS * contacts + 2 + 16 * (size_t)defects + 2 * ring + 4 * sources + far_values;
     return RG_CONTACT_STATE_HEADER + sizeof(double) * values;
 }
 
 int rg_contact_state_check(const unsigned char *bytes, size_t size, int contract, int n, int inputs, int parameters,
-                           int64_t n_lags, size_t far_values, const char *kernel_hash, char *why, size_t why_size)
+                           int64_t n_lags, size_t far_values, int defects, const char *kernel_hash, char *why,
+                           size_t why_size)
 {
-    size_t expected = rg_contact_state_size(n, inputs, parameters, n_lags, far_values);
+    size_t expected = rg_contact_state_size(n, inputs, parameters, n_lags, far_values, defects);
     if (size != expected) {
         snprintf(why, why_size, "FMU state rejected: %zu bytes, expected %zu", size, expected);
         return -1;
