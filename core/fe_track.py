@@ -8,7 +8,7 @@ C, D typed here literally (not railgreen.supports), in the assembled form
     [K_rail - w^2 M_rail - A, -B; -D, C] [q; q_s] = [f; 0].
 
 The element converges as O(h^2); :func:`fe_receptance` returns the Richardson extrapolation of two
-meshes, which removes the leading error term.
+meshes, which removes the leading error term. :func:`fe_moment` gives the rail's bending moment of an element.
 """
 
 from __future__ import annotations
@@ -61,7 +61,9 @@ def _rail_matrices(t: TrackParameters, n_nodes: int, h: float) -> tuple[sp.csr_m
     return k, m
 
 
-def _fe_single(t: TrackParameters, x: float, xi: float, f_hz: np.ndarray, n_bays: int, per_bay: int) -> np.ndarray:
+def _fe_solutions(t: TrackParameters, xi: float, f_hz: np.ndarray, n_bays: int, per_bay: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Mesh nodes (m) and the nodal solutions (nf, 3 nodes) of the rail's (u, v, theta) for a unit force at node xi."""
     h = t.d / per_bay
     n_nodes = n_bays * per_bay + 1
     nodes = -n_bays * t.d / 2 + h * np.arange(n_nodes)
@@ -69,10 +71,10 @@ def _fe_single(t: TrackParameters, x: float, xi: float, f_hz: np.ndarray, n_bays
     k_rail, m_rail = _rail_matrices(t, n_nodes, h)
     n_rail = 3 * n_nodes
     n_total = n_rail + 3 * n_bays
-    node_r, node_s = (int(np.argmin(np.abs(nodes - p))) for p in (x, xi))
-    if not (np.isclose(nodes[node_r], x) and np.isclose(nodes[node_s], xi)):
-        raise ValueError("x and xi must be mesh nodes")
-    out = np.empty(f_hz.size, complex)
+    node_s = int(np.argmin(np.abs(nodes - xi)))
+    if not np.isclose(nodes[node_s], xi):
+        raise ValueError(f"xi = {xi} m must be a mesh node (nodes every {h:g} m from {nodes[0]:g} m)")
+    out = np.empty((f_hz.size, n_rail), complex)
     for n, f in enumerate(f_hz):
         omega = 2 * np.pi * f
         a, b, c, dmat = appendix_matrices(t, omega)
@@ -90,8 +92,30 @@ def _fe_single(t: TrackParameters, x: float, xi: float, f_hz: np.ndarray, n_bays
         system = (rail + supports).tocsc().astype(complex)
         load = np.zeros(n_total, complex)
         load[3 * node_s + 1] = 1.0
-        out[n] = spla.spsolve(system, load)[3 * node_r + 1]
-    return out
+        out[n] = spla.spsolve(system, load)[:n_rail]
+    return nodes, out
+
+
+def _fe_single(t: TrackParameters, x: float, xi: float, f_hz: np.ndarray, n_bays: int, per_bay: int) -> np.ndarray:
+    nodes, solutions = _fe_solutions(t, xi, f_hz, n_bays, per_bay)
+    node_r = int(np.argmin(np.abs(nodes - x)))
+    if not np.isclose(nodes[node_r], x):
+        raise ValueError("x and xi must be mesh nodes")
+    return solutions[:, 3 * node_r + 1]
+
+
+def fe_moment(t: TrackParameters, x: float, xi: float, f_hz: np.ndarray, n_bays: int = 80,
+              per_bay: int = 64) -> np.ndarray:
+    """The rail's sagging bending moment (N m/N) at the midpoint x of an element for a unit force at the node xi:
+    the element's -E I (theta_2 - theta_1) / h (constant over a linear-theta element; O(h^2) at its midpoint, also
+    beside a kink at a node). f_hz >= 0 (0: statics). No extrapolation: the midpoints move with the mesh."""
+    nodes, solutions = _fe_solutions(t, xi, np.asarray(f_hz, dtype=float), n_bays, per_bay)
+    h = nodes[1] - nodes[0]
+    element = int(np.floor((x - nodes[0]) / h))
+    if not (0 <= element < nodes.size - 1 and np.isclose(nodes[element] + h / 2, x)):
+        raise ValueError(f"x = {x} m must be an element midpoint (elements of {h:g} m from {nodes[0]:g} m)")
+    theta = solutions[:, 3 * element + 2], solutions[:, 3 * element + 5]
+    return -t.bending_stiffness * (theta[1] - theta[0]) / h
 
 
 def fe_receptance(t: TrackParameters, x: float, xi: float, f_hz: np.ndarray, n_bays: int = 80,

@@ -31,6 +31,11 @@ from .track import TrackParameters
 MIRROR = np.diag([-1.0, 1.0, -1.0])
 #: index of the vertical displacement/force in (u, v, theta)
 V = 1
+#: what a receptance reads at its receiver (the `response` of receptance.vertical_receptance): unit per newton, meaning
+RESPONSES = {
+    "w": ("m/N", "rail vertical displacement, positive down"),
+    "M": ("N m/N", "rail bending moment -E I dtheta/dx, sagging positive (a downward force sags the rail under it)"),
+}
 
 
 @dataclass(frozen=True)
@@ -89,6 +94,22 @@ def _bending_waves(track: TrackParameters, omega: np.ndarray, foundation: np.nda
     return k1, k2, c1, c2, 1 / (2 * ei * split)
 
 
+def check_response(response: str) -> None:
+    """Refuse a response that is not one of RESPONSES (ValueError naming it)."""
+    if response not in RESPONSES:
+        raise ValueError(f"response must be one of {', '.join(RESPONSES)}, got {response!r}")
+
+
+def response_row(track: TrackParameters, waves: FreeRailWaves, response: str) -> np.ndarray:
+    """What each wave of unit amplitude gives at the receiver, (nf, 3): its v (m/m) for "w", its sagging moment
+    -E I theta' = j k E I theta (N m/m) for "M" (the bar wave bends nothing). Both are even under the mirror
+    x -> -x (v is, theta and d/dx both change sign), so one row serves waves going either way."""
+    check_response(response)
+    if response == "w":
+        return waves.shapes[:, V, :]
+    return 1j * waves.k * track.bending_stiffness * waves.shapes[:, 2, :]
+
+
 def free_rail_waves(track: TrackParameters, omega: np.ndarray) -> FreeRailWaves:
     """Wavenumbers, shapes and point-force excitations of the free rail at angular frequencies omega (rad/s > 0)."""
     omega = np.atleast_1d(np.asarray(omega))
@@ -112,22 +133,41 @@ def free_rail_waves(track: TrackParameters, omega: np.ndarray) -> FreeRailWaves:
 
 
 def beam_on_foundation_receptance(track: TrackParameters, r: np.ndarray, omega: np.ndarray,
-                                  foundation: np.ndarray) -> np.ndarray:
-    """Vertical receptance (nf, nr), m/N, of the Timoshenko rail on a distributed vertical support.
+                                  foundation: np.ndarray, response: str = "w") -> np.ndarray:
+    """Receptance (nf, nr) of the Timoshenko rail on a distributed vertical support at distances r (m) from the force:
+    the displacement (m/N) or the sagging moment (N m/N) per `response` (RESPONSES).
 
     foundation: (nf,) complex stiffness per length, N/m^2 (e.g. the smeared support K_vv / d).
-    With a positive static foundation this is finite at omega -> 0, unlike the free rail.
+    With a positive static foundation this is finite at omega -> 0, unlike the free rail. The moment has its kink at
+    r = 0 (its slope jumps by the unit shear, 1/2 each side); the displacement its shear kink.
+    Each wave's rotation per unit force is -b_i (b_2 = -b_1, so theta(0) = 0), whatever the foundation (it acts on v).
     """
+    check_response(response)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
-    k1, k2, c1, c2, _ = _bending_waves(track, omega, np.asarray(foundation))
+    k1, k2, c1, c2, b1 = _bending_waves(track, omega, np.asarray(foundation))
     dist = np.abs(np.asarray(r, dtype=float))[None, :]
-    return c1[:, None] * np.exp(-1j * k1[:, None] * dist) + c2[:, None] * np.exp(-1j * k2[:, None] * dist)
+    wave1, wave2 = np.exp(-1j * k1[:, None] * dist), np.exp(-1j * k2[:, None] * dist)
+    if response == "w":
+        return c1[:, None] * wave1 + c2[:, None] * wave2
+    moment = -1j * track.bending_stiffness * b1[:, None]  # -E I d/dx of theta = -b1 (wave1 - wave2), x > 0
+    return moment * (k1[:, None] * wave1 - k2[:, None] * wave2)
 
 
 def free_rail_receptance(track: TrackParameters, x: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Free-rail receptance H(x) (nf, nx, 3, 3): displacement (u, v, theta) at x per unit force at 0, m/N etc."""
     waves = free_rail_waves(track, omega)
     return receptance_from_waves(waves, np.asarray(x, dtype=float))
+
+
+def response_from_waves(waves: FreeRailWaves, row: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The free rail's response (a mirror-even `row` of :func:`response_row`) at offsets x (any shape) per unit
+    generalised force (f_u, f_v, f_theta) at 0: (nf, *x.shape, 3)."""
+    x = np.asarray(x, dtype=float)
+    prop = waves.propagator(np.abs(x))  # (nf, *x, 3)
+    nd = x.ndim
+    amp = waves.excitation.reshape(waves.excitation.shape[:1] + (1,) * nd + (3, 3))
+    out = np.einsum("fi,f...i,f...ib->f...b", row, prop, amp)
+    return np.where((x < 0)[None, ..., None], out @ MIRROR, out)
 
 
 def receptance_from_waves(waves: FreeRailWaves, x: np.ndarray) -> np.ndarray:

@@ -53,15 +53,16 @@ class Band:
 
 
 def receptance_with_static(track: TrackParameters, x: np.ndarray, xi: np.ndarray, f_hz: np.ndarray,
-                           n_sleepers: int | None = None) -> np.ndarray:
-    """Receptance (nf, nx, nxi), m/N, at frequencies f_hz >= 0; rows with f = 0 hold the static flexibility."""
+                           n_sleepers: int | None = None, response: str = "w") -> np.ndarray:
+    """Receptance (nf, nx, nxi), m/N (or N m/N for `response` "M", the rail's sagging moment), at frequencies
+    f_hz >= 0; rows with f = 0 hold the static flexibility."""
     f_hz = np.asarray(f_hz, dtype=float)
     out = np.empty((f_hz.size, np.size(x), np.size(xi)), complex)
     static = f_hz == 0
     if np.any(static):
-        out[static] = static_receptance(track, x, xi, n_sleepers)
+        out[static] = static_receptance(track, x, xi, n_sleepers, response)
     if not np.all(static):
-        out[~static] = vertical_receptance(track, x, xi, f_hz[~static], n_sleepers)
+        out[~static] = vertical_receptance(track, x, xi, f_hz[~static], n_sleepers, response)
     return out
 
 

@@ -68,6 +68,7 @@ KERNEL_QUANTITIES = {
     "z_sleeper": ("m", "sleeper vertical displacement, positive down"),
     "Q_pad": ("N", "vertical rail-seat force (rail pad on sleeper), positive pressing the sleeper down"),
     "Q_ballast": ("N", "vertical ballast force (sleeper on ballast), positive pressing the ballast"),
+    "M": ("N m", "rail bending moment, sagging positive"),
 }
 SLEEPER_QUANTITIES = ("Q_pad", "Q_ballast", "z_sleeper")
 FILE_MAGIC = b"RGKERNEL"

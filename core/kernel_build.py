@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .free_rail import beam_on_foundation_receptance
+from .free_rail import RESPONSES, beam_on_foundation_receptance
 from .green import Band, green_from_receptance, receptance_with_static
 from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings, _stencil, expand_arrays, range_taper
 from .receptance import STATIC_HZ
@@ -24,6 +24,9 @@ ACCURACY_SAMPLES = 24
 #: decimated samples ESPRIT reads at most (the poles of a long memory come from its first part; the residues
 #: are fitted over all of it): bounds the Hankel SVD
 ESPRIT_SAMPLES = 1024
+#: m: how far inside its bay a bay's right-end node reads a quantity that jumps at the sleeper there (the moment: the
+#: support's point moment); the moment's slope (<= 1/2 N m/N per m statically) makes that a 1e-9 relative change
+INSIDE_BAY = 1e-9
 
 
 def _discrete(receptance: np.ndarray, band: Band, settings: KernelSettings) -> np.ndarray:
@@ -118,14 +121,31 @@ def fit_far_field(arrays: dict[str, np.ndarray], settings: KernelSettings, spaci
                              "max_error_over_peak": float(np.max(np.abs(error)) / peak)}
 
 
+def quantity_response(quantity: str) -> str:
+    """The receptance a kernel of `quantity` tabulates (free_rail.RESPONSES): its own for the moment M, the
+    displacement's (times quantity_factor) for the others."""
+    return quantity if quantity in RESPONSES else "w"
+
+
 def quantity_factor(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> np.ndarray:
-    """What the receptance is multiplied by for a kernel of `quantity` (kernel.KERNEL_QUANTITIES), (nf,): 1 for w,
-    j omega for v, -omega^2 for a, the sleeper's transfer from the rail displacement at its seat for the sleeper
-    quantities (supports.sleeper_quantity_factor). f = 0 is the static row."""
+    """What the receptance (quantity_response) is multiplied by for a kernel of `quantity` (kernel.KERNEL_QUANTITIES),
+    (nf,): 1 for w and M, j omega for v, -omega^2 for a, the sleeper's transfer from the rail displacement at its
+    seat for the sleeper quantities (supports.sleeper_quantity_factor). f = 0 is the static row."""
     omega = 2 * np.pi * np.asarray(f_hz, dtype=float)
     if quantity in SLEEPER_QUANTITIES:
         return sleeper_quantity_factor(track, quantity, omega)
-    return {"w": np.ones_like(omega, complex), "v": 1j * omega, "a": -(omega**2) + 0j}[quantity]
+    one = np.ones_like(omega, complex)
+    return {"w": one, "M": one, "v": 1j * omega, "a": -(omega**2) + 0j}[quantity]
+
+
+def _table_receivers(offsets: np.ndarray, nodes: np.ndarray, d: float, quantity: str) -> np.ndarray:
+    """The receivers of the support table, (bays * nodes,) m: each bay's nodes from its left sleeper to its right one.
+    A sleeper is both bays' end; the receptance reads the bay on its right there, so for the moment (which jumps at
+    a sleeper) the right-end nodes move INSIDE_BAY into their own bay."""
+    local = nodes.copy()
+    if quantity_response(quantity) == "M":
+        local[-1] -= INSIDE_BAY
+    return ((offsets[:, None] - 0.5) * d + local[None, :]).ravel()
 
 
 def _reference_foundation(track: TrackParameters, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -145,25 +165,27 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     half = intervals // 2 + 1
     bays = math.ceil(settings.influence_range / d) + 1  # every pair with |x - xi| <= range is covered
     offsets = np.arange(-bays, bays + 1)
-    receivers = ((offsets[:, None] - 0.5) * d + nodes[None, :]).ravel()
+    receivers = _table_receivers(offsets, nodes, d, settings.quantity)
     sources = -0.5 * d + nodes[:half]
     band = Band(settings.f_max, settings.df)
     f = band.frequencies
     omega, foundation = _reference_foundation(track, f)
     factor = quantity_factor(track, settings.quantity, f)
+    response = quantity_response(settings.quantity)
     r_nodes = settings.reference_step * np.arange(math.ceil((bays + 1) * d / settings.reference_step) + 1)
     started = time.perf_counter()
     bar = tqdm(total=6, desc="kernel", unit="stage", disable=not progress)
 
-    full = receptance_with_static(track, receivers, sources, f)
+    full = receptance_with_static(track, receivers, sources, f, response=response)
     bar.update()
     pair_distance = np.abs(receivers[:, None] - sources[None, :]).ravel()
-    reference_pairs = beam_on_foundation_receptance(track, pair_distance, omega, foundation).reshape(full.shape)
+    reference_pairs = beam_on_foundation_receptance(track, pair_distance, omega, foundation, response).reshape(
+        full.shape)
     support = _discrete((full - reference_pairs) * factor[:, None, None], band, settings)
     support = support.reshape(settings.n_lags, offsets.size, nodes.size, half).transpose(0, 1, 3, 2)
     bar.update()
-    reference = _discrete(beam_on_foundation_receptance(track, r_nodes, omega, foundation) * factor[:, None], band,
-                          settings)
+    reference = _discrete(beam_on_foundation_receptance(track, r_nodes, omega, foundation, response)
+                          * factor[:, None], band, settings)
     bar.update()
     time_basis, space_basis, svd_error = _compress(support, settings.svd_tolerance)
     reference_time, reference_space, reference_error = _compress(reference, settings.svd_tolerance)
@@ -214,7 +236,8 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     receivers[:4] = sources[:4] + rng.uniform(-0.02, 0.02, 4)  # near the x = xi kink
     band = Band(settings.f_max, settings.df)
     factor = quantity_factor(track, settings.quantity, band.frequencies)[:, None, None]
-    direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies) * factor, band, settings)
+    direct = _discrete(receptance_with_static(track, receivers, sources, band.frequencies,
+                                              response=quantity_response(settings.quantity)) * factor, band, settings)
     direct *= range_taper(np.abs(receivers[:, None] - sources[None, :]), settings.influence_range, settings.taper)
     lags = np.arange(settings.n_lags)[:, None, None]
     table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .free_rail import V, FreeRailWaves, free_rail_waves, receptance_from_waves
+from .free_rail import (V, FreeRailWaves, check_response, free_rail_waves, receptance_from_waves, response_from_waves,
+                        response_row)
 from .supports import support_stiffness
 from .track import TrackParameters
 
@@ -138,8 +139,9 @@ def _contiguous_groups(bays: np.ndarray) -> list[tuple[int, slice]]:
     return [(int(bays[a]), slice(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
-def _periodic_sorted(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """Infinite-track receptance (nf, nx, nxi) for x and xi sorted by bay."""
+def _periodic_sorted(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray, row: np.ndarray) -> np.ndarray:
+    """Infinite-track receptance (nf, nx, nxi) for x and xi sorted by bay; row: what each wave gives at a receiver
+    (free_rail.response_row, (nf, 3))."""
     d, waves = pt.spacing, pt.waves
     bay_r, y = _bay_coordinates(x, d)
     bay_s, p = _bay_coordinates(xi, d)
@@ -155,11 +157,11 @@ def _periodic_sorted(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray) -> np.nda
     a0 = (tau_q * g) @ np.swapaxes(solve @ refl_tau @ refl, 1, 2) + (tau_p * g) @ np.swapaxes(solve @ refl, 1, 2)
     # a0: (nf, ns, 3), right-going waves leaving the source bay's left sleeper
     b1 = (tau_d * a0 + tau_q * g) @ np.swapaxes(refl, 1, 2)  # left-going, leaving the right sleeper
-    shape_v = waves.shapes[:, None, V, :]  # (nf, 1, 3): v of each wave (mirror-invariant)
+    shape_r = row[:, None, :]  # (nf, 1, 3): the response to each wave (mirror-invariant)
 
     def bay_row(local: np.ndarray) -> np.ndarray:
-        """Psi_v(y) T: v at distance y from the bay's sleeper nearer the source per arriving amplitude."""
-        psi = shape_v * waves.propagator(local) + (shape_v * waves.propagator(d - local)) @ refl_tau
+        """Psi(y) T: the response at distance y from the bay's sleeper nearer the source per arriving amplitude."""
+        psi = shape_r * waves.propagator(local) + (shape_r * waves.propagator(d - local)) @ refl_tau
         return psi @ transfer
 
     rows = {1: bay_row(y), -1: bay_row(d - y)}
@@ -177,7 +179,7 @@ def _periodic_sorted(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray) -> np.nda
             n = bay_a - bay_b
             if n == 0:
                 out[:, rec, src] = _source_bay_block(waves, d, y[rec], p[src], a0[:, src], b1[:, src],
-                                                     tau_p[:, src], tau_q[:, src], g, shape_v)
+                                                     tau_p[:, src], tau_q[:, src], g, shape_r)
             else:
                 side = 1 if n > 0 else -1
                 left = rows[side][:, rec] @ powers[abs(n) - 1]
@@ -187,7 +189,7 @@ def _periodic_sorted(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray) -> np.nda
 
 def _source_bay_block(waves: FreeRailWaves, d: float, y: np.ndarray, p: np.ndarray, a0: np.ndarray,
                       b1: np.ndarray, tau_p: np.ndarray, tau_q: np.ndarray, g: np.ndarray,
-                      shape_v: np.ndarray) -> np.ndarray:
+                      shape_r: np.ndarray) -> np.ndarray:
     """Receivers in the source's bay: direct and once-reflected waves, (nf, ny, np)."""
     below = (y[:, None] <= p[None, :])[None, :, :, None]
     gap = waves.propagator(np.abs(y[:, None] - p[None, :]))  # (nf, ny, np, 3)
@@ -196,14 +198,14 @@ def _source_bay_block(waves: FreeRailWaves, d: float, y: np.ndarray, p: np.ndarr
     a0, b1 = a0[:, None], b1[:, None]
     right_going = np.where(below, from_left * a0, gap * (tau_p[:, None] * a0 + g[:, None]))
     left_going = np.where(below, gap * (tau_q[:, None] * b1 + g[:, None]), from_right * b1)
-    return np.einsum("fija,fa->fij", right_going + left_going, shape_v[:, 0])
+    return np.einsum("fija,fa->fij", right_going + left_going, shape_r[:, 0])
 
 
-def _periodic_chunk(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
+def _periodic_chunk(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray, row: np.ndarray) -> np.ndarray:
     """Infinite-track receptance for one frequency chunk: (nf, nx, nxi), any point order."""
     order_r = np.argsort(np.floor(x / pt.spacing + 0.5), kind="stable")
     order_s = np.argsort(np.floor(xi / pt.spacing + 0.5), kind="stable")
-    out = _periodic_sorted(pt, x[order_r], xi[order_s])
+    out = _periodic_sorted(pt, x[order_r], xi[order_s], row)
     if np.any(order_r != np.arange(x.size)):
         out[:, order_r] = out.copy()
     if np.any(order_s != np.arange(xi.size)):
@@ -212,7 +214,7 @@ def _periodic_chunk(pt: PeriodicTrack, x: np.ndarray, xi: np.ndarray) -> np.ndar
 
 
 def _truncated_chunk(track: TrackParameters, x: np.ndarray, xi: np.ndarray, omega: np.ndarray,
-                     n_sleepers: int) -> np.ndarray:
+                     n_sleepers: int, response: str) -> np.ndarray:
     """Receptance with n_sleepers supports on a free infinite rail (paper eqs. 23-24): (nf, nx, nxi)."""
     waves = free_rail_waves(track, omega)
     stiffness = support_stiffness(track, omega)
@@ -225,8 +227,9 @@ def _truncated_chunk(track: TrackParameters, x: np.ndarray, xi: np.ndarray, omeg
     load = load.transpose(0, 1, 3, 2).reshape(nf, 3 * n, xi.size)
     q = np.linalg.solve(system, load).reshape(nf, n, 3, xi.size)
     reaction = np.einsum("fab,fnbs->fnas", stiffness, q)
-    h_rs = receptance_from_waves(waves, x[:, None] - s[None, :])[:, :, :, V, :]  # (nf, nr, n, 3)
-    direct = receptance_from_waves(waves, x[:, None] - xi[None, :])[..., V, V]
+    row = response_row(track, waves, response)
+    h_rs = response_from_waves(waves, row, x[:, None] - s[None, :])  # (nf, nr, n, 3)
+    direct = response_from_waves(waves, row, x[:, None] - xi[None, :])[..., V]
     return direct - np.einsum("frna,fnas->frs", h_rs, reaction)
 
 
@@ -238,13 +241,17 @@ def _as_points(values: np.ndarray | float, name: str) -> np.ndarray:
 
 
 def vertical_receptance(track: TrackParameters, x: np.ndarray | float, xi: np.ndarray | float,
-                        f_hz: np.ndarray | float, n_sleepers: int | None = None) -> np.ndarray:
+                        f_hz: np.ndarray | float, n_sleepers: int | None = None, response: str = "w") -> np.ndarray:
     """Rail vertical receptance R(x, xi, f), m/N: displacement at x (down) per unit downward force at xi.
 
     x: (nx,) receivers, m; xi: (nxi,) sources, m; f_hz: (nf,) frequencies, Hz, > 0.
     n_sleepers: None for the infinite periodic track (exact), or N for the paper's truncated sector.
+    response: "w" the displacement (m/N); "M" the rail's bending moment -E I dtheta/dx at x (N m/N, sagging
+    positive: free_rail.RESPONSES). The supports' point moments make M jump at a sleeper: a receiver exactly at one
+    reads the bay on its right (x = (k + 1/2) d is bay k + 1's left end).
     Returns (nf, nx, nxi) complex, time factor exp(j 2 pi f t).
     """
+    check_response(response)
     x, xi = _as_points(x, "x"), _as_points(xi, "xi")
     f_hz = np.atleast_1d(np.asarray(f_hz, dtype=float))
     if f_hz.ndim != 1 or np.any(~np.isfinite(f_hz)) or np.any(f_hz <= 0):
@@ -258,13 +265,15 @@ def vertical_receptance(track: TrackParameters, x: np.ndarray | float, xi: np.nd
     for start in range(0, omega.size, chunk):
         part = slice(start, start + chunk)
         if n_sleepers is None:
-            out[part] = _periodic_chunk(periodic_track(track, omega[part]), x, xi)
+            pt = periodic_track(track, omega[part])
+            out[part] = _periodic_chunk(pt, x, xi, response_row(track, pt.waves, response))
         else:
-            out[part] = _truncated_chunk(track, x, xi, omega[part], int(n_sleepers))
+            out[part] = _truncated_chunk(track, x, xi, omega[part], int(n_sleepers), response)
     return out
 
 
 def static_receptance(track: TrackParameters, x: np.ndarray | float, xi: np.ndarray | float,
-                      n_sleepers: int | None = None) -> np.ndarray:
-    """Static vertical flexibility (m/N), (nx, nxi): the real part of the receptance at STATIC_HZ."""
-    return vertical_receptance(track, x, xi, STATIC_HZ, n_sleepers)[0].real
+                      n_sleepers: int | None = None, response: str = "w") -> np.ndarray:
+    """Static vertical flexibility (m/N) or moment (N m/N, `response` "M"), (nx, nxi): the real part of the
+    receptance at STATIC_HZ."""
+    return vertical_receptance(track, x, xi, STATIC_HZ, n_sleepers, response)[0].real
