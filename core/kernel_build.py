@@ -24,7 +24,7 @@ ACCURACY_SAMPLES = 24
 #: decimated samples ESPRIT reads at most (the poles of a long memory come from its first part; the residues
 #: are fitted over all of it): bounds the Hankel SVD
 ESPRIT_SAMPLES = 1024
-#: m: how far inside its bay a bay's right-end node reads a quantity that jumps at the sleeper there (the moment: the
+#: m: how far inside its bay a bay's end node reads a quantity that jumps at the sleeper there (the moment: the
 #: support's point moment); the moment's slope (<= 1/2 N m/N per m statically) makes that a 1e-9 relative change
 INSIDE_BAY = 1e-9
 
@@ -140,11 +140,11 @@ def quantity_factor(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> 
 
 def _table_receivers(offsets: np.ndarray, nodes: np.ndarray, d: float, quantity: str) -> np.ndarray:
     """The receivers of the support table, (bays * nodes,) m: each bay's nodes from its left sleeper to its right one.
-    A sleeper is both bays' end; the receptance reads the bay on its right there, so for the moment (which jumps at
-    a sleeper) the right-end nodes move INSIDE_BAY into their own bay."""
+    A sleeper is both bays' end, and which bay the receptance reads there is up to rounding; the moment jumps at a
+    sleeper, so for it the end nodes move INSIDE_BAY into their own bay."""
     local = nodes.copy()
     if quantity_response(quantity) == "M":
-        local[-1] -= INSIDE_BAY
+        local[[0, -1]] += [INSIDE_BAY, -INSIDE_BAY]
     return ((offsets[:, None] - 0.5) * d + local[None, :]).ravel()
 
 

@@ -247,8 +247,9 @@ def vertical_receptance(track: TrackParameters, x: np.ndarray | float, xi: np.nd
     x: (nx,) receivers, m; xi: (nxi,) sources, m; f_hz: (nf,) frequencies, Hz, > 0.
     n_sleepers: None for the infinite periodic track (exact), or N for the paper's truncated sector.
     response: "w" the displacement (m/N); "M" the rail's bending moment -E I dtheta/dx at x (N m/N, sagging
-    positive: free_rail.RESPONSES). The supports' point moments make M jump at a sleeper: a receiver exactly at one
-    reads the bay on its right (x = (k + 1/2) d is bay k + 1's left end).
+    positive: free_rail.RESPONSES). The supports' point moments make M jump at a sleeper (0.7 % of the moment under
+    a static load for the paper track): a receiver exactly at one reads the limit from either side, as rounding of
+    x / d puts it in a bay.
     Returns (nf, nx, nxi) complex, time factor exp(j 2 pi f t).
     """
     check_response(response)
