@@ -60,6 +60,20 @@ def test_fe_moment_converges_to_railgreen(track: TrackParameters, receiver: str)
     np.testing.assert_array_less(np.abs(4 * fine - coarse) / 3, 5e-4 * under_load)
 
 
+def test_moment_is_mirror_even_and_the_sector_agrees(track: TrackParameters) -> None:
+    """M(-x, -xi) = M(x, xi) (the moment is even under the mirror; the two sides use different code paths), and the
+    paper's 60-sleeper sector (a dense solve, no scattering) agrees with the periodic track to its truncation
+    (measured 2.5e-3 of the largest |M| at 2.2 kHz, as for w: docs/kernel.md)."""
+    points = np.array([0.0, 0.1, 0.3, 0.5, -1.3, 2.9, -4.2])
+    f = np.array([10.0, 148.0, 772.0, 2200.0])
+    periodic = vertical_receptance(track, points, points, f, response="M")
+    mirrored = vertical_receptance(track, -points, -points, f, response="M")
+    np.testing.assert_allclose(mirrored, periodic, rtol=0, atol=1e-12 * np.abs(periodic).max())
+    sector = vertical_receptance(track, points, points, f, n_sleepers=60, response="M")
+    peak = np.abs(periodic).max(axis=(1, 2), keepdims=True)
+    np.testing.assert_array_less(np.abs(sector - periodic) / peak, 5e-3)
+
+
 def test_static_moment_obeys_statics(track: TrackParameters) -> None:
     """A downward force sags the rail under it (M > 0); no load acts between it and the next sleepers, so the moment
     is linear there with slope -/+ F/2 (the shear each side, by symmetry): exactly, to the receptance's rounding."""
