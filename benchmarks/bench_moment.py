@@ -46,7 +46,8 @@ def fe_table(track) -> None:
             x = place(track.d / per_bay)
             differences.append(fe_moment(track, x, 0.0, FREQUENCIES, n_bays=80, per_bay=per_bay)
                                - moment(track, x, 0.0, FREQUENCIES))
-            print(f"  {name:21s} {per_bay:4d}/span ", " ".join(f"{e:.1e}" for e in np.abs(differences[-1]) / under_load))
+            relative = np.abs(differences[-1]) / under_load
+            print(f"  {name:21s} {per_bay:4d}/span ", " ".join(f"{e:.1e}" for e in relative))
         richardson = np.abs(4 * differences[-1] - differences[-2]) / 3
         print(f"  {name:21s} Richardson", " ".join(f"{e:.1e}" for e in richardson / under_load))
 
@@ -68,8 +69,9 @@ def kernel_table(track) -> None:
     for name, settings in (("coarse", KernelSettings(dt=1e-4, f_max=PAPER_F_MAX_HZ, quantity="M")),
                            ("default", KernelSettings(quantity="M"))):
         meta = cached_kernel(track, settings, CACHE)[0].metadata
+        accuracy = meta["accuracy"]
         print(f"M kernel, {name} (f_max {settings.f_max:g} Hz, dt {settings.dt:g} s): interpolation "
-              f"{meta['accuracy']['max_error_over_peak']:.1e}, static sum {meta['accuracy']['static_error_over_static_peak']:.1e}, "
+              f"{accuracy['max_error_over_peak']:.1e}, static sum {accuracy['static_error_over_static_peak']:.1e}, "
               f"far-field fit {meta['far_field']['max_error_over_peak']:.1e} ({meta['far_field']['poles']} poles), "
               f"SVD rank {meta['svd_rank']}, at the taper's start {meta['peak_at_range_over_peak']:.1%} of the peak, "
               f"{meta['stored_bytes'] / 1e6:.1f} MB, built in {meta['build_seconds']:.0f} s")
