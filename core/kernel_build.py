@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .free_rail import beam_on_foundation_receptance
+from .free_rail import RESPONSES, beam_on_foundation_receptance
 from .green import Band, green_from_receptance, receptance_with_static
 from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings, _stencil, expand_arrays, range_taper
 from .receptance import STATIC_HZ
@@ -24,6 +24,9 @@ ACCURACY_SAMPLES = 24
 #: decimated samples ESPRIT reads at most (the poles of a long memory come from its first part; the residues
 #: are fitted over all of it): bounds the Hankel SVD
 ESPRIT_SAMPLES = 1024
+#: m: how far inside its bay a bay's end node reads a quantity that jumps at the sleeper there (the moment: the
+#: support's point moment); the moment's slope (<= 1/2 N m/N per m statically) makes that a 1e-9 relative change
+INSIDE_BAY = 1e-9
 
 
 def _discrete(receptance: np.ndarray, band: Band, settings: KernelSettings) -> np.ndarray:
@@ -118,19 +121,25 @@ def fit_far_field(arrays: dict[str, np.ndarray], settings: KernelSettings, spaci
                              "max_error_over_peak": float(np.max(np.abs(error)) / peak)}
 
 
+def quantity_response(quantity: str) -> str:
+    """The receptance a kernel of `quantity` tabulates (free_rail.RESPONSES): its own for the moment M, the
+    displacement's for the others."""
+    return quantity if quantity in RESPONSES else "w"
+
+
 def quantity_parts(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> tuple[np.ndarray, float, str | None]:
-    """(R, c, base): a `quantity` kernel (kernel.KERNEL_QUANTITIES) is that of the receptance times R(f) (nf,), plus
-    c times the lag derivative (:func:`_lag_derivative`) of the `base` quantity's kernel. The time derivative of a
-    moving load's response is the discrete kernel's lag derivative, not the band-limited j omega H: that misses the
-    band-limited g(x, xi, 0) F(t) term, which carries the kink of the response as a load passes the receiver (the
-    rail's shear slope jump under it; for Q_pad the pad damper's jump c_pad v F / (kappa G A))."""
+    """(R, c, base): a `quantity` kernel (kernel.KERNEL_QUANTITIES) is that of its receptance (quantity_response)
+    times R(f) (nf,), plus c times the lag derivative (:func:`_lag_derivative`) of the `base` quantity's kernel. The
+    time derivative of a moving load's response is the discrete kernel's lag derivative, not the band-limited
+    j omega H: that misses the band-limited g(x, xi, 0) F(t) term, which carries the kink of the response as a load
+    passes the receiver (the rail's shear slope jump under it; for Q_pad the pad damper's jump c_pad v F / (kappa G A))."""
     omega = 2 * np.pi * np.asarray(f_hz, dtype=float)
     if quantity == "Q_pad":  # K_vv = j omega c_pad + a bounded remainder
         return sleeper_quantity_factor(track, quantity, omega) - 1j * omega * track.c_rz, track.c_rz, "w"
     if quantity in SLEEPER_QUANTITIES:
         return sleeper_quantity_factor(track, quantity, omega), 0.0, None
-    return {"w": (np.ones_like(omega, complex), 0.0, None), "v": (np.zeros_like(omega, complex), 1.0, "w"),
-            "a": (np.zeros_like(omega, complex), 1.0, "v")}[quantity]
+    one, zero = np.ones_like(omega, complex), np.zeros_like(omega, complex)
+    return {"w": (one, 0.0, None), "M": (one, 0.0, None), "v": (zero, 1.0, "w"), "a": (zero, 1.0, "v")}[quantity]
 
 
 def _lag_derivative(table: np.ndarray, dt: float) -> np.ndarray:
@@ -145,13 +154,23 @@ def _lag_derivative(table: np.ndarray, dt: float) -> np.ndarray:
 
 def quantity_table(track: TrackParameters, quantity: str, receptance: np.ndarray, band: Band,
                    settings: KernelSettings) -> np.ndarray:
-    """The discrete kernel (M, ...) of `quantity` from the displacement receptance (nf, ...) on the band's grid."""
+    """The discrete kernel (M, ...) of `quantity` from its receptance (nf, ...) on the band's grid."""
     factor, coefficient, base = quantity_parts(track, quantity, band.frequencies)
     shape = (-1,) + (1,) * (receptance.ndim - 1)
     table = _discrete(receptance * factor.reshape(shape), band, settings)
     if base is not None:
         table += coefficient * _lag_derivative(quantity_table(track, base, receptance, band, settings), settings.dt)
     return table
+
+
+def _table_receivers(offsets: np.ndarray, nodes: np.ndarray, d: float, quantity: str) -> np.ndarray:
+    """The receivers of the support table, (bays * nodes,) m: each bay's nodes from its left sleeper to its right one.
+    A sleeper is both bays' end, and which bay the receptance reads there is up to rounding; the moment jumps at a
+    sleeper, so for it the end nodes move INSIDE_BAY into their own bay."""
+    local = nodes.copy()
+    if quantity_response(quantity) == "M":
+        local[[0, -1]] += [INSIDE_BAY, -INSIDE_BAY]
+    return ((offsets[:, None] - 0.5) * d + local[None, :]).ravel()
 
 
 def _reference_foundation(track: TrackParameters, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -171,24 +190,26 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     half = intervals // 2 + 1
     bays = math.ceil(settings.influence_range / d) + 1  # every pair with |x - xi| <= range is covered
     offsets = np.arange(-bays, bays + 1)
-    receivers = ((offsets[:, None] - 0.5) * d + nodes[None, :]).ravel()
+    receivers = _table_receivers(offsets, nodes, d, settings.quantity)
     sources = -0.5 * d + nodes[:half]
     band = Band(settings.f_max, settings.df)
     f = band.frequencies
     omega, foundation = _reference_foundation(track, f)
+    response = quantity_response(settings.quantity)
     r_nodes = settings.reference_step * np.arange(math.ceil((bays + 1) * d / settings.reference_step) + 1)
     started = time.perf_counter()
     bar = tqdm(total=6, desc="kernel", unit="stage", disable=not progress)
 
-    full = receptance_with_static(track, receivers, sources, f)
+    full = receptance_with_static(track, receivers, sources, f, response=response)
     bar.update()
     pair_distance = np.abs(receivers[:, None] - sources[None, :]).ravel()
-    reference_pairs = beam_on_foundation_receptance(track, pair_distance, omega, foundation).reshape(full.shape)
+    reference_pairs = beam_on_foundation_receptance(track, pair_distance, omega, foundation, response).reshape(
+        full.shape)
     support = quantity_table(track, settings.quantity, full - reference_pairs, band, settings)
     support = support.reshape(settings.n_lags, offsets.size, nodes.size, half).transpose(0, 1, 3, 2)
     bar.update()
-    reference = quantity_table(track, settings.quantity, beam_on_foundation_receptance(track, r_nodes, omega, foundation),
-                               band, settings)
+    reference = quantity_table(track, settings.quantity,
+                               beam_on_foundation_receptance(track, r_nodes, omega, foundation, response), band, settings)
     bar.update()
     time_basis, space_basis, svd_error = _compress(support, settings.svd_tolerance)
     reference_time, reference_space, reference_error = _compress(reference, settings.svd_tolerance)
@@ -238,8 +259,9 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     receivers = rng.uniform(-settings.influence_range + 1.5 * d, settings.influence_range - 1.5 * d, ACCURACY_SAMPLES)
     receivers[:4] = sources[:4] + rng.uniform(-0.02, 0.02, 4)  # near the x = xi kink
     band = Band(settings.f_max, settings.df)
-    direct = quantity_table(track, settings.quantity, receptance_with_static(track, receivers, sources, band.frequencies),
-                            band, settings)
+    direct = quantity_table(track, settings.quantity,
+                            receptance_with_static(track, receivers, sources, band.frequencies,
+                                                   response=quantity_response(settings.quantity)), band, settings)
     direct *= range_taper(np.abs(receivers[:, None] - sources[None, :]), settings.influence_range, settings.taper)
     lags = np.arange(settings.n_lags)[:, None, None]
     table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)
