@@ -39,7 +39,7 @@ import struct
 
 import numpy as np
 
-from .kernel import GreenKernel
+from .kernel import SLEEPER_QUANTITIES, GreenKernel
 from .streaming import LONGEST_RAMP, RailStream, StepRefused, format_real, step_samples
 
 #: |value| limit of each real variable, in its unit (N, m, m/s, m): beyond it positions lose their meaning
@@ -48,9 +48,9 @@ FLAGS = ("start_static", "cross_coupling", "delayed_inputs")
 #: the inputs, in the order of their derivatives (set_derivative) and of their extrapolation checks
 INPUTS = ("F", "x", "v")
 STATE_MAGIC = b"RGSTATE\0"
-STATE_VERSION = 6  # 6: the last communication point's x and step (the speed of a contact without v)
-#: magic, version, contacts, observers, fast method (0/1), n_lags, head, interval, steps_done, the three flags, pad,
-#: kernel hash
+STATE_VERSION = 7  # 7: the sleepers' far fields (6: the last communication point's x and step)
+#: magic, version, contacts, observers, fast method (0/1), n_lags, head, interval, steps_done, the three flags, the
+#: number of sleepers, kernel hash
 STATE_HEADER = struct.Struct("<8s4I4q4i64s")
 
 
@@ -92,17 +92,32 @@ def kernel_hash_bytes(kernel: GreenKernel) -> bytes:
     return str(kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]
 
 
+def sleeper_streams(kernels: tuple[GreenKernel, ...], contacts: int, sleepers: tuple[float, ...],
+                    method: str) -> list[RailStream]:
+    """One stream per sleeper quantity (its kernel, in :data:`~railgreen.kernel.SLEEPER_QUANTITIES` order) observing
+    the sleepers (m); ValueError if the kernels are not those quantities'."""
+    quantities = tuple(k.metadata.get("settings", {}).get("quantity", "w") for k in kernels)
+    if quantities != SLEEPER_QUANTITIES:
+        raise ValueError(f"sleeper outputs need kernels of {', '.join(SLEEPER_QUANTITIES)}, got {quantities}")
+    return [RailStream(kernel, contacts, sleepers, method=method) for kernel in kernels]
+
+
 class RailTrackModel:
     """The RailTrack FMU's behaviour for N contacts and fixed observers, on one kernel."""
 
     def __init__(self, kernel: GreenKernel, contacts: int, observers: tuple[float, ...] = (),
-                 initial_positions: tuple[float, ...] | None = None, method: str = "fast") -> None:
+                 initial_positions: tuple[float, ...] | None = None, method: str = "fast",
+                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = ()) -> None:
+        """sleepers: positions (m, at (k + 1/2) d) whose rail-seat force, ballast force and displacement are outputs,
+        read from sleeper_kernels (kernels of :data:`~railgreen.kernel.SLEEPER_QUANTITIES`, in that order)."""
         self.kernel, self.contacts = kernel, int(contacts)
         self.start_observers = tuple(float(x) for x in observers)
         self.start_positions = tuple(float(x) for x in (initial_positions or (0.0,) * self.contacts))
         if len(self.start_positions) != self.contacts:
             raise ValueError(f"{len(self.start_positions)} initial positions for {self.contacts} contacts")
         self.stream = RailStream(kernel, self.contacts, self.start_observers, method=method)
+        self.sleepers = tuple(float(x) for x in sleepers)
+        self.sleeper_streams = sleeper_streams(sleeper_kernels, self.contacts, self.sleepers, method) if sleepers else []
         self.reset()
 
     def reset(self) -> None:
@@ -136,7 +151,8 @@ class RailTrackModel:
         self.values[attribute][index] = float(value)
         self._outputs = self._coupling = None
         if self.initialized and attribute in ("F", "x"):
-            self.stream.set_input(0 if attribute == "F" else 1, index, float(value))
+            for stream in self._streams():
+                stream.set_input(0 if attribute == "F" else 1, index, float(value))
 
     def set_derivative(self, attribute: str, index: int, order: int, value: float, name: str | None = None) -> None:
         """The order-th time derivative of input attribute[index] at the current communication point, for the
@@ -167,12 +183,14 @@ class RailTrackModel:
         self._outputs = self._coupling = None
 
     def outputs(self) -> np.ndarray:
-        """w at the contacts, then at the observers (m): at the current time, or in the delayed mode after
-        its first step at the time of the (delayed) inputs."""
+        """w at the contacts, then at the observers (m), then per sleeper quantity (Q_pad N, Q_ballast N, z_sleeper
+        m) its values at the sleepers: at the current time, or in the delayed mode after its first step at the time
+        of the (delayed) inputs."""
         self._ensure_started()
         if self._outputs is None:
             delayed = self.flags["delayed_inputs"] and self.steps_done
-            self._outputs = self.stream.previous_displacements() if delayed else self.stream.displacements()
+            values = [s.previous_displacements() if delayed else s.displacements() for s in self._streams()]
+            self._outputs = np.concatenate([values[0], *(v[self.contacts:] for v in values[1:])])
         return self._outputs
 
     def coupling(self) -> np.ndarray:
@@ -204,12 +222,13 @@ class RailTrackModel:
                               f"communication step must be exactly the kernel time step {format_real(self.kernel.dt)} s")
             if self.steps_done == 0 and np.any(self._current() != self.started_with):
                 self._start_stream()  # the master set the inputs after initialization: start from those
-            self.stream.set_inputs(self.values["F"], self.values["x"])
-        self.stream.advance(samples)
+            self._set_stream_inputs()
+        for stream in self._streams():
+            stream.advance(samples)
         self.previous_x, self.previous_step = list(self.values["x"]), float(step_size)
         if ahead is not None:  # the inputs at the end of the step: the samples of the step ramp to them
             self.values.update(ahead)
-            self.stream.set_inputs(self.values["F"], self.values["x"])
+            self._set_stream_inputs()
         self._clear_derivatives()
         self.steps_done += 1
         self._outputs = self._coupling = None
@@ -240,11 +259,20 @@ class RailTrackModel:
         if not self.initialized:  # initialization mode: the start under the current values
             self._start_stream()
 
+    def _streams(self) -> list[RailStream]:
+        """The rail's stream and the sleepers' (one per sleeper quantity), fed the same inputs."""
+        return [self.stream, *self.sleeper_streams]
+
+    def _set_stream_inputs(self) -> None:
+        for stream in self._streams():
+            stream.set_inputs(self.values["F"], self.values["x"])
+
     def _start_stream(self) -> None:
         self.stream.observers = np.array(self.values["x_obs"])
-        self.stream.cross_coupling = self.flags["cross_coupling"]
         speeds = np.array(self.values["v"]) if self.flags["delayed_inputs"] else None
-        self.stream.start(self.values["F"], self.values["x"], static=self.flags["start_static"], speeds=speeds)
+        for stream in self._streams():
+            stream.cross_coupling = self.flags["cross_coupling"]
+            stream.start(self.values["F"], self.values["x"], static=self.flags["start_static"], speeds=speeds)
         self.started_with = self._current()
         self._outputs = self._coupling = None
 
@@ -265,8 +293,9 @@ class RailTrackModel:
         s = self.stream.snapshot()  # the live samples written, as the native runtime keeps them
         header = STATE_HEADER.pack(STATE_MAGIC, STATE_VERSION, self.contacts, len(self.start_observers), self._fast(),
                                    self.kernel.n_lags, s["head"], s["interval"], self.steps_done,
-                                   *(int(self.flags[f]) for f in FLAGS), 0, kernel_hash_bytes(self.kernel))
-        far = [] if s["far"] is None else [s["far"]]
+                                   *(int(self.flags[f]) for f in FLAGS), len(self.sleepers),
+                                   kernel_hash_bytes(self.kernel))
+        far = [] if s["far"] is None else [s["far"], *(stream.snapshot()["far"] for stream in self.sleeper_streams)]
         values = np.concatenate([s["force"].ravel(), s["position"].ravel(), s["inputs"].ravel(), s["anchor"].ravel(),
                                  self._current(), self.values["x_obs"], self.started_with, self.previous_x,
                                  [self.previous_step], *(self.derivatives[name] for name in INPUTS),
@@ -294,14 +323,15 @@ class RailTrackModel:
         self._unpack(fields, values)
 
     def _header_problem(self, fields: tuple) -> str | None:
-        magic, version, contacts, observers, fast, n_lags, head, interval, steps_done, *_, kernel = fields
+        magic, version, contacts, observers, fast, n_lags, head, interval, steps_done, *_, sleepers, kernel = fields
         if magic != STATE_MAGIC:
             return "not a railgreen state (bad magic)"
         if version != STATE_VERSION:
             return "state version differs from this runtime's"
-        if (contacts, observers, n_lags, fast, kernel) != (self.contacts, len(self.start_observers), self.kernel.n_lags,
-                                                           self._fast(), kernel_hash_bytes(self.kernel)):
-            return "state belongs to another kernel, method or number of contacts/observers"
+        if (contacts, observers, n_lags, fast, sleepers, kernel) != (
+                self.contacts, len(self.start_observers), self.kernel.n_lags, self._fast(), len(self.sleepers),
+                kernel_hash_bytes(self.kernel)):
+            return "state belongs to another kernel, method or number of contacts/observers/sleepers"
         if not (0 <= head < n_lags and 1 <= interval <= LONGEST_RAMP and steps_done >= 0):
             return "state counters out of range (corrupt state)"
         return None
@@ -322,14 +352,21 @@ class RailTrackModel:
         self.flags = dict(zip(FLAGS, (bool(start_static), bool(cross_coupling), bool(delayed_inputs))))
         self.steps_done, self.problem = int(steps_done), ""
         self.stream.observers = np.array(self.values["x_obs"])
-        self.stream.cross_coupling = self.flags["cross_coupling"]
-        self.stream.restore({"force": ring[0], "position": ring[1], "inputs": inputs.reshape(2, n),
-                             "anchor": anchor.reshape(2, n), "head": int(head), "interval": int(interval),
-                             "far": derivatives[6 * n:]})
+        fars = np.cumsum([0] + [self._stream_far_size(stream) for stream in self._streams()])
+        for stream, first, last in zip(self._streams(), fars[:-1], fars[1:]):
+            stream.cross_coupling = self.flags["cross_coupling"]
+            stream.restore({"force": ring[0], "position": ring[1], "inputs": inputs.reshape(2, n),
+                            "anchor": anchor.reshape(2, n), "head": int(head), "interval": int(interval),
+                            "far": derivatives[6 * n + first: 6 * n + last]})
         self._outputs = self._coupling = None
 
+    @staticmethod
+    def _stream_far_size(stream: RailStream) -> int:
+        return 0 if stream.far is None else stream.far.size()
+
     def _far_size(self) -> int:
-        return 0 if self.stream.far is None else self.stream.far.size()
+        """float64 values of the far fields in a state: the rail's, then each sleeper quantity's."""
+        return sum(self._stream_far_size(stream) for stream in self._streams())
 
     def _fast(self) -> int:
         return int(self.stream.method == "fast")
