@@ -23,7 +23,7 @@ import tempfile
 import time
 import uuid
 import zipfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -38,10 +38,10 @@ from .fmus.models.RailContact import variables as railcontact
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
 from .far_field import FarField
-from .kernel import GreenKernel, KernelSettings
+from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings
 from .kernel_build import cached_kernel
 from .streaming import METHODS
-from .track import TrackParameters, default_track_path
+from .track import TrackParameters, default_track_path, sleeper_positions
 from .wheel import WheelParameters
 
 PACKAGE = Path(__file__).resolve().parent  # railgreen/
@@ -73,6 +73,8 @@ class FmuSpec:
     state_check: tuple[str, str] = ("", "")  # (C file, expression) checking serialized states in the shim
     arrays3: dict[str, tuple[str, ...]] = field(default_factory=dict)  # FMI 3.0: size parameter -> its arrays
     macros: dict[str, str] = field(default_factory=dict)  # raw C definitions of the configuration header
+    #: (resources/ file, hash) of each kernel the native runtime acquires, the model's own kernel first (RG_KERNEL_FILES)
+    kernels: tuple[tuple[str, str], ...] = ()
 
     @property
     def folder(self) -> Path:
@@ -102,37 +104,61 @@ def guid_of(model_identifier: str) -> str:
 
 # ---- the RailTrack product ------------------------------------------------------------------------------
 def railtrack_config(*, contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...],
-                     kernel: GreenKernel, method: str) -> dict:
+                     kernel: GreenKernel, method: str, sleepers: tuple[float, ...] = (),
+                     sleeper_kernels: tuple[GreenKernel, ...] = ()) -> dict:
     """The one configuration of a RailTrack FMU (both runtimes read it: JSON or the generated C header);
-    far_values: the float64 values of the far field in a state (0 for the exact method)."""
+    sleepers: positions (m, at (k + 1/2) d) read from sleeper_kernels (one per SLEEPER_QUANTITIES, in that order);
+    far_values: the float64 values of the far fields in a state (the rail's, then each sleeper quantity's, as
+    RailTrackModel writes them; 0 for the exact method)."""
     if method not in METHODS:
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-    far_values = FarField(kernel, contacts, contacts + len(observers)).size() if method == "fast" else 0
+    if sleepers and len(sleeper_kernels) != len(SLEEPER_QUANTITIES):
+        raise ValueError(f"sleeper outputs need {len(SLEEPER_QUANTITIES)} kernels, got {len(sleeper_kernels)}")
+    far_fields = [(kernel, len(observers))] + ([(k, len(sleepers)) for k in sleeper_kernels] if sleepers else [])
+    far_values = sum(FarField(k, contacts, contacts + receivers).size() for k, receivers in far_fields)
     return {"contacts": contacts, "observers": list(observers), "initial_positions": list(initial_positions),
             "kernel_hash": kernel.metadata["kernel_hash"], "n_lags": kernel.n_lags, "fast": int(method == "fast"),
-            "far_values": far_values}
+            "far_values": far_values if method == "fast" else 0, "sleepers": list(sleepers),
+            "sleeper_kernel_hashes": [k.metadata["kernel_hash"] for k in sleeper_kernels] if sleepers else []}
 
 
-def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description: str) -> FmuSpec:
-    """What a RailTrack FMU is made of, for either runtime."""
+def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description: str,
+                   sleeper_kernel_files: tuple[Path, ...] = ()) -> FmuSpec:
+    """What a RailTrack FMU is made of, for either runtime (sleeper_kernel_files: the cached kernel files of
+    config's sleeper_kernel_hashes)."""
     variables = railtrack.railtrack_variables(config["contacts"], tuple(config["observers"]),
-                                              tuple(config["initial_positions"]))
+                                              tuple(config["initial_positions"]), tuple(config["sleepers"]))
+    sleeper_files = tuple(railtrack.SLEEPER_KERNEL_FILES[q] for q in SLEEPER_QUANTITIES) if config["sleepers"] else ()
     return FmuSpec(
         name="RailTrack", variables=variables, description=description, step=step,
         runtime_modules=RAILTRACK_RUNTIME, attributes=railtrack.ATTRIBUTES,
-        resources={railtrack.KERNEL_FILE: kernel_file}, config=config, config_file=railtrack.CONFIG_FILE,
-        arrays3=railtrack.ARRAYS,
-        arrays={"observer_positions": tuple(config["observers"])},
-        state_check=("rail_state", "rg_state_check(bytes, size, RG_CONTACTS, RG_OBSERVERS, RG_N_LAGS, RG_FAR_VALUES, "
-                                   "RG_KERNEL_HASH, why, why_size)"))
+        resources={railtrack.KERNEL_FILE: kernel_file, **dict(zip(sleeper_files, sleeper_kernel_files))},
+        config=config, config_file=railtrack.CONFIG_FILE, arrays3=railtrack.ARRAYS,
+        arrays={"observer_positions": tuple(config["observers"]), "sleeper_positions": tuple(config["sleepers"])},
+        state_check=("rail_state", "rg_state_check(bytes, size, RG_CONTACTS, RG_OBSERVERS, RG_SLEEPERS, RG_N_LAGS, "
+                                   "RG_FAR_VALUES, RG_KERNEL_HASH, why, why_size)"),
+        kernels=((railtrack.KERNEL_FILE, config["kernel_hash"]),
+                 *zip(sleeper_files, config["sleeper_kernel_hashes"])))
+
+
+#: configuration lists the C header does not carry as a size: their values are in arrays or the kernel table
+_NOT_SIZES = ("initial_positions", "sleeper_kernel_hashes")
 
 
 def _c_defines(spec: FmuSpec) -> dict[str, object]:
     """The C configuration of a spec: its config (sizes instead of lists) and the resource file names."""
     defines = {key: (len(value) if isinstance(value, list) else value) for key, value in spec.config.items()
-               if key != "initial_positions"}
+               if key not in _NOT_SIZES}
     defines.update({f"{Path(name).stem}_file": name for name in spec.resources}, model_name=spec.name)
     return defines
+
+
+def _kernel_macros(spec: FmuSpec) -> dict[str, str]:
+    """The kernels the native runtime acquires (fmi/model_fmi2.c): their count, resources/ files and hashes."""
+    files, hashes = zip(*spec.kernels) if spec.kernels else ((), ())
+    return {"RG_KERNEL_COUNT": str(len(spec.kernels)),
+            "RG_KERNEL_FILES": "{" + ", ".join(map(c_string, files)) + "}",
+            "RG_KERNEL_HASHES": "{" + ", ".join(map(c_string, hashes)) + "}"}
 
 
 def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: int = 1,
@@ -140,8 +166,12 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
                         settings: KernelSettings = KernelSettings(), cache_dir: Path = DEFAULT_CACHE,
                         initial_positions: tuple[float, ...] | None = None, progress: bool = True,
                         runtime: str | None = None, platforms: tuple[str, ...] = ("linux64",), fmi: int = 2,
-                        method: str = "fast") -> dict:
+                        method: str = "fast", sleepers: tuple[float, ...] = ()) -> dict:
     """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings).
+
+    sleepers: positions (m, at (k + 1/2) d; any other refused naming the nearest sleepers) whose rail-seat force
+    Q_pad, ballast force Q_ballast and displacement z_sleeper are outputs, from a kernel of each quantity built
+    (cached) with the same settings.
 
     runtime: "native" (compiled C, needs no Python in the host; the default where a C compiler exists) or
     "python" (pythonfmu, numpy; the fallback). platforms: the binaries of the native runtime ("linux64",
@@ -160,18 +190,24 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
         platform_of(platform)  # fail before the kernel is built if a compiler is missing
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
+    sleepers = sleeper_positions(tuple(sleepers), track.d)
     kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
     positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))  # 0.0, -2.5, ... (no -0.0)
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
+    sleeper_kernels = [cached_kernel(track, replace(settings, quantity=quantity), cache_dir, progress=progress)
+                       for quantity in (SLEEPER_QUANTITIES if sleepers else ())]
     config = railtrack_config(contacts=contacts, observers=tuple(observers), initial_positions=positions,
-                              kernel=kernel, method=method)
+                              kernel=kernel, method=method, sleepers=sleepers,
+                              sleeper_kernels=tuple(k for k, _ in sleeper_kernels))
     accuracy = kernel.metadata["accuracy"]["max_error_over_peak"]
     spec = railtrack_spec(
         config=config, kernel_file=kernel_file, step=settings.dt,
+        sleeper_kernel_files=tuple(path for _, path in sleeper_kernels),
         description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
                      f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
-                     f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak, {method} method"))
+                     f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak, {method} method"
+                     + (f"; sleeper outputs at x = {', '.join(f'{x:g}' for x in sleepers)} m" if sleepers else "")))
     tag = build_tag(spec, f"{runtime}-fmi{fmi}")
     if runtime == "native":
         model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=platforms, fmi=fmi)
@@ -182,7 +218,7 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
             "kernel_accuracy": accuracy,
             "kernel_bytes": kernel.metadata["stored_bytes"], "kernel_build_seconds": kernel.metadata.get("build_seconds"),
             "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
-            "problems": problems}
+            "sleepers": list(sleepers), "problems": problems}
 
 
 def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(), contacts: int = 1,
@@ -263,7 +299,8 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
                                                  "RG_INPUT_COUNT, RG_PARAMETER_COUNT, RG_N_LAGS, RG_FAR_VALUES, "
                                                  "RG_KERNEL_HASH, why, why_size)"),
                    macros={"RG_CONTRACT_INPUTS": "{" + ", ".join(f"RG_ATTR_{name.upper()}" for name in inputs) + "}",
-                           "RG_CONTRACT_NAME": c_string(contract)})
+                           "RG_CONTRACT_NAME": c_string(contract)},
+                   kernels=((railcontact.KERNEL_FILE, config["kernel_hash"]),))
 
 
 def build_wheel_fmu(*, out: Path = Path("dist") / "Wheel.fmu", step: float = KernelSettings().dt,
@@ -321,7 +358,8 @@ def _write_config_header(spec: FmuSpec, folder: Path, guid: str, extra: dict[str
     attributes = spec.attributes or tuple(dict.fromkeys(v.attribute for v in spec.variables))
     path.write_text(config_header(name=spec.name, variables=spec.variables, attributes=attributes,
                                   defines={"guid": guid, **_c_defines(spec), **(extra or {})}, arrays=spec.arrays,
-                                  macros={**spec.macros, **(macros or {})}, includes=includes, groups=groups))
+                                  macros={**_kernel_macros(spec), **spec.macros, **(macros or {})}, includes=includes,
+                                  groups=groups))
     return path
 
 

@@ -92,13 +92,18 @@ def kernel_hash_bytes(kernel: GreenKernel) -> bytes:
     return str(kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]
 
 
-def sleeper_streams(kernels: tuple[GreenKernel, ...], contacts: int, sleepers: tuple[float, ...],
+def sleeper_streams(rail: GreenKernel, kernels: tuple[GreenKernel, ...], contacts: int, sleepers: tuple[float, ...],
                     method: str) -> list[RailStream]:
     """One stream per sleeper quantity (its kernel, in :data:`~railgreen.kernel.SLEEPER_QUANTITIES` order) observing
-    the sleepers (m); ValueError if the kernels are not those quantities'."""
+    the sleepers (m); ValueError if the kernels are not those quantities' or not sampled as the rail's kernel (their
+    rings are the rail's in a state)."""
     quantities = tuple(k.metadata.get("settings", {}).get("quantity", "w") for k in kernels)
     if quantities != SLEEPER_QUANTITIES:
         raise ValueError(f"sleeper outputs need kernels of {', '.join(SLEEPER_QUANTITIES)}, got {quantities}")
+    for quantity, kernel in zip(quantities, kernels):
+        if (kernel.dt, kernel.n_lags) != (rail.dt, rail.n_lags):
+            raise ValueError(f"the {quantity} kernel has dt {kernel.dt} s and {kernel.n_lags} lags, the rail's kernel "
+                             f"{rail.dt} s and {rail.n_lags}: build them with the same settings")
     return [RailStream(kernel, contacts, sleepers, method=method) for kernel in kernels]
 
 
@@ -117,7 +122,8 @@ class RailTrackModel:
             raise ValueError(f"{len(self.start_positions)} initial positions for {self.contacts} contacts")
         self.stream = RailStream(kernel, self.contacts, self.start_observers, method=method)
         self.sleepers = tuple(float(x) for x in sleepers)
-        self.sleeper_streams = sleeper_streams(sleeper_kernels, self.contacts, self.sleepers, method) if sleepers else []
+        self.sleeper_streams = (sleeper_streams(kernel, sleeper_kernels, self.contacts, self.sleepers, method)
+                                if sleepers else [])
         self.reset()
 
     def reset(self) -> None:

@@ -9,8 +9,9 @@
 
 #include <stddef.h>
 
-/* A model on a loaded kernel, with the start values; 0 on success. */
-int rg_model_init(rg_model *m, const rg_kernel *kernel);
+/* A model on its loaded kernels (those of RG_KERNEL_FILES, in that order: the model's own kernel first), with the
+ * start values; 0 on success. */
+int rg_model_init(rg_model *m, const rg_kernel *const kernels[]);
 void rg_model_free(rg_model *m);
 /* Start values of all variables, not initialized: as a new instance. */
 void rg_model_reset(rg_model *m);

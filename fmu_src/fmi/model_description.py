@@ -115,11 +115,13 @@ class Group:
 
     @property
     def description(self) -> str:
-        """The first row's description; for an array, of element i (its "contact 1", "wheel 1", "observer 1" and
-        "[1]" read with i: other numbers, as in "(k + 1/2) d", stay)."""
+        """The first row's description; for an array, of element i (its "contact 1", "wheel 1", "observer 1",
+        "sleeper 1" and "[1]" read with i, a sleeper's position "(x = 0.349 m)" as the i-th of the FMU's description:
+        other numbers, as in "(k + 1/2) d", stay)."""
         if not self.dimension:
             return self.template.description
-        text = re.sub(r"\b(contact|wheel|observer) 1\b", r"\1 i", self.template.description)
+        text = re.sub(r"\b(contact|wheel|observer|sleeper) 1\b", r"\1 i", self.template.description)
+        text = re.sub(r" \(x = [^)]* m\)", " (x: the i-th of the sleeper positions in the FMU's description)", text)
         return text.replace("[1]", "[i]")
 
 

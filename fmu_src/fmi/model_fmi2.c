@@ -4,7 +4,7 @@
  * behind model.h (RailTrack: rail_model.c, RailContact: contact_model.c), which holds every rule. A refused
  * call returns fmi2Error, a value that is not
  * taken fmi2Warning; the reason is logged whether or not debug logging is on. Instances share the
- * expanded kernel (read-only after loading).
+ * expanded kernels (RG_KERNEL_FILES of the generated configuration; read-only after loading).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -17,6 +17,7 @@
 typedef struct {
     fmi2CallbackFunctions callbacks;
     char name[128];
+    const rg_kernel *kernels[RG_KERNEL_COUNT];
     rg_model model;
 } Instance;
 
@@ -59,7 +60,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 {
     (void)visible, (void)loggingOn;
     const char *name = instanceName ? instanceName : RG_MODEL_NAME;
-    char folder[4096], path[4200], error[2 * sizeof path];
+    static const char *const files[RG_KERNEL_COUNT] = RG_KERNEL_FILES, *const hashes[RG_KERNEL_COUNT] = RG_KERNEL_HASHES;
+    char folder[4096], error[2 * 4200];
+    const rg_kernel *kernels[RG_KERNEL_COUNT];
     if (fmuType != fmi2CoSimulation) {
         rg_log(functions, name, fmi2Error, "this FMU supports co-simulation only");
         return NULL;
@@ -69,24 +72,24 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                RG_GUID);
         return NULL;
     }
-    if (fmuResourceLocation == NULL || rg_resource_folder(fmuResourceLocation, folder, sizeof folder) != 0) {
+    if (fmuResourceLocation == NULL || rg_resource_folder(fmuResourceLocation, folder, sizeof folder - 1) != 0) {
         rg_log(functions, name, fmi2Error, "resource location %s is not a file: URI",
                fmuResourceLocation ? fmuResourceLocation : "(null)");
         return NULL;
     }
-    snprintf(path, sizeof path, "%s/%s", folder, RG_KERNEL_FILE);
-    const rg_kernel *kernel = rg_kernel_acquire(path, RG_KERNEL_HASH, RG_FAST, error, sizeof error);
-    if (kernel == NULL) {
+    strcat(folder, "/");
+    if (rg_kernels_acquire(folder, RG_KERNEL_COUNT, files, hashes, RG_FAST, kernels, error, sizeof error) != 0) {
         rg_log(functions, name, fmi2Error, "%s", error);
         return NULL;
     }
     Instance *inst = calloc(1, sizeof *inst);
-    if (inst == NULL || rg_model_init(&inst->model, kernel) != 0) {
+    if (inst == NULL || rg_model_init(&inst->model, kernels) != 0) {
         rg_log(functions, name, fmi2Error, "not enough memory for an instance of %s", RG_MODEL_NAME);
         free(inst);
-        rg_kernel_release();
+        rg_kernels_release(RG_KERNEL_COUNT, kernels);
         return NULL;
     }
+    memcpy(inst->kernels, kernels, sizeof kernels);
     inst->callbacks = *functions;
     snprintf(inst->name, sizeof inst->name, "%s", name);
     return inst;
@@ -99,8 +102,8 @@ void fmi2FreeInstance(fmi2Component c)
         return;
     }
     rg_model_free(&inst->model);
+    rg_kernels_release(RG_KERNEL_COUNT, inst->kernels);
     free(inst);
-    rg_kernel_release();
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,

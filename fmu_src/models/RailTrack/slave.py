@@ -16,12 +16,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ....kernel import GreenKernel
+from ....kernel import SLEEPER_QUANTITIES, GreenKernel
 from ....railtrack import RailTrackModel
 from ...fmi.adapter import fmi_variable
 from ...fmi.model_slave import ModelSlave
 from ...fmi.variables import Variable
-from .variables import CONFIG_FILE, KERNEL_FILE, railtrack_variables
+from .variables import CONFIG_FILE, KERNEL_FILE, SLEEPER_KERNEL_FILES, railtrack_variables
 
 
 class RailTrack(ModelSlave):
@@ -36,10 +36,14 @@ class RailTrack(ModelSlave):
         config = json.loads((resources / CONFIG_FILE).read_text())
         kernel = GreenKernel.load(resources / KERNEL_FILE, expected_hash=config["kernel_hash"],
                                   fast_only=bool(config["fast"]))
+        sleeper_kernels = tuple(GreenKernel.load(resources / SLEEPER_KERNEL_FILES[quantity], expected_hash=expected,
+                                                 fast_only=bool(config["fast"]))
+                                for quantity, expected in zip(SLEEPER_QUANTITIES, config["sleeper_kernel_hashes"]))
         self.model = RailTrackModel(kernel, config["contacts"], tuple(config["observers"]),
-                                    tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact")
+                                    tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact",
+                                    sleepers=tuple(config["sleepers"]), sleeper_kernels=sleeper_kernels)
         self._variables = railtrack_variables(config["contacts"], tuple(config["observers"]),
-                                             tuple(config["initial_positions"]))
+                                             tuple(config["initial_positions"]), tuple(config["sleepers"]))
         for var in self._variables:
             self.register_variable(self._fmi_variable(var))
 

@@ -3,13 +3,17 @@ description generator. Value references are the positions in this list."""
 
 from __future__ import annotations
 
+from ....kernel import SLEEPER_QUANTITIES
 from ....railtrack import FLAGS, LIMITS
 from ...fmi.variables import Variable
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel, read by both runtimes
+#: resources/ of an FMU with sleepers: the kernel of each sleeper quantity (railgreen.kernel.SLEEPER_QUANTITIES)
+SLEEPER_KERNEL_FILES = {quantity: f"kernel_{quantity}.bin" for quantity in SLEEPER_QUANTITIES}
 CONFIG_FILE = "railtrack.json"  # resources/ of the Python runtime: its configuration (the native one compiles it in)
 ATTRIBUTES = (*FLAGS, "x_obs", "F", "x", "v", "w", "coupling")  # the model fields the variables refer to
-ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"), "n_observers": ("x_obs", "w_obs")}  # FMI 3.0
+ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"), "n_observers": ("x_obs", "w_obs"),
+          "n_sleepers": SLEEPER_QUANTITIES}  # FMI 3.0
 #: FMI 2.0 canInterpolateInputs: the inputs are extrapolated over a step and fmi2SetRealInputDerivatives is taken
 #: (first derivatives of F, x, v); read by the model description generator (fmi/model_description.py)
 CAN_INTERPOLATE_INPUTS = True
@@ -20,8 +24,28 @@ _OVER_A_STEP = ("; within a communication step (not with delayed_inputs) {what},
                 "until the master sets it")
 
 
-def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:
-    """All variables of a RailTrack FMU with n contacts and the given observer positions (m)."""
+#: per sleeper quantity: its unit and what it is, positive direction included (railgreen.kernel.KERNEL_QUANTITIES)
+_SLEEPER_OUTPUTS = {
+    "Q_pad": ("N", "vertical rail-seat force (rail pad on the sleeper) at sleeper {k} (x = {x} m), positive pressing "
+                   "the sleeper down"),
+    "Q_ballast": ("N", "vertical ballast force under sleeper {k} (x = {x} m), positive pressing the ballast"),
+    "z_sleeper": ("m", "vertical displacement of sleeper {k} (x = {x} m), positive down"),
+}
+
+
+def sleeper_variables(first_index: int, sleepers: tuple[float, ...]) -> list[Variable]:
+    """Q_pad[k], Q_ballast[k], z_sleeper[k] at the sleepers (m), the model's outputs from first_index on, in
+    :data:`~railgreen.kernel.SLEEPER_QUANTITIES` order (RailTrackModel.outputs)."""
+    return [Variable(f"{quantity}[{k + 1}]", "Real", "output", _SLEEPER_OUTPUTS[quantity][1].format(k=k + 1, x=f"{x:g}"),
+                     unit=_SLEEPER_OUTPUTS[quantity][0], initial="calculated", attribute="w",
+                     index=first_index + q * len(sleepers) + k, depends=("F", "x"))
+            for q, quantity in enumerate(SLEEPER_QUANTITIES) for k, x in enumerate(sleepers)]
+
+
+def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...],
+                        sleepers: tuple[float, ...] = ()) -> list[Variable]:
+    """All variables of a RailTrack FMU with n contacts, the given observer positions (m) and sleepers (m, at
+    (k + 1/2) d)."""
     out = [
         Variable("start_static", "Boolean", "parameter", "start in static equilibrium under the initial forces "
                  "at the initial positions (false: rail at rest, forces applied at t = 0)", start=True,
@@ -74,4 +98,4 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
     out += [Variable(f"w_obs[{k + 1}]", "Real", "output", f"rail vertical displacement at observer {k + 1}, "
                      "positive down", unit="m", initial="calculated", attribute="w", index=n_contacts + k, depends=("F", "x"))
             for k in range(len(observers))]
-    return out
+    return out + sleeper_variables(n_contacts + len(observers), sleepers)

@@ -9,8 +9,9 @@
 
 static const int CONTRACT_INPUTS[RG_INPUT_COUNT] = RG_CONTRACT_INPUTS;
 
-int rg_model_init(rg_model *m, const rg_kernel *kernel)
+int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
 {
+    const rg_kernel *kernel = kernels[0];
     memset(m, 0, sizeof *m);
     m->kernel = kernel;
     if (rg_stream_init(&m->stream, kernel, N, 0, NULL, 1, RG_FAST) != 0 ||

@@ -349,8 +349,8 @@ double rg_kernel_evaluate(const rg_kernel *k, double x, double xi, int64_t lag)
     return rg_point_value(k, lag, &receiver, &source);
 }
 
-/* ---- the kernel shared by the instances of a process ------------------------------------------- */
-/* The lock around loading and releasing it: statically initialised, blocking, from the platform's own C
+/* ---- the kernels shared by the instances of a process ------------------------------------------ */
+/* The lock around loading and releasing them: statically initialised, blocking, from the platform's own C
  * library or kernel (an SRW lock of KERNEL32 on Windows: no pthread DLL for the win64 binary). */
 #if defined(_WIN32)
 #define WIN32_LEAN_AND_MEAN
@@ -364,38 +364,94 @@ static pthread_mutex_t kernel_lock = PTHREAD_MUTEX_INITIALIZER;
 #define LOCK_KERNEL() pthread_mutex_lock(&kernel_lock)
 #define UNLOCK_KERNEL() pthread_mutex_unlock(&kernel_lock)
 #endif
-static rg_kernel shared_kernel;
-static int kernel_users = 0;
+/* The shared kernels: a slot is free when it has no users. */
+static struct {
+    rg_kernel kernel;
+    int near_only, users;
+} shared[RG_SHARED_KERNELS];
+
+/* The slot holding the kernel of this hash and near_only, or else a free one (users 0), or -1 if the table is full. */
+static int slot_of(const char *hash, int near_only)
+{
+    int free_slot = -1;
+    for (int i = 0; i < RG_SHARED_KERNELS; i++) {
+        if (shared[i].users > 0 && shared[i].near_only == near_only && strcmp(shared[i].kernel.hash, hash) == 0) {
+            return i;
+        }
+        if (shared[i].users == 0 && free_slot < 0) {
+            free_slot = i;
+        }
+    }
+    return free_slot;
+}
 
 const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, int near_only, char *error,
                                    size_t size)
 {
     const rg_kernel *result = NULL;
     LOCK_KERNEL();
+    int i = slot_of(expected_hash, near_only);
+    if (i < 0) {
+        snprintf(error, size, "kernel file %s: this process already shares %d kernels, the most it can", path,
+                 RG_SHARED_KERNELS);
+        UNLOCK_KERNEL();
+        return NULL;
+    }
+    int loading = shared[i].users == 0;
     char hash[RG_HASH_LENGTH + 1];
-    int readable = kernel_users == 0 ? rg_kernel_load(&shared_kernel, path, near_only, error, size) == 0
-                                     : rg_kernel_peek_hash(path, hash, error, size) == 0;
-    const char *found = kernel_users == 0 ? shared_kernel.hash : hash;
+    int readable = loading ? rg_kernel_load(&shared[i].kernel, path, near_only, error, size) == 0
+                           : rg_kernel_peek_hash(path, hash, error, size) == 0;
+    const char *found = loading ? shared[i].kernel.hash : hash;
     if (readable && strcmp(found, expected_hash) != 0) {
         snprintf(error, size, "kernel file %s was built for %.12s, this FMU expects %.12s", path, found,
                  expected_hash);
         readable = 0;
     }
     if (readable) {
-        kernel_users++;
-        result = &shared_kernel;
-    } else if (kernel_users == 0) {
-        rg_kernel_free(&shared_kernel);
+        shared[i].users++;
+        shared[i].near_only = near_only;
+        result = &shared[i].kernel;
+    } else if (loading) {
+        rg_kernel_free(&shared[i].kernel);
     }
     UNLOCK_KERNEL();
     return result;
 }
 
-void rg_kernel_release(void)
+void rg_kernel_release(const rg_kernel *kernel)
 {
     LOCK_KERNEL();
-    if (--kernel_users == 0) {
-        rg_kernel_free(&shared_kernel);
+    for (int i = 0; i < RG_SHARED_KERNELS; i++) {
+        if (&shared[i].kernel == kernel && shared[i].users > 0 && --shared[i].users == 0) {
+            rg_kernel_free(&shared[i].kernel);
+        }
     }
     UNLOCK_KERNEL();
+}
+
+int rg_kernels_acquire(const char *folder, int count, const char *const files[], const char *const hashes[],
+                       int near_only, const rg_kernel *kernels[], char *error, size_t size)
+{
+    char path[4200];
+    for (int i = 0; i < count; i++) {
+        int written = snprintf(path, sizeof path, "%s%s", folder, files[i]);
+        if (written < 0 || (size_t)written >= sizeof path) {
+            snprintf(error, size, "resource path %s is too long", folder);
+            kernels[i] = NULL;
+        } else {
+            kernels[i] = rg_kernel_acquire(path, hashes[i], near_only, error, size);
+        }
+        if (kernels[i] == NULL) {
+            rg_kernels_release(i, kernels);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+void rg_kernels_release(int count, const rg_kernel *const kernels[])
+{
+    for (int i = 0; i < count; i++) {
+        rg_kernel_release(kernels[i]);
+    }
 }

@@ -62,12 +62,20 @@ typedef struct {
 /* Read and expand a kernel file (near_only: the tables of lags below L alone, for the fast method); 0 on
  * success, else -1 with a reason in `error`. */
 int rg_kernel_load(rg_kernel *kernel, const char *path, int near_only, char *error, size_t error_size);
-/* The kernel of the file at path, loaded by the first instance of the process and shared by all (read-only);
- * the file of a later instance must hold the same kernel (its header is read). NULL with the reason in error
- * if the file is unreadable or its hash is not expected_hash. Each acquired kernel is released once. */
+/* The kernel of the file at path, shared by the instances of the process that acquire the same kernel (its hash
+ * and near_only): loaded by the first, read-only, freed at the last release; a later instance's file must hold the
+ * same kernel (its header is read). Up to RG_SHARED_KERNELS different kernels at once (thread-safe). NULL with the
+ * reason in error if the file is unreadable, its hash is not expected_hash or the table is full. Each acquired
+ * kernel is released once. */
+#define RG_SHARED_KERNELS 16
 const rg_kernel *rg_kernel_acquire(const char *path, const char *expected_hash, int near_only, char *error,
                                    size_t size);
-void rg_kernel_release(void);
+void rg_kernel_release(const rg_kernel *kernel);
+/* The kernels of the files folder + files[i] (folder ends with its separator) with hashes[i], i < count, acquired
+ * into kernels[]: 0, or -1 with the reason in error and none of them acquired. */
+int rg_kernels_acquire(const char *folder, int count, const char *const files[], const char *const hashes[],
+                       int near_only, const rg_kernel *kernels[], char *error, size_t size);
+void rg_kernels_release(int count, const rg_kernel *const kernels[]);
 /* The kernel hash in a kernel file's header (hash[RG_HASH_LENGTH + 1]); 0 on success, else -1 with a reason. */
 int rg_kernel_peek_hash(const char *path, char *hash, char *error, size_t error_size);
 void rg_kernel_free(rg_kernel *kernel);

@@ -10,13 +10,29 @@
 
 #define N RG_CONTACTS
 #define N_OBS RG_OBSERVERS
+#define N_STREAMS (1 + RG_SLEEPER_STREAMS)
 
-int rg_model_init(rg_model *m, const rg_kernel *kernel)
+/* Stream i of the model: 0 the rail's, 1 .. RG_SLEEPER_STREAMS the sleeper quantities' (fed the same inputs). */
+static rg_stream *stream_of(rg_model *m, int i)
+{
+    return i == 0 ? &m->stream : &m->sleeper_streams[i - 1];
+}
+
+int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
 {
     memset(m, 0, sizeof *m);
-    m->kernel = kernel;
-    if (rg_stream_init(&m->stream, kernel, N, N_OBS, RG_OBSERVER_POSITIONS, 1, RG_FAST) != 0 ||
-        (RG_FAST && m->stream.far.count != (size_t)RG_FAR_VALUES)) {
+    m->kernel = kernels[0];
+    size_t far_values = 0;
+    for (int i = 0; i < N_STREAMS; i++) {
+        if (rg_stream_init(stream_of(m, i), kernels[i], N, i == 0 ? N_OBS : RG_SLEEPERS,
+                           i == 0 ? RG_OBSERVER_POSITIONS : RG_SLEEPER_POSITIONS, 1, RG_FAST) != 0) {
+            rg_model_free(m);
+            return -1;
+        }
+        far_values += stream_of(m, i)->far.count;
+    }
+    if (far_values != (size_t)RG_FAR_VALUES) { /* the configuration's state layout is not this model's */
+        rg_model_free(m);
         return -1;
     }
     rg_model_reset(m);
@@ -25,7 +41,17 @@ int rg_model_init(rg_model *m, const rg_kernel *kernel)
 
 void rg_model_free(rg_model *m)
 {
-    rg_stream_free(&m->stream);
+    for (int i = 0; i < N_STREAMS; i++) {
+        rg_stream_free(stream_of(m, i));
+    }
+}
+
+/* New inputs (the current F, x) to every stream. */
+static void set_stream_inputs(rg_model *m)
+{
+    for (int i = 0; i < N_STREAMS; i++) {
+        rg_stream_set_inputs(stream_of(m, i), m->F, m->x);
+    }
 }
 
 static double *real_field(rg_model *m, int attribute, int index)
@@ -75,9 +101,11 @@ static void current(const rg_model *m, double out[3 * N])
 static void start_stream(rg_model *m)
 {
     memcpy(m->stream.observers, m->x_obs, (size_t)N_OBS * sizeof(double));
-    m->stream.cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
-    rg_stream_start(&m->stream, m->F, m->x, m->flags[RG_ATTR_START_STATIC],
-                    m->flags[RG_ATTR_DELAYED_INPUTS] ? m->v : NULL);
+    for (int i = 0; i < N_STREAMS; i++) {
+        rg_stream *s = stream_of(m, i);
+        s->cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
+        rg_stream_start(s, m->F, m->x, m->flags[RG_ATTR_START_STATIC], m->flags[RG_ATTR_DELAYED_INPUTS] ? m->v : NULL);
+    }
     current(m, m->started_with);
     m->outputs_valid = m->coupling_valid = 0;
 }
@@ -120,7 +148,7 @@ rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, 
     *real_field(m, var->attribute, var->index) = value;
     m->outputs_valid = m->coupling_valid = 0;
     if (m->initialized && (var->attribute == RG_ATTR_F || var->attribute == RG_ATTR_X)) {
-        rg_stream_set_inputs(&m->stream, m->F, m->x);
+        set_stream_inputs(m);
     }
     return RG_DONE;
 }
@@ -180,14 +208,26 @@ int rg_model_get_flag(const rg_model *m, const rg_variable *var)
     return m->flags[var->attribute];
 }
 
+/* A stream's values at its receivers (the contacts, then its observers) into out: now, or in the delayed mode after
+ * the first step at the time of the delayed inputs. */
+static void stream_values(const rg_model *m, rg_stream *s, double *out)
+{
+    if (m->flags[RG_ATTR_DELAYED_INPUTS] && m->steps_done) {
+        rg_stream_previous_displacements(s, out);
+    } else {
+        rg_stream_displacements(s, out);
+    }
+}
+
 static const double *outputs(rg_model *m)
 {
     ensure_started(m);
     if (!m->outputs_valid) {
-        if (m->flags[RG_ATTR_DELAYED_INPUTS] && m->steps_done) {
-            rg_stream_previous_displacements(&m->stream, m->outputs); /* at the time of the delayed inputs */
-        } else {
-            rg_stream_displacements(&m->stream, m->outputs);
+        stream_values(m, &m->stream, m->outputs);
+        for (int q = 0; q < RG_SLEEPER_STREAMS; q++) { /* a sleeper stream's values at its observers, the sleepers */
+            double values[N + RG_SLEEPERS];
+            stream_values(m, &m->sleeper_streams[q], values);
+            memcpy(m->outputs + N + N_OBS + q * RG_SLEEPERS, values + N, (size_t)RG_SLEEPERS * sizeof(double));
         }
         m->outputs_valid = 1;
     }
@@ -282,16 +322,18 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
         if (m->steps_done == 0 && memcmp(now, m->started_with, sizeof now) != 0) {
             start_stream(m); /* the master set the inputs after initialization: start from those */
         }
-        rg_stream_set_inputs(&m->stream, m->F, m->x);
+        set_stream_inputs(m);
     }
-    rg_stream_advance(&m->stream, samples);
+    for (int i = 0; i < N_STREAMS; i++) {
+        rg_stream_advance(stream_of(m, i), samples);
+    }
     memcpy(m->previous_x, m->x, sizeof m->x);
     m->previous_step = step_size;
     if (!delayed) { /* the inputs at the end of the step: the samples of the step ramp to them */
         memcpy(m->F, ahead, sizeof m->F);
         memcpy(m->x, ahead + N, sizeof m->x);
         memcpy(m->v, ahead + 2 * N, sizeof m->v);
-        rg_stream_set_inputs(&m->stream, m->F, m->x);
+        set_stream_inputs(m);
     }
     clear_derivatives(m);
     m->steps_done++;
@@ -305,21 +347,26 @@ size_t rg_model_state_size(const rg_model *m)
     return rg_state_size(N, N_OBS, m->kernel->n_lags, RG_FAR_VALUES);
 }
 
-#define STATE_FIELDS 14
+#define RAIL_FIELDS 13 /* the fields before the far fields */
+#define STATE_FIELDS (RAIL_FIELDS + N_STREAMS)
 
-/* The float64 fields of the state after its header, in order (rail_state.h): addresses and sizes. */
+/* The float64 fields of the state after its header, in order (rail_state.h): addresses and sizes; the far fields of
+ * the streams last (none with the exact method). */
 static void state_fields(rg_model *m, double *fields[STATE_FIELDS], size_t sizes[STATE_FIELDS])
 {
     rg_stream *s = &m->stream;
     size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double);
-    double *at[] = {s->force,       s->position,      s->inputs,          s->anchor,      m->F,
-                    m->x,           m->v,             m->x_obs,           m->started_with, m->previous_x,
-                    &m->previous_step, m->derivatives, m->given,          s->far.values};
-    size_t bytes[] = {ring, ring, 2 * N * sizeof(double), 2 * N * sizeof(double), sizeof m->F, sizeof m->x,
-                      sizeof m->v, N_OBS * sizeof(double), sizeof m->started_with, sizeof m->previous_x,
-                      sizeof m->previous_step, sizeof m->derivatives, sizeof m->given, RG_FAR_VALUES * sizeof(double)};
+    double *at[RAIL_FIELDS] = {s->force, s->position, s->inputs, s->anchor, m->F, m->x, m->v, m->x_obs,
+                               m->started_with, m->previous_x, &m->previous_step, m->derivatives, m->given};
+    size_t bytes[RAIL_FIELDS] = {ring, ring, 2 * N * sizeof(double), 2 * N * sizeof(double), sizeof m->F, sizeof m->x,
+                                 sizeof m->v, N_OBS * sizeof(double), sizeof m->started_with, sizeof m->previous_x,
+                                 sizeof m->previous_step, sizeof m->derivatives, sizeof m->given};
     memcpy(fields, at, sizeof at);
     memcpy(sizes, bytes, sizeof bytes);
+    for (int i = 0; i < N_STREAMS; i++) {
+        fields[RAIL_FIELDS + i] = stream_of(m, i)->far.values;
+        sizes[RAIL_FIELDS + i] = stream_of(m, i)->far.count * sizeof(double);
+    }
 }
 
 void rg_model_save(rg_model *m, unsigned char *bytes)
@@ -333,7 +380,7 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
                          .n_lags = m->kernel->n_lags, .head = s->head, .interval = s->interval,
                          .steps_done = m->steps_done, .start_static = m->flags[RG_ATTR_START_STATIC],
                          .cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING],
-                         .delayed_inputs = m->flags[RG_ATTR_DELAYED_INPUTS]};
+                         .delayed_inputs = m->flags[RG_ATTR_DELAYED_INPUTS], .sleepers = RG_SLEEPERS};
     memcpy(h.magic, RG_STATE_MAGIC, 8);
     memcpy(h.kernel, m->kernel->hash, RG_STATE_HASH_LENGTH);
     memcpy(bytes, &h, sizeof h);
@@ -349,8 +396,8 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
 
 rg_verdict rg_model_check_state(const rg_model *m, const unsigned char *bytes, size_t size, char *why)
 {
-    int bad = rg_state_check(bytes, size, N, N_OBS, m->kernel->n_lags, RG_FAR_VALUES, m->kernel->hash, why,
-                             RG_WHY_SIZE);
+    int bad = rg_state_check(bytes, size, N, N_OBS, RG_SLEEPERS, m->kernel->n_lags, RG_FAR_VALUES, m->kernel->hash,
+                             why, RG_WHY_SIZE);
     return bad ? RG_REFUSED : RG_DONE;
 }
 
@@ -372,13 +419,23 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
             memcpy(fields[f], bytes + at, sizes[f]);
         }
     }
-    rg_stream *s = &m->stream;
+    rg_stream *rail = &m->stream;
     m->flags[RG_ATTR_START_STATIC] = h.start_static != 0;
     m->flags[RG_ATTR_CROSS_COUPLING] = h.cross_coupling != 0;
     m->flags[RG_ATTR_DELAYED_INPUTS] = h.delayed_inputs != 0;
-    memcpy(s->observers, m->x_obs, (size_t)N_OBS * sizeof(double));
-    s->cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
-    rg_stream_resume(s, h.head, h.interval);
+    memcpy(rail->observers, m->x_obs, (size_t)N_OBS * sizeof(double));
+    size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double), pair = 2 * N * sizeof(double);
+    for (int i = 0; i < N_STREAMS; i++) {
+        rg_stream *s = stream_of(m, i);
+        if (i > 0) { /* a sleeper stream's samples and inputs are the rail's */
+            memcpy(s->force, rail->force, ring);
+            memcpy(s->position, rail->position, ring);
+            memcpy(s->inputs, rail->inputs, pair);
+            memcpy(s->anchor, rail->anchor, pair);
+        }
+        s->cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
+        rg_stream_resume(s, h.head, h.interval);
+    }
     m->steps_done = h.steps_done;
     m->problem[0] = '\0';
     m->outputs_valid = m->coupling_valid = 0;

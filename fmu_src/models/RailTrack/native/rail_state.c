@@ -13,8 +13,8 @@ size_t rg_state_size(int n, int k, int64_t n_lags, size_t far_values)
     return sizeof(rg_state_header) + sizeof(double) * (2 * ring + 17 * (size_t)n + 1 + (size_t)k + far_values);
 }
 
-static const char *header_problem(const unsigned char *bytes, size_t size, int n, int k, int64_t n_lags,
-                                  size_t far_values, const char *kernel_hash)
+static const char *header_problem(const unsigned char *bytes, size_t size, int n, int k, int sleepers,
+                                  int64_t n_lags, size_t far_values, const char *kernel_hash)
 {
     rg_state_header h;
     memcpy(&h, bytes, sizeof h);
@@ -25,9 +25,9 @@ static const char *header_problem(const unsigned char *bytes, size_t size, int n
         return "state version differs from this runtime's";
     }
     if (h.contacts != (uint32_t)n || h.observers != (uint32_t)k || h.n_lags != n_lags ||
-        h.fast != (uint32_t)(far_values > 0) ||
+        h.fast != (uint32_t)(far_values > 0) || h.sleepers != sleepers ||
         memcmp(h.kernel, kernel_hash, RG_STATE_HASH_LENGTH) != 0) {
-        return "state belongs to another kernel, method or number of contacts/observers";
+        return "state belongs to another kernel, method or number of contacts/observers/sleepers";
     }
     if (h.head < 0 || h.head >= h.n_lags || h.interval < 1 || (double)h.interval > LONGEST_RAMP || h.steps_done < 0) {
         return "state counters out of range (corrupt state)";
@@ -50,15 +50,15 @@ static const char *header_problem(const unsigned char *bytes, size_t size, int n
     return NULL;
 }
 
-int rg_state_check(const unsigned char *bytes, size_t size, int n, int k, int64_t n_lags, size_t far_values,
-                   const char *kernel_hash, char *why, size_t why_size)
+int rg_state_check(const unsigned char *bytes, size_t size, int n, int k, int sleepers, int64_t n_lags,
+                   size_t far_values, const char *kernel_hash, char *why, size_t why_size)
 {
     size_t expected = rg_state_size(n, k, n_lags, far_values);
     if (size != expected) {
         snprintf(why, why_size, "FMU state rejected: %zu bytes, expected %zu", size, expected);
         return -1;
     }
-    const char *problem = header_problem(bytes, size, n, k, n_lags, far_values, kernel_hash);
+    const char *problem = header_problem(bytes, size, n, k, sleepers, n_lags, far_values, kernel_hash);
     if (problem != NULL) {
         snprintf(why, why_size, "FMU state rejected: %s", problem);
         return -1;

@@ -5,7 +5,8 @@
  * the (F, x, v) the stream started from [3n], x at the last communication point [n] and the step from it
  * [1] (s, 0 before the first step), the input derivatives given for the coming step (dF/dt, dx/dt,
  * dv/dt) [3][n] and whether each was given [3][n] (1.0 or 0.0), and with the fast method the far field's
- * values (rail_far.h).
+ * values (rail_far.h): the rail's, then those of each sleeper quantity's stream (Q_pad, Q_ballast, z_sleeper; their
+ * rings and inputs are the rail's, not stored again). The header's `sleepers` is the number of sleepers.
  * Slot s of a ring holds lag s - head (mod M).
  */
 #ifndef RAIL_STATE_H
@@ -15,23 +16,23 @@
 #include <stdint.h>
 
 #define RG_STATE_MAGIC "RGSTATE"  /* and a NUL: 8 bytes */
-#define RG_STATE_VERSION 6u /* 6: the last communication point's x and step (railgreen.railtrack.STATE_VERSION) */
+#define RG_STATE_VERSION 7u /* 7: the sleepers' far fields (railgreen.railtrack.STATE_VERSION) */
 #define RG_STATE_HASH_LENGTH 64
 
 typedef struct {
     char magic[8];
     uint32_t version, contacts, observers, fast;
     int64_t n_lags, head, interval, steps_done;
-    int32_t start_static, cross_coupling, delayed_inputs, pad;
+    int32_t start_static, cross_coupling, delayed_inputs, sleepers;
     char kernel[RG_STATE_HASH_LENGTH];
 } rg_state_header;
 
-/* Bytes of a state of n contacts, k observers, M lags and far_values far-field values (0: exact method). */
+/* Bytes of a state of n contacts, k observers, M lags and far_values far-field values (all streams'; 0: exact method). */
 size_t rg_state_size(int n, int k, int64_t n_lags, size_t far_values);
 
 /* 0 if bytes are a state of this configuration, else -1 with the reason in why[why_size] (the text of
  * railgreen.railtrack.RailTrackModel.restore). */
-int rg_state_check(const unsigned char *bytes, size_t size, int n, int k, int64_t n_lags, size_t far_values,
-                   const char *kernel_hash, char *why, size_t why_size);
+int rg_state_check(const unsigned char *bytes, size_t size, int n, int k, int sleepers, int64_t n_lags,
+                   size_t far_values, const char *kernel_hash, char *why, size_t why_size);
 
 #endif

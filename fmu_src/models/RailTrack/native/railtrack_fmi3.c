@@ -1,7 +1,8 @@
 /*
  * railgreen native runtime: the FMI 3.0 co-simulation functions of the RailTrack FMU, plumbing over the
- * same model as the FMI 2.0 layer (rail_model.c): F, x, v, w, w_pred, C0, C1 (and x_obs, w_obs) are arrays
- * whose size is the structural parameter n_contacts (n_observers), compiled in. The FMI 3.0 variables are
+ * same model as the FMI 2.0 layer (rail_model.c): F, x, v, w, w_pred, C0, C1 (and x_obs, w_obs; Q_pad, Q_ballast,
+ * z_sleeper) are arrays whose size is the structural parameter n_contacts (n_observers; n_sleepers), compiled in; the
+ * kernels are those of RG_KERNEL_FILES, shared by the instances of the process. The FMI 3.0 variables are
  * groups of the FMI 2.0 rows (RG3_VARIABLES, generated from the same list as both model descriptions).
  * Refused calls return fmi3Error, a value not taken fmi3Warning, with the reason logged. The inputs are
  * extrapolated over a step by the model's rule (x at v, F and v held); FMI 3.0 has no input derivatives
@@ -19,6 +20,7 @@
 typedef struct {
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback log;
+    const rg_kernel *kernels[RG_KERNEL_COUNT];
     rg_model model;
 } Instance;
 
@@ -68,8 +70,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
 {
     (void)instanceName, (void)visible, (void)loggingOn, (void)earlyReturnAllowed;
     (void)requiredIntermediateVariables, (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
-    Instance reporter = {instanceEnvironment, logMessage, {0}};
-    char path[4200], error[2 * sizeof path];
+    Instance reporter = {instanceEnvironment, logMessage, {0}, {0}};
+    static const char *const files[RG_KERNEL_COUNT] = RG_KERNEL_FILES, *const hashes[RG_KERNEL_COUNT] = RG_KERNEL_HASHES;
+    char folder[4096], error[2 * 4200];
+    const rg_kernel *kernels[RG_KERNEL_COUNT];
     if (eventModeUsed) {
         refuse(&reporter, "this FMU has no event mode (hasEventMode=false)");
         return NULL;
@@ -78,25 +82,25 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         refuse(&reporter, "the instantiation token does not match this FMU's");
         return NULL;
     }
-    if (resourcePath == NULL || strlen(resourcePath) + strlen(RG_KERNEL_FILE) + 2 > sizeof path) {
+    if (resourcePath == NULL || strlen(resourcePath) + 2 > sizeof folder) {
         refuse(&reporter, "no resource path");
         return NULL;
     }
     size_t length = strlen(resourcePath);
     int separator = length > 0 && (resourcePath[length - 1] == '/' || resourcePath[length - 1] == '\\');
-    snprintf(path, sizeof path, "%s%s%s", resourcePath, separator ? "" : "/", RG_KERNEL_FILE);
-    const rg_kernel *kernel = rg_kernel_acquire(path, RG_KERNEL_HASH, RG_FAST, error, sizeof error);
-    if (kernel == NULL) {
+    snprintf(folder, sizeof folder, "%s%s", resourcePath, separator ? "" : "/");
+    if (rg_kernels_acquire(folder, RG_KERNEL_COUNT, files, hashes, RG_FAST, kernels, error, sizeof error) != 0) {
         refuse(&reporter, error);
         return NULL;
     }
     Instance *inst = calloc(1, sizeof *inst);
-    if (inst == NULL || rg_model_init(&inst->model, kernel) != 0) {
+    if (inst == NULL || rg_model_init(&inst->model, kernels) != 0) {
         refuse(&reporter, "not enough memory for a RailTrack instance");
         free(inst);
-        rg_kernel_release();
+        rg_kernels_release(RG_KERNEL_COUNT, kernels);
         return NULL;
     }
+    memcpy(inst->kernels, kernels, sizeof kernels);
     inst->environment = instanceEnvironment;
     inst->log = logMessage;
     return inst;
@@ -107,7 +111,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage)
 {
     (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    Instance reporter = {instanceEnvironment, logMessage, {0}};
+    Instance reporter = {instanceEnvironment, logMessage, {0}, {0}};
     refuse(&reporter, "this FMU supports co-simulation only");
     return NULL;
 }
@@ -129,8 +133,8 @@ void fmi3FreeInstance(fmi3Instance instance)
     Instance *inst = instance;
     if (inst != NULL) {
         rg_model_free(&inst->model);
+        rg_kernels_release(RG_KERNEL_COUNT, inst->kernels);
         free(inst);
-        rg_kernel_release();
     }
 }
 
