@@ -459,34 +459,39 @@ def simulate_csv(fmu: str, input_csv: str, h: float, outputs: list[str], start: 
 
 
 # ---- the runtimes against each other ---------------------------------------------------------------------
-def moving_steps(slave: Slave, dt: float, k0: int, steps: int) -> list[float]:
-    """Steps k0.. of a moving 772 Hz force on contact 1 (0.5 N on contact 2, 2.5 m behind); w and w_pred after each."""
+MOVING_OUTPUTS = ("w[1]", "w[2]", "w_pred[1]")
+
+
+def moving_steps(slave: Slave, dt: float, k0: int, steps: int, outputs: tuple[str, ...] = MOVING_OUTPUTS) -> list[float]:
+    """Steps k0.. of a moving 772 Hz force on contact 1 (0.5 N on contact 2, 2.5 m behind); the outputs (default w and
+    w_pred) after each."""
     out = []
     for k in range(k0, k0 + steps):
         t = k * dt
         slave.set({"F[1]": 1 + math.sin(2 * math.pi * 772 * t), "x[1]": -1.8 + 40 * t, "F[2]": 0.5,
                    "x[2]": -4.3 + 40 * t})
         slave.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-        out.extend(slave.get(["w[1]", "w[2]", "w_pred[1]"]))
+        out.extend(slave.get(list(outputs)))
     return out
 
 
-def serialized_state(fmu: str, dt: float, steps: int) -> dict:
+def serialized_state(fmu: str, dt: float, steps: int, outputs: tuple[str, ...] = MOVING_OUTPUTS) -> dict:
     """The serialized state after `steps` moving steps, and the outputs of the steps after it."""
     slave = Slave(fmu)
     moving_steps(slave, dt, 0, steps)
     state = slave.fmu.getFMUstate()
     data = bytes(slave.fmu.serializeFMUstate(state))
-    after = moving_steps(slave, dt, steps, steps)
+    after = moving_steps(slave, dt, steps, steps, outputs)
     slave.close()
     return {"state": data.hex(), "after": after}
 
 
-def continue_from(fmu: str, state: str, dt: float, k0: int, steps: int) -> dict:
+def continue_from(fmu: str, state: str, dt: float, k0: int, steps: int,
+                  outputs: tuple[str, ...] = MOVING_OUTPUTS) -> dict:
     """A new instance continued from a serialized state (hex) of possibly another runtime."""
     slave = Slave(fmu)
     slave.fmu.setFMUstate(slave.fmu.deSerializeFMUstate(bytes.fromhex(state)))
-    after = moving_steps(slave, dt, k0, steps)
+    after = moving_steps(slave, dt, k0, steps, outputs)
     slave.close()
     return {"after": after}
 
@@ -518,9 +523,11 @@ def refusals(fmu: str, dt: float) -> dict:
 
 
 # ---- FMI 3.0 ---------------------------------------------------------------------------------------------
-def fmi3_drive(fmu: str, dt: float, steps: int) -> dict:
-    """The moving_steps scenario through the FMI 3.0 API (arrays): w, w_obs, w_pred after each step; then a
-    refused step, a refused size, a state round trip and a serialized state continued in a new instance."""
+def fmi3_drive(fmu: str, dt: float, steps: int, arrays: tuple[str, ...] = ("w", "w_obs", "w_pred"),
+               values: int = 5) -> dict:
+    """The moving_steps scenario through the FMI 3.0 API (arrays): the arrays (values: their elements in all; default
+    w, w_obs, w_pred) after each step; then a refused step, a refused size, a state round trip and a serialized state
+    continued in a new instance."""
     from fmpy import extract, read_model_description
     from fmpy.fmi3 import FMU3Slave
 
@@ -542,7 +549,7 @@ def fmi3_drive(fmu: str, dt: float, steps: int) -> dict:
             t = k * dt
             slave.setFloat64([vr["F"], vr["x"]], [1 + math.sin(2 * math.pi * 772 * t), 0.5, -1.8 + 40 * t, -4.3 + 40 * t])
             slave.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-            out.extend(slave.getFloat64([vr["w"], vr["w_obs"], vr["w_pred"]], nValues=5))
+            out.extend(slave.getFloat64([vr[name] for name in arrays], nValues=values))
         return out
 
     slave = new()
@@ -579,15 +586,10 @@ def fmi3_simulate(fmu: str, dt: float, stop: float, start: dict) -> dict:
     return {name: np.asarray(result[name][-1]).tolist() for name in ("w", "w_obs", "C0")}
 
 
-def two_contacts(fmu: str, dt: float, steps: int) -> dict:
-    """moving_steps through the FMI 2.0 API, with the outputs of fmi3_drive (w[1..2], w_obs[1], w_pred[1..2])."""
+def two_contacts(fmu: str, dt: float, steps: int,
+                 outputs: tuple[str, ...] = ("w[1]", "w[2]", "w_obs[1]", "w_pred[1]", "w_pred[2]")) -> dict:
+    """moving_steps through the FMI 2.0 API, with the outputs of fmi3_drive (default w[1..2], w_obs[1], w_pred[1..2])."""
     slave = Slave(fmu)
-    out = []
-    for k in range(steps):
-        t = k * dt
-        slave.set({"F[1]": 1 + math.sin(2 * math.pi * 772 * t), "x[1]": -1.8 + 40 * t, "F[2]": 0.5,
-                   "x[2]": -4.3 + 40 * t})
-        slave.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-        out.append(slave.get(["w[1]", "w[2]", "w_obs[1]", "w_pred[1]", "w_pred[2]"]))
+    out = moving_steps(slave, dt, 0, steps, outputs)
     slave.close()
-    return {"outputs": np.array(out).ravel().tolist()}
+    return {"outputs": out}
