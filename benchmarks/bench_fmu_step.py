@@ -1,6 +1,7 @@
 """Per-step cost of the RailTrack FMU: fast vs exact method, both runtimes, N = 1, 2, 4, memory and range, the FE peer.
 
     python benchmarks/bench_fmu_step.py [--steps 4000] [--python-steps 1000] [--no-long] [--instructions]
+                                        [--sleepers-only]
 
 Each step is doStep + setReal(F, x) + getReal(w), the co-simulation pattern, with the contacts 2.5 m apart
 moving at 40 m/s and a 772 Hz force, dt = 25 us. Steady state only: every run first moves the contacts
@@ -12,7 +13,9 @@ is a Newmark step of the time-domain FE model of the same track (benchmarks/fe_n
 banded Cholesky). Everything is built and timed in this one run: read the ratios, absolute times drift
 with the machine's load (the fast method's C-loop times are the least of three runs). Last, the fast method at
 an MBS tool's communication steps (0.1 and 1 ms: 4 and 40 kernel samples a step). --no-long skips the 1 s memory
-builds (a few minutes of kernel build the first time, 1.5 GB for the exact method's table).
+builds (a few minutes of kernel build the first time, 1.5 GB for the exact method's table). The sleeper outputs'
+cost: N = 2 with 5 sleepers (Q_pad, Q_ballast, z_sleeper: three more streams) against none, C loop (and its
+instructions with --instructions); --sleepers-only runs that part alone.
 """
 
 from __future__ import annotations
@@ -147,31 +150,48 @@ class Bench:
         self.tmp, self.steps, self.python_steps = tmp, steps, python_steps
         self.trivial: Path | None = None  # the trivial pythonfmu FMU (fmpy's own cost), once built
 
-    def fmu(self, runtime: str, method: str, n: int, memory: float, span: float) -> Path:
-        out = self.tmp / f"{runtime}-{method}-{n}-{memory}-{span}.fmu"
+    def fmu(self, runtime: str, method: str, n: int, memory: float, span: float, sleepers: int = 0) -> Path:
+        """The FMU of a configuration; sleepers: that many sleeper outputs where the contacts pass in the timed steps
+        (from x = 3.14 m, k = 4, 5, ...)."""
+        out = self.tmp / f"{runtime}-{method}-{n}-{memory}-{span}-{sleepers}.fmu"
         if not out.exists():
             settings = KernelSettings(dt=DT, memory=memory, influence_range=span)
-            build_railtrack_fmu(contacts=n, out=out, progress=False, runtime=runtime, method=method, settings=settings)
+            d = TrackParameters.from_toml(default_track_path()).d
+            positions = tuple((k + 0.5) * d for k in range(4, 4 + sleepers))
+            build_railtrack_fmu(contacts=n, out=out, progress=False, runtime=runtime, method=method, settings=settings,
+                                sleepers=positions)
         return out
 
     def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "",
-               step: float = DT) -> float:
+               step: float = DT, sleepers: int = 0) -> float:
         """The C loop of communication steps `step` s; the fast method's few microseconds are the least of 3 runs
         (the exact one's: one run)."""
         warmup, steps = int(round(memory / step)), max(100, int(round(self.steps * DT / step)))
-        return c_us_per_step(self.fmu("native", method, n, memory, span), self.tmp, warmup, steps,
+        return c_us_per_step(self.fmu("native", method, n, memory, span, sleepers), self.tmp, warmup, steps,
                              repeats=3 if method == "fast" else 1, simd=simd, step=step)
 
-    def instructions(self, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "") -> float:
+    def instructions(self, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "", sleepers: int = 0) -> float:
         """The fast C loop's instructions per steady step (:func:`c_instructions_per_step`, 1000 steps)."""
-        return c_instructions_per_step(self.fmu("native", "fast", n, memory, span), self.tmp, int(round(memory / DT)),
-                                       1000, simd=simd)
+        return c_instructions_per_step(self.fmu("native", "fast", n, memory, span, sleepers), self.tmp,
+                                       int(round(memory / DT)), 1000, simd=simd)
 
     def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0,
              step: float = DT) -> float:
         steps = max(100, int(round((self.steps if runtime == "native" else self.python_steps) * DT / step)))
         return fmpy_us_per_step(self.fmu(runtime, method, n, memory, span), n, int(round(memory / step)), steps,
                                 step)
+
+
+def print_sleepers(bench: Bench, instructions: bool, sleepers: int = 5) -> None:
+    """The native C loop's cost with sleeper outputs against none, N = 2, fast method (least of 3 rounds)."""
+    rounds = [(bench.native("fast", 2), bench.native("fast", 2, sleepers=sleepers)) for _ in range(3)]
+    base, with_sleepers = min(r[0] for r in rounds), min(r[1] for r in rounds)
+    line = (f"\nsleeper outputs, native C loop, N = 2, fast: {sleepers} sleepers {with_sleepers:.2f} us/step, none "
+            f"{base:.2f} ({with_sleepers / base:.2f} x)")
+    if instructions and shutil.which("valgrind") is not None:
+        counts = [bench.instructions(2, sleepers=k) for k in (0, sleepers)]
+        line += f"; instructions {counts[1]:.0f} vs {counts[0]:.0f} ({counts[1] / counts[0]:.2f} x)"
+    print(line)
 
 
 def _row(label: str, values: list[float | None], width: int = 13) -> str:
@@ -200,6 +220,8 @@ def main() -> None:
     parser.add_argument("--instructions", action="store_true",
                         help="also count instructions per step with valgrind (machine-independent): the native C "
                              "loop's, and the Python runtime's fmpy loop for 2 contacts")
+    parser.add_argument("--sleepers-only", action="store_true",
+                        help="only the sleeper outputs' cost (5 sleepers vs none, N = 2, native C loop)")
     parser.add_argument("--fmpy-loop", nargs=4, metavar=("FMU", "N", "WARMUP", "STEPS"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.fmpy_loop:  # one fmpy loop alone (fmpy_instructions_per_step counts it); N = 0: the trivial FMU
@@ -209,6 +231,9 @@ def main() -> None:
     track = TrackParameters.from_toml(default_track_path())
     with tempfile.TemporaryDirectory() as folder:
         bench = Bench(Path(folder), args.steps, args.python_steps)
+        if args.sleepers_only:
+            print_sleepers(bench, args.instructions)
+            return
         trivial = bench.trivial = pythonfmu.FmuBuilder.build_FMU(ROOT / "benchmarks" / "trivial_slave.py",
                                                                  dest=Path(folder))
         print(f"fmpy loop with a trivial pythonfmu FMU: {fmpy_us_per_step(trivial, None, 100, args.steps):.1f} us/step "
@@ -242,6 +267,7 @@ def main() -> None:
             python = bench.fmpy("python", "fast", 2, **options)
             print(f"{label}, Python fmpy, fast: {python:.1f} us/step ({python / python_base:.2f} x memory 0.1 s, range 6 m)")
         print_communication_steps(bench)
+        print_sleepers(bench, args.instructions)
 
 
 def print_communication_steps(bench: Bench) -> None:
