@@ -373,7 +373,7 @@ class ContactRail:
         self.wheel_profiles = tuple(wheel_profiles) or (None,) * self.contacts
         sources = self.contacts + self.defect_count
         self.stream = RailStream(kernel, sources, cross_coupling=cross_coupling, method=method)
-        self.sleeper_streams = sleeper_streams(sleeper_kernels, sources, sleepers, method) if sleepers else []
+        self.sleeper_streams = sleeper_streams(kernel, sleeper_kernels, sources, sleepers, method) if sleepers else []
         self.sleepers = np.array(sleepers, float)
         self.defect_force = np.zeros(self.defect_count)  # R (N, down on the rail) at the last sample
         self.defect_values = np.zeros((3, self.defect_count))  # the defective sleepers' Q_pad, Q_ballast (N), z (m)

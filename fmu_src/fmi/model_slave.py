@@ -4,13 +4,23 @@ raised (a Python exception is fmi2Fatal in pythonfmu and leaves its instance unu
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Callable
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
+from ...kernel import SLEEPER_QUANTITIES, GreenKernel
 from ...railtrack import Refused, ValueKept
 from .adapter import state_bytes
+from .variables import SLEEPER_KERNEL_FILES
+
+
+def sleeper_kernels(resources: Path, hashes: list[str], fast_only: bool) -> tuple[GreenKernel, ...]:
+    """The sleeper quantities' kernels in resources/ (none without sleepers: hashes empty), each checked against
+    the configuration's hash."""
+    return tuple(GreenKernel.load(resources / SLEEPER_KERNEL_FILES[quantity], expected_hash=expected,
+                                  fast_only=fast_only) for quantity, expected in zip(SLEEPER_QUANTITIES, hashes))
 
 
 class ModelSlave(Fmi2Slave):

@@ -19,7 +19,7 @@ from pathlib import Path
 from ....kernel import GreenKernel
 from ....railtrack import RailTrackModel
 from ...fmi.adapter import fmi_variable
-from ...fmi.model_slave import ModelSlave
+from ...fmi.model_slave import ModelSlave, sleeper_kernels
 from ...fmi.variables import Variable
 from .variables import CONFIG_FILE, KERNEL_FILE, railtrack_variables
 
@@ -37,9 +37,10 @@ class RailTrack(ModelSlave):
         kernel = GreenKernel.load(resources / KERNEL_FILE, expected_hash=config["kernel_hash"],
                                   fast_only=bool(config["fast"]))
         self.model = RailTrackModel(kernel, config["contacts"], tuple(config["observers"]),
-                                    tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact")
+                                    tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact",
+                                    sleepers=tuple(config["sleepers"]), sleeper_kernels=sleeper_kernels(resources, config["sleeper_kernel_hashes"], bool(config["fast"])))
         self._variables = railtrack_variables(config["contacts"], tuple(config["observers"]),
-                                             tuple(config["initial_positions"]))
+                                             tuple(config["initial_positions"]), tuple(config["sleepers"]))
         for var in self._variables:
             self.register_variable(self._fmi_variable(var))
 

@@ -3,13 +3,15 @@ description generator. Value references are the positions in this list."""
 
 from __future__ import annotations
 
+from ....kernel import SLEEPER_QUANTITIES
 from ....railtrack import FLAGS, LIMITS
-from ...fmi.variables import Variable
+from ...fmi.variables import Variable, sleeper_variables
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel, read by both runtimes
 CONFIG_FILE = "railtrack.json"  # resources/ of the Python runtime: its configuration (the native one compiles it in)
 ATTRIBUTES = (*FLAGS, "x_obs", "F", "x", "v", "w", "coupling")  # the model fields the variables refer to
-ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"), "n_observers": ("x_obs", "w_obs")}  # FMI 3.0
+ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"), "n_observers": ("x_obs", "w_obs"),
+          "n_sleepers": SLEEPER_QUANTITIES}  # FMI 3.0
 #: FMI 2.0 canInterpolateInputs: the inputs are extrapolated over a step and fmi2SetRealInputDerivatives is taken
 #: (first derivatives of F, x, v); read by the model description generator (fmi/model_description.py)
 CAN_INTERPOLATE_INPUTS = True
@@ -20,8 +22,10 @@ _OVER_A_STEP = ("; within a communication step (not with delayed_inputs) {what},
                 "until the master sets it")
 
 
-def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...]) -> list[Variable]:
-    """All variables of a RailTrack FMU with n contacts and the given observer positions (m)."""
+def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...],
+                        sleepers: tuple[float, ...] = ()) -> list[Variable]:
+    """All variables of a RailTrack FMU with n contacts, the given observer positions (m) and sleepers (m, at
+    (k + 1/2) d)."""
     out = [
         Variable("start_static", "Boolean", "parameter", "start in static equilibrium under the initial forces "
                  "at the initial positions (false: rail at rest, forces applied at t = 0)", start=True,
@@ -74,4 +78,6 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
     out += [Variable(f"w_obs[{k + 1}]", "Real", "output", f"rail vertical displacement at observer {k + 1}, "
                      "positive down", unit="m", initial="calculated", attribute="w", index=n_contacts + k, depends=("F", "x"))
             for k in range(len(observers))]
-    return out
+    first = n_contacts + len(observers)  # RailTrackModel.outputs: the sleeper quantities after the observers
+    return out + sleeper_variables(sleepers, lambda quantity, k: ("w", first + SLEEPER_QUANTITIES.index(quantity)
+                                                                   * len(sleepers) + k), depends=("F", "x"))
