@@ -54,18 +54,25 @@ def test_bogie_coupling_at_2_khz_agrees_with_the_fe_model(track: TrackParameters
     np.testing.assert_array_less(np.abs(_ratios(ours, kernel.dt) / _ratios(fe, fe_step) - 1), 0.03)
 
 
-def test_fe_affine_step_is_the_step(track: TrackParameters) -> None:
-    """The FE stepper's affine step (w = w_free + G F, then finish_step) is the step under known forces, and its
+def test_fe_contact_step_is_the_step(track: TrackParameters) -> None:
+    """The FE stepper's contact step (the law sees w = w_free + G F) is the step under known forces, and its
     compliance is symmetric and positive (reciprocity)."""
     first, second = (build_fe_newmark(track, n_bays=20, per_bay=8, dt=2.5e-5) for _ in range(2))
     rng = np.random.default_rng(3)
+    seen = {}
+
+    def known(w_free: np.ndarray, compliance: np.ndarray) -> np.ndarray:
+        seen.update(w_free=w_free, compliance=compliance)
+        return forces
+
     for k in range(30):
         positions = np.array([0.1 + 0.4 * k * 2.5e-5 * 40, -1.7]) + rng.uniform(-0.01, 0.01, 2)
         forces = rng.uniform(5e4, 1e5, 2)
         stepped = first.step(positions, forces)
-        free, compliance = second.affine_step(positions)
-        second.finish_step(forces)
-        np.testing.assert_allclose(free + compliance @ forces, stepped, rtol=1e-12, atol=0)
+        _, w = second.contact_step(positions, known)
+        np.testing.assert_allclose(w, stepped, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(seen["w_free"] + seen["compliance"] @ forces, stepped, rtol=1e-12, atol=0)
+    compliance = seen["compliance"]
     np.testing.assert_allclose(compliance, compliance.T, rtol=1e-10)
     assert np.all(np.linalg.eigvalsh(compliance) > 0)
     np.testing.assert_allclose(second.u, first.u, rtol=0, atol=1e-12 * np.abs(first.u).max())
