@@ -117,3 +117,26 @@ def test_defects_off_the_sleepers_or_the_rail_are_refused(track: TrackParameters
         build_fe_newmark(track, defects=(Defect(10.5 * track.d),), **MESH)
     with pytest.raises(ValueError, match="forces and positions"):
         simulate_moving_load_fe(track, np.ones(3), np.ones(4), **MESH)
+
+
+def test_contacts_and_several_hanging_sleepers_are_solved_together(track: TrackParameters) -> None:
+    """Two spring contacts (F = k_c (base - w), the wheels riding 1 mm into the rail) over three hanging sleepers:
+    after every step the contact forces and the ballast forces are their laws of the state the step led to (the
+    joint solve converged, to rounding of the ~1e5 N forces)."""
+    d, contact_stiffness = track.d, 1e9  # N/m
+    defects = tuple(Defect(s * d, gap=g) for s, g in ((-1.5, 0.0), (-0.5, 2e-4), (0.5, 1e-4)))
+    model = build_fe_newmark(track, dt=DT, defects=defects, **MESH)
+    base = np.full(2, 1e-3)  # m
+    touched = np.zeros(3, dtype=bool)
+
+    def springs(w_free: np.ndarray, compliance: np.ndarray) -> np.ndarray:
+        return np.linalg.solve(np.eye(2) / contact_stiffness + compliance, base - w_free)
+
+    for k in range(600):
+        positions = -1.0 + SPEED * DT * k - np.array([0.0, 0.8])
+        forces, w = model.contact_step(positions, springs)
+        np.testing.assert_allclose(forces, contact_stiffness * (base - w), rtol=0, atol=1e-9 * LOAD)
+        law = [s.force(model.u[s.dof], model.v[s.dof]) for s in model.hanging]
+        np.testing.assert_allclose(model.ballast_forces, law, rtol=0, atol=1e-9 * LOAD)
+        touched |= model.ballast_forces > 0
+    assert touched.all() and 2 <= model.iterations <= 20, (touched, model.iterations)
