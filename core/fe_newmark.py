@@ -328,7 +328,8 @@ def _defective_supports(track: TrackParameters, mesh: FeMesh, defects: Sequence[
     for index, defect in zip(mesh.sleeper_indices([d.sleeper for d in defects]), defects):
         scaled = defect.support(track)
         if defect.gap is not None:
-            hanging.append(HangingSleeper(int(index), int(mesh.sleeper[index, 1]), defect.gap, scaled.k_bz, scaled.c_bz))
+            dof = int(mesh.sleeper[index, 1])
+            hanging.append(HangingSleeper(int(index), dof, defect.gap, scaled.k_bz, scaled.c_bz))
             scaled = dataclasses.replace(defect, ballast_factor=0.0).support(track)
         supports[int(index)] = scaled
         vertical[index] = scaled.k_rz, scaled.c_rz, scaled.k_bz, scaled.c_bz
