@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .defects import MAX_SWITCHES, Defects, eliminate
+from .defects import Defects, solve_sample
 from .kernel import SLEEPER_QUANTITIES, GreenKernel
 from .railtrack import sleeper_streams
 from .streaming import RailStream, format_real
@@ -488,26 +488,16 @@ class ContactRail:
 
     def _solve_with_defects(self, inputs: dict[str, np.ndarray], tau: float, w_known: np.ndarray, c0: np.ndarray,
                             roughness: np.ndarray) -> np.ndarray:
-        """One sample's contact forces with the defects' (railgreen.defects): R affine in F for the ballast states
-        tried, the contacts solved with it, the states switched where the result contradicts them."""
-        n, dt, defects = self.contacts, self.kernel.dt, self.defects
+        """One sample's contact forces with the defects' (railgreen.defects.solve_sample), the wheels' state as it
+        was before each try."""
         wheels = [np.array(getattr(self.state, f.name), float) for f in fields(Unsprung)]
-        touching = defects.guess()
-        for _ in range(MAX_SWITCHES):
+
+        def contact_solve(known: np.ndarray, compliance: np.ndarray) -> np.ndarray:
             self.state = Unsprung(*(a.copy() for a in wheels))
-            a, b = defects.affine(dt, touching)
-            shift, gain = eliminate(a, b, w_known, c0, n)
-            known, compliance = w_known[:n] + c0[:n, n:] @ shift, c0[:n, :n] + c0[:n, n:] @ gain
-            force = self._contact_solve(inputs, tau, known, compliance, roughness)
-            reaction = shift + gain @ force
-            seat = w_known[n:] + c0[n:] @ np.concatenate([force, reaction])
-            wrong = defects.contradicted(dt, seat, touching)
-            if not wrong.any():
-                break
-            touching = touching ^ wrong
-        self.w = known + compliance @ force
-        self.defect_force = reaction
-        self.defect_values = defects.commit(dt, seat, touching)
+            return self._contact_solve(inputs, tau, known, compliance, roughness)
+
+        force, self.w, self.defect_force, self.defect_values = solve_sample(
+            self.defects, self.kernel.dt, w_known, c0, self.contacts, contact_solve)
         return force
 
     @property

@@ -19,6 +19,7 @@ last one and switching where the result contradicts it. Two chains with equal pa
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -157,6 +158,27 @@ class Defects:
     def load(self, values: np.ndarray) -> None:
         for chain, row in zip((*self.intact, *self.defective), values.reshape(-1, 6)):
             chain.state = row.copy()
+
+
+def solve_sample(defects: Defects, dt: float, w_known: np.ndarray, c0: np.ndarray, n: int,
+                 contact_solve: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> tuple[np.ndarray, ...]:
+    """One kernel sample with the defects: for the ballast states tried (the last ones first, switched where the
+    result contradicts them), R affine in the n contact forces (:func:`eliminate`), the contacts solved by
+    contact_solve(w_known at the contacts, their compliance (n, n)) -> F with it; then every chain moves on.
+    Returns (F, the contacts' w (m), R (N), the defective sleepers' (Q_pad, Q_ballast, z) (3, D))."""
+    touching = defects.guess()
+    for _ in range(MAX_SWITCHES):
+        a, b = defects.affine(dt, touching)
+        shift, gain = eliminate(a, b, w_known, c0, n)
+        known, compliance = w_known[:n] + c0[:n, n:] @ shift, c0[:n, :n] + c0[:n, n:] @ gain
+        force = contact_solve(known, compliance)
+        reaction = shift + gain @ force
+        seat = w_known[n:] + c0[n:] @ np.concatenate([force, reaction])
+        wrong = defects.contradicted(dt, seat, touching)
+        if not wrong.any():
+            break
+        touching = touching ^ wrong
+    return force, known + compliance @ force, reaction, defects.commit(dt, seat, touching)
 
 
 def eliminate(a: np.ndarray, b: np.ndarray, w_known: np.ndarray, c0: np.ndarray, n: int

@@ -248,18 +248,22 @@ def _defect(table: dict, spacing: float, where: str) -> Defect:
                                   f"{', '.join(DEFECT_KEYS)})")
     if "sleeper" not in table:
         raise TrackParameterError(f'{where}: missing sleeper (its position, e.g. sleeper = "0.349 m")')
+    values = {}
+    for key, (dimension, default, *_rest) in (("sleeper", (LENGTH, None)), *DEFECT_KEYS.items()):
+        try:
+            values[key] = to_si(table[key], dimension) if key in table else default
+        except UnitError as err:
+            raise TrackParameterError(f"{where}: {key}: {err}") from None
     try:
-        sleeper = sleeper_positions((to_si(table["sleeper"], LENGTH),), spacing)[0]
-        values = {key: to_si(table[key], dimension) if key in table else default
-                  for key, (dimension, default, *_rest) in DEFECT_KEYS.items()}
-    except (UnitError, ValueError) as err:
+        values["sleeper"] = sleeper_positions((values["sleeper"],), spacing)[0]
+    except ValueError as err:
         raise TrackParameterError(f"{where}: {err}") from None
     for key, (_, _, lowest, allowed, meaning) in DEFECT_KEYS.items():
         value = values[key]
         if value is not None and not (math.isfinite(value) and (value >= lowest if allowed else value > lowest)):
             raise TrackParameterError(f"{where}: {key} = {value:g} must be {'>=' if allowed else '>'} {lowest:g} "
                                       f"({meaning})")
-    return Defect(sleeper, **values)
+    return Defect(**values)
 
 
 #: how far (m) a sleeper position given by a user may be from (k + 1/2) d: a typed decimal of a multiple of d

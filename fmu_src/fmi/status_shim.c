@@ -48,6 +48,8 @@ typedef struct {
     fmi2CallbackFunctions master;
     char name[128];
     fmi2Status logged; /* the worst status logged during the current call */
+    fmi2Boolean logging_on; /* the master's debug logging: pythonfmu logs everything to the shim, which needs its
+                             * errors to answer fmi2Error, and forwards OK messages only when this is on */
 } Shim;
 
 static void *inner_library = NULL;
@@ -104,7 +106,7 @@ static void shim_logger(fmi2ComponentEnvironment environment, fmi2String instanc
     if (status > shim->logged && status != fmi2Pending) {
         shim->logged = status;
     }
-    if (shim->master.logger != NULL) {
+    if (shim->master.logger != NULL && (status != fmi2OK || shim->logging_on)) {
         char text[2048];
         va_list args;
         va_start(args, message);
@@ -150,8 +152,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     shim->callbacks.logger = shim_logger;
     shim->callbacks.componentEnvironment = shim;
     snprintf(shim->name, sizeof shim->name, "%s", instanceName ? instanceName : "");
+    shim->logging_on = loggingOn;
     shim->inner = INNER(fmi2Instantiate)(instanceName, fmuType, fmuGUID, fmuResourceLocation, &shim->callbacks,
-                                         visible, loggingOn);
+                                         visible, fmi2True);
     if (shim->inner == NULL) {
         free(shim);
         return NULL;
@@ -174,7 +177,9 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
     if (rg_check_categories(n, categories, why) != fmi2OK) {
         return refuse(c, why);
     }
-    return FORWARD(c, INNER(fmi2SetDebugLogging)(((Shim *)c)->inner, on, n, categories));
+    ((Shim *)c)->logging_on = on; /* pythonfmu keeps logging every category to the shim (fmi2Instantiate) */
+    (void)n, (void)categories;
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
