@@ -18,7 +18,9 @@ step (valgrind) side by side.
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -26,14 +28,15 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
 from railgreen import paper_track
-from railgreen.build import support_rows
+from bench_fmu_step import DT, c_instructions_per_step, c_us_per_step
+from railgreen.build import build_contact_fmu, support_rows
 from railgreen.contact_model import defects_of
 from railgreen.defects import solve_sample
 from railgreen.fe_newmark import simulate_moving_load_fe
 from railgreen.kernel import KernelSettings
 from railgreen.kernel_build import cached_kernel
 from railgreen.streaming import RailStream
-from railgreen.track import Defect
+from railgreen.track import Defect, default_track_path
 
 SPEED, X0, LOAD, RAMP, LOW_PASS = 40.0, -2.0, 1e5, 0.02, 2000.0  # m/s, m, N, s, Hz
 
@@ -97,17 +100,45 @@ def accuracy(duration: float, cache: Path) -> None:
         rows += [(f"Q_ballast at {x / d:+.1f} d", ours["Q_ballast"][:, k], fe["Q_ballast"][1:, k], "kN", 1e-3)
                  for k, x in enumerate(sleepers)]
         for name, a, b, unit, scale in rows:
+            if not np.abs(b).max():  # a sleeper that never lands: both must say 0
+                print(f"| {label} | {name} | 0 (never touches) | kernel's largest {np.abs(a).max():.3g} {unit[1:]} | |")
+                continue
             raw, smooth = errors(a, b, dt)
             print(f"| {label} | {name} | {scale * np.abs(b).max():.4g} {unit} | {100 * raw:.3f} % | {100 * smooth:.3f} % |",
                   flush=True)
+
+
+def cost(instructions: bool) -> None:
+    """2 contacts at 40 m/s with 0 and 3 defective sleepers where they pass in the timed steps: native C loop."""
+    track_file = default_track_path()
+    defective = Path(tempfile.mkdtemp()) / "defective.toml"
+    defective.write_text(track_file.read_text() + "".join(
+        f'\n[[defect]]\nsleeper = "{x:.6g} m"\n{key}\n' for x, key in
+        ((0.349, "gap = \"1 mm\""), (1.047, "ballast_factor = 0.5"), (1.745, "pad_factor = 0.5"))))
+    tmp, positions = Path(tempfile.mkdtemp()), (-3.5, -6.0)  # after the untimed memory (4 m) at 0.5 and -2 m
+    fmus = [build_contact_fmu(contract="suspension", contacts=2, out=tmp / f"rail-{k}.fmu", track_file=track,
+                              initial_positions=positions, runtime="native", progress=False)["fmu"]
+            for k, track in enumerate((track_file, defective))]
+    warmup, steps = int(round(KernelSettings().memory / DT)), 1000
+    rounds = [[c_us_per_step(Path(f), tmp, warmup, steps, positions=positions) for f in fmus] for _ in range(3)]
+    times = [min(r[k] for r in rounds) for k in range(2)]
+    line = f"cost, native, 2 contacts: 3 defects {times[1]:.2f} us/step, none {times[0]:.2f} ({times[1] / times[0]:.2f} x)"
+    if instructions and shutil.which("valgrind"):
+        counts = [c_instructions_per_step(Path(f), tmp, warmup, steps, positions=positions) for f in fmus]
+        line += f"; instructions {counts[1]:.0f} vs {counts[0]:.0f} ({counts[1] / counts[0]:.2f} x)"
+    print(line)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=0.12, help="s")
     parser.add_argument("--cache-dir", type=Path, default=Path(".cache") / "kernels")
+    parser.add_argument("--cost-only", action="store_true", help="only the cost (about 1 min; 3 more with --instructions)")
+    parser.add_argument("--instructions", action="store_true", help="count instructions per step with valgrind")
     args = parser.parse_args(argv)
-    accuracy(args.duration, args.cache_dir)
+    if not args.cost_only:
+        accuracy(args.duration, args.cache_dir)
+    cost(args.instructions)
 
 
 if __name__ == "__main__":
