@@ -191,6 +191,10 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
         platform_of(platform)  # fail before the kernel is built if a compiler is missing
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
+    if read_defects(track_file, track.d):
+        raise ValueError(f"{track_file} has [[defect]] tables, which the RailTrack FMU does not carry (its loads are "
+                         "prescribed and its steps re-shaped after the fact; a defective sleeper's force is solved with "
+                         "the contacts at every kernel sample): build the RailContact FMU (railgreen build contact)")
     sleepers = sleeper_positions(tuple(sleepers), track.d)
     kernel, kernel_file = cached_kernel(track, settings, cache_dir, progress=progress)
     positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))  # 0.0, -2.5, ... (no -0.0)

@@ -37,7 +37,7 @@ from .fmus.models.Wheel.variables import WHEEL_PARAMETERS
 from .kernel import KernelSettings, read_metadata
 from .streaming import METHODS
 from .systems import VEHICLE_SYSTEMS, write_vehicle_ssp
-from .track import default_track_path
+from .track import Defect, TrackParameters, default_track_path, read_defects
 from .vehicles import CONTRACT_MODELS
 from .vehicles.half_bogie import Parameters as VehicleParameters
 from .wheel import WheelParameters
@@ -110,6 +110,15 @@ def add_kernel_options(parser: argparse.ArgumentParser, cache_dir: Path = DEFAUL
                             "--memory) or exact (all lags of the table: the reference) (default %(default)s)")
 
 
+def defect_line(defect: Defect) -> str:
+    """What a defect does, in words and SI units."""
+    parts = [f"pad x {defect.pad_factor:g}"] if defect.pad_factor != 1 else []
+    parts += [f"ballast x {defect.ballast_factor:g}"] if defect.ballast_factor != 1 else []
+    parts += [f"hanging {defect.gap * 1e3:g} mm above the ballast" if defect.gap else "ballast that cannot pull"
+              ] if defect.gap is not None else []
+    return ", ".join(parts) or "as intact"
+
+
 def kernel_settings(args: argparse.Namespace) -> KernelSettings:
     """The KernelSettings of the kernel options (ValueError names a bad one)."""
     return KernelSettings(dt=args.dt, memory=args.memory, influence_range=args.influence_range,
@@ -127,10 +136,11 @@ def add_contact_options(parser: argparse.ArgumentParser, observers: bool = False
     if observers:
         group.add_argument("--observers", type=numbers, default=(), metavar="X,...",
                            help="fixed observer positions, m, comma-separated (default: none)")
-        group.add_argument("--sleepers", type=numbers, default=(), metavar="X,...",
-                           help="sleepers whose rail-seat force Q_pad, ballast force Q_ballast and displacement "
-                                "z_sleeper are outputs: their positions (k + 1/2) d, m, comma-separated (any other "
-                                "position is refused) (default: none)")
+    group.add_argument("--sleepers", type=numbers, default=(), metavar="X,...",
+                       help="sleepers whose rail-seat force Q_pad, ballast force Q_ballast and displacement "
+                            "z_sleeper are outputs: their positions (k + 1/2) d, m, comma-separated (any other "
+                            "position is refused; each quantity is a kernel of its own, built once, and a stream a "
+                            "step) (default: none)")
 
 
 def add_runtime_options(parser: argparse.ArgumentParser, platforms: bool = True) -> None:
@@ -210,13 +220,16 @@ def contact_fmu(args: argparse.Namespace, *, contract: str, contacts: int, out: 
     summary = build_contact_fmu(contract=contract, track_file=args.track, contacts=contacts, out=out,
                                 settings=kernel_settings(args), cache_dir=args.cache_dir, initial_positions=positions,
                                 roughness=args.roughness, runtime=args.runtime, method=args.method,
-                                platforms=args.platforms or ("linux64",), wheel_roughness=args.wheel_roughness)
+                                platforms=args.platforms or ("linux64",), wheel_roughness=args.wheel_roughness,
+                                sleepers=args.sleepers)
     print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, RailContact, contract {contract}, "
           f"{summary['runtime']} runtime, {args.method} method, model identifier {summary['model_identifier']}) "
           f"in {summary['seconds']:.1f} s")
     print_kernel(summary["kernel_file"])
     if summary["wheel_profile"]:
         print(f"  {wheel_profile_line(**summary['wheel_profile'])}")
+    for defect in read_defects(args.track, TrackParameters.from_toml(args.track).d):
+        print(f"  defective sleeper at {defect.sleeper:g} m (from {args.track}): {defect_line(defect)}")
     for line in static_force_lines(contract, parameter_starts(read_fmu(out).model_description)):
         print(line)
     return summary

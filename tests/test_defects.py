@@ -49,6 +49,13 @@ def test_bad_defect_tables_are_refused_naming_the_defect(tmp_path: Path, track, 
         read_defects(track_file(tmp_path, f"[[defect]]\n{table}\n"), track.d)
 
 
+def test_the_railtrack_fmu_refuses_a_track_with_defects(tmp_path: Path) -> None:
+    from railgreen.build import build_railtrack_fmu
+    with pytest.raises(ValueError, match=r"\[\[defect\]\] tables, which the RailTrack FMU does not carry"):
+        build_railtrack_fmu(track_file=track_file(tmp_path, '[[defect]]\nsleeper = "0.349 m"\n'), out=tmp_path / "r.fmu",
+                            settings=COARSE, cache_dir=ROOT / ".cache" / "kernels", progress=False)
+
+
 def test_a_sleeper_named_twice_is_refused(tmp_path: Path, track) -> None:
     tables = '[[defect]]\nsleeper = "0.349 m"\n[[defect]]\nsleeper = 0.349\ngap = 0.0\n'
     with pytest.raises(TrackParameterError, match="defect 2: the sleeper at 0.349 m has a defect already"):
