@@ -252,9 +252,6 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
     positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
-    if sleepers and runtime == "native":
-        raise ValueError("--sleepers: RailContact's native runtime has no sleeper outputs yet; build it with "
-                         "--runtime python (RailTrack has them in both runtimes)")
     sleeper_files = sleeper_kernels(track, settings, cache_dir, progress) if sleepers else {}
     defects = support_rows(track, read_defects(track_file, track.d))
     wheel_profile = ({"points": len(wheel_table[0]), "circumference": wheel_table[0][-1]} if wheel_table[0] else None)
@@ -337,13 +334,15 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
                    config=config, config_file=railcontact.CONFIG_FILE, attributes=railcontact.ATTRIBUTES,
                    arrays={"roughness_x": table[0], "roughness_r": table[1], "wheel_s": wheel_table[0],
                            "wheel_r": wheel_table[1], "defect_table": tuple(v for row in defects for v in row) or (0.0,) * 7,
+                           "sleeper_positions": tuple(sleepers),
                            "parameter_defaults": tuple(railcontact.PARAMETER_DEFAULTS.values())},
                    state_check=("contact_state", "rg_contact_state_check(bytes, size, RG_CONTRACT_INDEX, RG_CONTACTS, "
                                                  "RG_INPUT_COUNT, RG_PARAMETER_COUNT, RG_N_LAGS, RG_FAR_VALUES, "
                                                  "RG_DEFECTS, RG_KERNEL_HASH, why, why_size)"),
                    macros={"RG_CONTRACT_INPUTS": "{" + ", ".join(f"RG_ATTR_{name.upper()}" for name in inputs) + "}",
                            "RG_CONTRACT_NAME": c_string(contract)},
-                   kernels=((railcontact.KERNEL_FILE, config["kernel_hash"]),))
+                   kernels=((railcontact.KERNEL_FILE, config["kernel_hash"]),
+                            *((SLEEPER_KERNEL_FILES[q], k.metadata["kernel_hash"]) for q, (k, _) in sleeper_files.items())))
 
 
 def build_wheel_fmu(*, out: Path = Path("dist") / "Wheel.fmu", step: float = KernelSettings().dt,

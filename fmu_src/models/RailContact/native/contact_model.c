@@ -20,10 +20,19 @@ int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
         supports[j] = (rg_support){row[1], row[2], row[3], row[4], row[5], row[6]};
         m->defect_x[j] = row[0];
     }
-    if (rg_stream_init(&m->stream, kernel, N + RG_DEFECTS, 0, NULL, 1, RG_FAST) != 0 ||
-        (RG_FAST && m->stream.far.count != (size_t)RG_FAR_VALUES) ||
-        rg_contact_init(&m->rail, (rg_contract)RG_CONTRACT_INDEX, N, &m->stream, RG_DEFECTS, m->defect_x + 1,
-                        supports) != 0) {
+    size_t far_values = 0;
+    for (int k = 0; k < RG_KERNEL_COUNT; k++) { /* the rail's stream, then the sleeper quantities' at the sleepers */
+        if (rg_stream_init(&m->streams[k], kernels[k], RG_SOURCES, k == 0 ? 0 : RG_SLEEPERS,
+                           k == 0 ? NULL : RG_SLEEPER_POSITIONS, 1, RG_FAST) != 0) {
+            rg_model_free(m);
+            return -1;
+        }
+        far_values += m->streams[k].far.count;
+    }
+    if (far_values != (size_t)RG_FAR_VALUES || /* else the configuration's state layout is not this model's */
+        rg_contact_init(&m->rail, (rg_contract)RG_CONTRACT_INDEX, N, m->streams, RG_KERNEL_COUNT, RG_DEFECTS,
+                        m->defect_x + 1, supports) != 0) {
+        rg_model_free(m);
         return -1;
     }
     m->rail.max_switches = RG_MAX_SWITCHES;
@@ -34,7 +43,9 @@ int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
 void rg_model_free(rg_model *m)
 {
     rg_contact_free(&m->rail);
-    rg_stream_free(&m->stream);
+    for (int k = 0; k < RG_KERNEL_COUNT; k++) {
+        rg_stream_free(&m->streams[k]);
+    }
 }
 
 /* The model field of a Boolean parameter: cross_coupling, trapezoidal_vehicle or a contact's wheel_profile. */
@@ -127,10 +138,36 @@ int rg_model_get_flag(const rg_model *m, const rg_variable *var)
 
 static rg_verdict start(rg_model *m, char *why);
 
-static double output(const rg_model *m, int attribute, int i)
+/* The sleeper quantities' values at the sleepers (railgreen.contact.ContactRail._sleeper_outputs): the kernels' (the
+ * intact sleepers see the defects' forces among the others), and a defective sleeper's own chain where it is one. */
+static const double *sleeper_values(rg_model *m)
+{
+    if (m->sleepers_valid) {
+        return m->sleeper_values;
+    }
+    for (int q = 0; q < RG_SLEEPER_STREAMS; q++) {
+        double values[RG_SOURCES + RG_SLEEPERS];
+        rg_stream_displacements(&m->streams[1 + q], values);
+        memcpy(m->sleeper_values + q * RG_SLEEPERS, values + RG_SOURCES, (size_t)RG_SLEEPERS * sizeof(double));
+        for (int j = 0; j < RG_DEFECTS; j++) {
+            for (int k = 0; k < RG_SLEEPERS; k++) {
+                if (RG_SLEEPER_POSITIONS[k] == m->defect_x[1 + j]) {
+                    m->sleeper_values[q * RG_SLEEPERS + k] = m->rail.defect_values[q * RG_DEFECTS + j];
+                }
+            }
+        }
+    }
+    m->sleepers_valid = 1;
+    return m->sleeper_values;
+}
+
+static double output(rg_model *m, int attribute, int i)
 {
     const rg_contact_rail *r = &m->rail;
     switch (attribute) {
+    case RG_ATTR_Q_PAD:
+    case RG_ATTR_Q_BALLAST:
+    case RG_ATTR_Z_SLEEPER: return sleeper_values(m)[(attribute - RG_ATTR_Q_PAD) * RG_SLEEPERS + i];
     case RG_ATTR_F: return r->force[i];
     case RG_ATTR_W: return r->w[i];
     case RG_ATTR_Z: return r->z[i];
@@ -245,7 +282,7 @@ static rg_verdict apply_parameters(rg_model *m, char *why)
     m->rail.roughness = (rg_roughness){{RG_ROUGHNESS_X, RG_ROUGHNESS_R, RG_ROUGHNESS_POINTS},
                                        p[RG_ATTR_ROUGHNESS_AMPLITUDE], p[RG_ATTR_ROUGHNESS_WAVELENGTH]};
     m->rail.wheel = (rg_wheel_profile){{RG_WHEEL_S, RG_WHEEL_R, RG_WHEEL_POINTS}, m->wheel_profile, m->wheel_phase};
-    m->stream.cross_coupling = m->cross_coupling;
+    m->streams[0].cross_coupling = m->cross_coupling; /* (the sleeper streams' observers see every source) */
     m->rail.trapezoidal_vehicle = m->trapezoidal_vehicle;
     return RG_DONE;
 }
@@ -259,6 +296,7 @@ static rg_verdict start(rg_model *m, char *why)
     rg_contact_start(&m->rail, &in);
     current(m, m->started_with);
     m->started = 1;
+    m->sleepers_valid = 0;
     return RG_DONE;
 }
 
@@ -386,6 +424,7 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
     rg_contact_inputs in = inputs_of(m);
     in.v = speeds;
     rg_contact_step(&m->rail, &in, (int64_t)samples);
+    m->sleepers_valid = 0;
     memcpy(m->previous_x, x, sizeof m->previous_x);
     m->steps_done++;
     return done;
@@ -468,16 +507,40 @@ static void take_defects(rg_contact_rail *r, const unsigned char *bytes, size_t 
     }
 }
 
-/* The stream's arrays in the state's order, and their sizes in bytes. */
-static void stream_arrays(rg_model *m, double *arrays[5], size_t sizes[5])
+#define RINGS 4 /* the rail stream's force, position, inputs, anchor: every stream's (ContactRailModel._values) */
+#define STREAM_ARRAYS (RINGS + RG_KERNEL_COUNT)
+
+/* The streams' arrays in the state's order (the rail stream's rings, then every stream's far field), and their sizes
+ * in bytes. */
+static void stream_arrays(rg_model *m, double *arrays[STREAM_ARRAYS], size_t sizes[STREAM_ARRAYS])
 {
-    rg_stream *s = &m->stream;
-    size_t sources = N + RG_DEFECTS, ring = sizeof(double) * sources * (size_t)m->kernel->n_lags;
-    double *at[5] = {s->force, s->position, s->inputs, s->anchor, s->far.values};
-    size_t bytes[5] = {ring, ring, 2 * sources * sizeof(double), 2 * sources * sizeof(double),
-                       RG_FAR_VALUES * sizeof(double)};
+    rg_stream *s = &m->streams[0];
+    size_t ring = sizeof(double) * RG_SOURCES * (size_t)m->kernel->n_lags;
+    double *at[RINGS] = {s->force, s->position, s->inputs, s->anchor};
+    size_t bytes[RINGS] = {ring, ring, 2 * RG_SOURCES * sizeof(double), 2 * RG_SOURCES * sizeof(double)};
     memcpy(arrays, at, sizeof at);
     memcpy(sizes, bytes, sizeof bytes);
+    for (int k = 0; k < RG_KERNEL_COUNT; k++) {
+        arrays[RINGS + k] = m->streams[k].far.values;
+        sizes[RINGS + k] = m->streams[k].far.count * sizeof(double);
+    }
+}
+
+/* Every sleeper stream's rings are the rail stream's (the same sources); all continue at the saved counters. */
+static void resume_streams(rg_model *m, int64_t head, int64_t interval)
+{
+    const rg_stream *rail = &m->streams[0];
+    size_t ring = sizeof(double) * RG_SOURCES * (size_t)m->kernel->n_lags, pair = 2 * RG_SOURCES * sizeof(double);
+    for (int k = 0; k < RG_KERNEL_COUNT; k++) {
+        rg_stream *s = &m->streams[k];
+        if (k > 0) {
+            memcpy(s->force, rail->force, ring);
+            memcpy(s->position, rail->position, ring);
+            memcpy(s->inputs, rail->inputs, pair);
+            memcpy(s->anchor, rail->anchor, pair);
+        }
+        rg_stream_resume(s, head, interval);
+    }
 }
 
 void rg_model_save(rg_model *m, unsigned char *bytes)
@@ -487,10 +550,11 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
         rg_model_exit_initialization(m, why);
     }
     uint32_t words[4] = {RG_CONTACT_STATE_VERSION, (uint32_t)RG_CONTRACT_INDEX, (uint32_t)N, (uint32_t)m->kernel->n_lags};
-    int64_t counters[3] = {m->stream.head, m->stream.interval, m->steps_done};
+    int64_t counters[3] = {m->streams[0].head, m->streams[0].interval, m->steps_done};
     int32_t flags = (m->cross_coupling ? 1 : 0) | (m->trapezoidal_vehicle ? 2 : 0);
-    double now[RG_INPUT_COUNT * N], *arrays[RAIL_ARRAYS], *stream[5], span_time[2] = {m->rail.span, m->rail.time};
-    size_t at = 0, sizes[5];
+    double now[RG_INPUT_COUNT * N], *arrays[RAIL_ARRAYS], *stream[STREAM_ARRAYS];
+    double span_time[2] = {m->rail.span, m->rail.time};
+    size_t at = 0, sizes[STREAM_ARRAYS];
     put(bytes, &at, RG_CONTACT_STATE_MAGIC, 8);
     put(bytes, &at, words, sizeof words);
     put(bytes, &at, counters, sizeof counters);
@@ -509,7 +573,7 @@ void rg_model_save(rg_model *m, unsigned char *bytes)
     put(bytes, &at, span_time, sizeof span_time);
     put_defects(&m->rail, bytes, &at);
     stream_arrays(m, stream, sizes);
-    for (int a = 0; a < 5; a++) {
+    for (int a = 0; a < STREAM_ARRAYS; a++) {
         if (sizes[a] > 0) {
             put(bytes, &at, stream[a], sizes[a]);
         }
@@ -533,9 +597,9 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     }
     int64_t counters[3];
     int32_t flags;
-    double now[RG_INPUT_COUNT * N], started_with[RG_INPUT_COUNT * N], previous_x[N], *arrays[RAIL_ARRAYS], *stream[5];
-    double span_time[2];
-    size_t at = 8 + 4 * sizeof(uint32_t), sizes[5];
+    double now[RG_INPUT_COUNT * N], started_with[RG_INPUT_COUNT * N], previous_x[N], *arrays[RAIL_ARRAYS];
+    double span_time[2], *stream[STREAM_ARRAYS];
+    size_t at = 8 + 4 * sizeof(uint32_t), sizes[STREAM_ARRAYS];
     take(bytes, &at, counters, sizeof counters);
     take(bytes, &at, &flags, sizeof flags);
     at += RG_CONTACT_HASH_LENGTH;
@@ -563,12 +627,13 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     m->rail.time = span_time[1];
     take_defects(&m->rail, bytes, &at);
     stream_arrays(m, stream, sizes);
-    for (int a = 0; a < 5; a++) {
+    for (int a = 0; a < STREAM_ARRAYS; a++) {
         if (sizes[a] > 0) {
             take(bytes, &at, stream[a], sizes[a]);
         }
     }
-    rg_stream_resume(&m->stream, counters[0], counters[1]);
+    resume_streams(m, counters[0], counters[1]);
+    m->sleepers_valid = 0;
     m->steps_done = counters[2];
     m->problem[0] = '\0';
     return RG_DONE;

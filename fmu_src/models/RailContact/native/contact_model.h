@@ -3,8 +3,9 @@
  * the same rules and messages: start-up in and after initialization (again at the first step if the inputs
  * changed; a warning for start values that contradict the parameters), fixed parameters, refused inputs (kept,
  * the next step refused), steps that are integer multiples of the kernel dt sub-stepped at dt and at most
- * max_step long (a contact with v = 0 at the speed of its last step), the state bytes (the Python runtime's
- * layout). No FMI in here: the FMI
+ * max_step long (a contact with v = 0 at the speed of its last step), the sleepers' outputs (one stream per sleeper
+ * quantity on its kernel, fed the rail stream's sources; a defective sleeper's own chain where it is one), the state
+ * bytes (the Python runtime's layout). No FMI in here: the FMI
  * layer maps the FMI calls onto the rg_model functions, as for the RailTrack model.
  */
 #ifndef CONTACT_MODEL_H
@@ -18,6 +19,13 @@
  * (per contact), then the wheel profile's wheel_phase and wheel_profile (per contact), trapezoidal_vehicle; RG_CONTRACT_INPUTS lists the
  * contract's RG_INPUT_COUNT inputs in the state's order. */
 #define RG_SIGNAL(attribute) ((attribute) - RG_ATTR_CROSS_COUPLING - 1)
+/* The streams: the rail's on the first kernel (RG_KERNEL_FILES), then with sleeper outputs one per sleeper quantity
+ * (Q_pad, Q_ballast, z_sleeper: railgreen.kernel.SLEEPER_QUANTITIES, the attributes from RG_ATTR_Q_PAD on) observing
+ * the sleepers; every stream's sources are the contacts, then the defective sleepers. */
+#define RG_SLEEPER_STREAMS (RG_KERNEL_COUNT - 1)
+#define RG_SOURCES (RG_CONTACTS + RG_DEFECTS)
+_Static_assert(RG_SLEEPER_STREAMS == (RG_SLEEPERS > 0 ? RG_ATTR_Z_SLEEPER - RG_ATTR_Q_PAD + 1 : 0),
+               "the rail's kernel and, with sleepers, one per sleeper quantity");
 
 typedef struct {
     const rg_kernel *kernel;
@@ -27,8 +35,10 @@ typedef struct {
     double wheel_phase[RG_CONTACTS]; /* m */
     int wheel_profile[RG_CONTACTS];  /* the contact's wheel carries the profile (RG_WHEEL_S, RG_WHEEL_R) */
     double signals[RG_SIGNAL_COUNT][RG_CONTACTS];  /* inputs, by RG_SIGNAL(attribute) */
-    rg_stream stream;
+    rg_stream streams[RG_KERNEL_COUNT]; /* the rail's, then the sleeper quantities' */
     rg_contact_rail rail;
+    double sleeper_values[RG_SLEEPER_STREAMS * RG_SLEEPERS + 1]; /* per sleeper quantity its values at the sleepers */
+    int sleepers_valid;                                          /* sleeper_values belong to the current state */
     int initialized, started;
     int64_t steps_done;
     double started_with[RG_INPUT_COUNT * RG_CONTACTS];

@@ -9,13 +9,14 @@
 #define M_PI 3.14159265358979323846
 #endif
 
-int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *stream, int n_defects,
-                    const double *defect_x, const rg_support *supports)
+int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *streams, int n_streams,
+                    int n_defects, const double *defect_x, const rg_support *supports)
 {
     memset(rail, 0, sizeof *rail);
     rail->contract = contract;
     rail->n = n;
-    rail->stream = stream;
+    rail->stream = streams;
+    rail->n_streams = n_streams;
     rail->n_defects = n_defects;
     rail->defect_x = defect_x;
     double **fields[] = {&rail->z,    &rail->vz,    &rail->az,     &rail->force,      &rail->suspension,
@@ -345,7 +346,9 @@ void rg_contact_start(rg_contact_rail *rail, const rg_contact_inputs *in)
         load[i] = rail->contract == RG_WHEEL ? in->S[i] + p->mass * p->gravity : static_force(p);
     }
     sources_of(rail, load, in->x, in->v, load, x, v);
-    rg_stream_start(rail->stream, load, x, 1, v);
+    for (int k = 0; k < rail->n_streams; k++) {
+        rg_stream_start(&rail->stream[k], load, x, 1, v);
+    }
     rg_stream_displacements(rail->stream, w0);
     for (int j = 0; j < rail->n_defects; j++) { /* the streams start without the defects' forces */
         chain_rest(&rail->intact[j], w0[n + j]);
@@ -607,8 +610,10 @@ static void advance_sample(rg_contact_rail *rail, const rg_contact_inputs *in, c
     }
     memcpy(rail->force, force, (size_t)n * sizeof(double));
     sources_of(rail, force, x, in->v, forces, positions, speeds);
-    rg_stream_advance(rail->stream, 1.0);
-    rg_stream_set_inputs(rail->stream, forces, positions);
+    for (int k = 0; k < rail->n_streams; k++) {
+        rg_stream_advance(&rail->stream[k], 1.0);
+        rg_stream_set_inputs(&rail->stream[k], forces, positions);
+    }
 }
 
 void rg_contact_step(rg_contact_rail *rail, const rg_contact_inputs *in, int64_t samples)

@@ -67,7 +67,9 @@ typedef struct {
     rg_contact_parameters p;
     rg_roughness roughness;
     rg_wheel_profile wheel;
-    rg_stream *stream;
+    rg_stream *stream;       /* [n_streams]: the rail's (its displacements are solved with), then streams fed the
+                              * same sources (the sleeper quantities'; ContactRail.streams) */
+    int n_streams;
     int trapezoidal_vehicle;                    /* the vehicle integrates the held force by the trapezoidal rule */
     double *z, *vz, *az, *force, *suspension;   /* the state at the last sample (railgreen.contact.Unsprung) */
     double *mean, *previous_mean, *applied, *given, *debt, *proxy_load, *before, *effective; /* contact.Exchange */
@@ -76,10 +78,11 @@ typedef struct {
     double *work;                               /* scratch: 2 s^2 + 8 s + 3 d s, s = n + d sources */
 } rg_contact_rail;
 
-/* n contacts of a contract on a stream of n + n_defects sources (owned by the caller), the defective sleepers at
- * defect_x (m; kept) with their supports after the intact one (n_defects + 1 of them); 0 on success. */
-int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *stream, int n_defects,
-                    const double *defect_x, const rg_support *supports);
+/* n contacts of a contract on n_streams streams of n + n_defects sources each (owned by the caller; the first the
+ * rail's, the others fed the same), the defective sleepers at defect_x (m; kept) with their supports after the
+ * intact one (n_defects + 1 of them); 0 on success. */
+int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_stream *streams, int n_streams,
+                    int n_defects, const double *defect_x, const rg_support *supports);
 void rg_contact_free(rg_contact_rail *rail);
 /* Static equilibrium at the inputs' positions, the loads having moved at their speeds for ever. */
 void rg_contact_start(rg_contact_rail *rail, const rg_contact_inputs *in);
