@@ -7,10 +7,10 @@
  *     contact_driver RESOURCE_FOLDER STEPS
  *     contact_driver RESOURCE_FOLDER STEPS --time
  *
- * Prints the logger's messages and "F <values>" lines; exits 0 only if every call returned what it should. With
- * --time (compiled without sanitizers) it only steps, every wheel carrying the FMU's wheel profile if it has one:
- * "us per step <least of 3 runs of STEPS steps>" (each step with its inputs set and F[1] read, after 10 untimed
- * steps).
+ * Prints the logger's messages and "F <values>" lines (every output read and checked finite at each); exits 0 only
+ * if every call returned what it should. With --time (compiled without sanitizers) it only steps, every wheel
+ * carrying the FMU's wheel profile if it has one: "us per step <least of 3 runs of STEPS steps>" (each step with its
+ * inputs set and F[1] read, after 10 untimed steps).
  */
 #include "railcontact_config.h"
 #include "driver_common.h"
@@ -39,6 +39,17 @@ static void set_inputs(fmi2Component c, double t)
     }
 }
 
+/* Every output (the sleepers' too, where the FMU has them) is read and finite. */
+static void expect_finite_outputs(fmi2Component c)
+{
+    for (fmi2ValueReference vr = 0; vr < RG_N_VARIABLES; vr++) {
+        double value = NAN;
+        if (RG_VARIABLES[vr].causality == RG_OUTPUT) {
+            expect(fmi2GetReal(c, &vr, 1, &value) == fmi2OK && isfinite(value), RG_VARIABLES[vr].name);
+        }
+    }
+}
+
 static double run_steps(fmi2Component c, int k0, int steps, int print)
 {
     double force = NAN;
@@ -48,6 +59,7 @@ static double run_steps(fmi2Component c, int k0, int steps, int print)
         force = get_real(c, "F[1]");
         if (print) {
             printf("F %d %.17g %.17g\n", k + 1, force, get_real(c, "w[1]"));
+            expect_finite_outputs(c);
         }
     }
     return force;

@@ -164,20 +164,21 @@ def profile_run(fmu: str, h: float, steps: int, contacts: int, outputs: list[str
     return {"outputs": values}
 
 
-def profile_states(python: str, native: str, h: float, contacts: int, outputs: list[str], start: dict) -> dict:
-    """An instance of each runtime with `start` (the wheel profile's parameters) runs 4 steps and saves its state;
-    a fresh instance of the other runtime, with the default parameters, restores it: the outputs of 4 more steps
-    of the saver and of the restorer."""
+def profile_states(python: str, native: str, h: float, contacts: int, outputs: list[str], start: dict,
+                   x0: float = 0.0) -> dict:
+    """An instance of each runtime with `start` (the wheel profile's parameters) runs 4 steps (the contacts at 40 m/s
+    from x0 - 2.5 (i - 1) m) and saves its state; a fresh instance of the other runtime, with the default parameters
+    and positions, restores it: the outputs of 4 more steps of the saver and of the restorer."""
     fmus = {"python": python, "native": native}
-    savers = {name: Slave(fmu, {**_positions(0, h, contacts), **start}, instance=f"{name} saver")
+    savers = {name: Slave(fmu, {**_moving(0, h, contacts, x0), **start}, instance=f"{name} saver")
               for name, fmu in fmus.items()}
     states = {}
     for name, slave in savers.items():
-        _steps(slave, h, contacts, range(4))
+        _steps(slave, h, contacts, range(4), x0)
         states[name] = slave.fmu.serializeFMUstate(slave.fmu.getFMUstate())
 
     def continued(slave: Slave) -> list[float]:
-        _steps(slave, h, contacts, range(4, 8))
+        _steps(slave, h, contacts, range(4, 8), x0)
         return slave.get(outputs)
 
     result = {}

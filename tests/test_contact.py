@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from fmu_runner import run
 from test_native import SANITIZER_ENV, _compile_with_sanitizers
+from test_sleepers import defective_track_file, sleepers_at
 
 from railgreen.build import RUNTIMES, build_contact_fmu
 from railgreen.contact import (CONTRACTS, ContactParameters, ContactRail, Roughness, RoughnessFileError, read_roughness,
@@ -182,12 +183,27 @@ def run_contact_driver(fmu: str, folder: Path, steps: int = 40, sanitize: bool =
     return result
 
 
+@pytest.fixture(scope="module")
+def sanitized_fmus(fmus: dict, track, tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    """contract -> the native FMU the sanitizers run: fmus' for suspension and hertz; for wheel one with sleeper
+    outputs (k = 0..3) on a track with a half-ballast and a hanging sleeper (tests/test_sleepers.py; coarse kernels),
+    so that the sleeper streams, the defects' chains and their states run too (a case of its own would cost another
+    compilation with the sanitizers, some 25 s)."""
+    folder = tmp_path_factory.mktemp("sanitized")
+    built = build_contact_fmu(contract="wheel", track_file=defective_track_file(folder), contacts=2,
+                              sleepers=sleepers_at(track, 0, 3), out=folder / "RailContact.fmu", settings=COARSE,
+                              cache_dir=ROOT / ".cache" / "kernels", progress=False, runtime="native")
+    return {**{c: fmus[c, "native"] for c in CONTRACTS}, "wheel": built["fmu"]}
+
+
 @pytest.mark.parametrize("contract", CONTRACTS)
-def test_native_sources_run_clean_under_address_and_ub_sanitizers(fmus: dict, contract: str, tmp_path: Path) -> None:
-    """tests/contact_driver.c + the FMU's sources/ under ASan + UBSan: 40 steps of 1 ms (each 40 sub-steps) with
-    states, reset and refusals; no sanitizer report, every call returns what it should, the forces finite (the
-    runtimes' agreement is checked in tests/test_vehicle_coupling.py and by the state swap above)."""
-    result = run_contact_driver(fmus[contract, "native"], tmp_path)
+def test_native_sources_run_clean_under_address_and_ub_sanitizers(sanitized_fmus: dict, contract: str,
+                                                                  tmp_path: Path) -> None:
+    """tests/contact_driver.c + the FMU's sources/ under ASan + UBSan: 40 steps of 1 ms with states, reset and
+    refusals; no sanitizer report, every call returns what it should, every output finite, the refusals logged (the
+    runtimes' agreement is checked in tests/test_vehicle_coupling.py, tests/test_sleepers.py and by the state swap
+    above)."""
+    result = run_contact_driver(sanitized_fmus[contract], tmp_path)
     assert "Sanitizer" not in result.stderr and "runtime error" not in result.stderr, result.stderr[-3000:]
     assert result.stdout.strip().endswith("OK: 0 failure(s)")
     assert "x[1] = nan is not finite" in result.stdout and "invalid parameters: mass" in result.stdout

@@ -1,5 +1,6 @@
 """Sleeper outputs of the RailTrack FMU (Q_pad, Q_ballast, z_sleeper at chosen sleepers): the statics they must
-satisfy, both runtimes alike (outputs and states), FMI 3.0 as FMI 2.0, and the CLI's check of the positions."""
+satisfy, both runtimes alike (outputs and states), FMI 3.0 as FMI 2.0, and the CLI's check of the positions; those of
+the RailContact FMU over a defective track, both runtimes alike (outputs and states)."""
 
 from __future__ import annotations
 
@@ -10,14 +11,14 @@ import numpy as np
 import pytest
 from fmu_runner import run
 
-from railgreen.build import build_railtrack_fmu
+from railgreen.build import RUNTIMES, build_contact_fmu, build_railtrack_fmu
 from railgreen.cli import main
 from railgreen.green import PAPER_F_MAX_HZ
 from railgreen.kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings
 from railgreen.kernel_build import cached_kernel
 from railgreen.railtrack import RailTrackModel
 from railgreen.receptance import static_receptance
-from railgreen.track import TrackParameters
+from railgreen.track import TrackParameters, default_track_path
 
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = ROOT / ".cache" / "kernels"
@@ -121,3 +122,72 @@ def test_a_position_that_is_no_sleepers_is_refused(capsys: pytest.CaptureFixture
     message = capsys.readouterr().err
     assert "sleeper position 0.3 m is no sleeper's" in message and "the nearest are at -0.349 m and 0.349 m" in message
     assert not (tmp_path / "RailTrack.fmu").exists()
+
+
+# ---- RailContact: the sleeper outputs of a defective track ------------------------------------------------------
+#: a sleeper on half its ballast and one hanging 1 mm above it (sleepers k = 1 and 2), both passed by the contacts
+DEFECTS = """
+[[defect]]
+sleeper = "1.047 m"
+ballast_factor = 0.5
+
+[[defect]]
+sleeper = "1.745 m"
+gap = "1 mm"
+"""
+CONTACT_STEP = 1e-3  # s: 10 kernel samples
+CONTACT_STEPS = 100  # the first contact from 0 to 4 m at 40 m/s: over both defects
+CONTACT_OUTPUTS = ["F[1]", "F[2]", "w[1]", "w[2]", *sleeper_outputs(4)]  # sleepers k = 0..3
+
+
+def defective_track_file(folder: Path) -> Path:
+    """The paper's track file with the DEFECTS tables, in folder."""
+    path = folder / "defective.toml"
+    path.write_text(default_track_path().read_text(encoding="utf-8") + DEFECTS, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def contact_fmus(track: TrackParameters, tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    """RailContact (wheel contract) with two contacts on the defective track, sleeper outputs at k = 0..3 (the
+    defective sleepers among them): runtime -> FMU."""
+    tmp = tmp_path_factory.mktemp("contact_sleepers")
+    built = {runtime: build_contact_fmu(contract="wheel", track_file=defective_track_file(tmp), contacts=2,
+                                        sleepers=sleepers_at(track, 0, 3), out=tmp / f"{runtime}.fmu",
+                                        settings=COARSE, cache_dir=CACHE, progress=False, runtime=runtime)
+             for runtime in RUNTIMES}
+    assert all(summary["problems"] == [] for summary in built.values())
+    return {runtime: summary["fmu"] for runtime, summary in built.items()}
+
+
+@pytest.fixture(scope="module")
+def moving_contacts(contact_fmus: dict[str, str]) -> dict[str, np.ndarray]:
+    """runtime -> CONTACT_OUTPUTS after each of CONTACT_STEPS steps, the contacts at 40 m/s from x = 0 and -2.5 m."""
+    return {runtime: np.array(run("profile_run", module="contact_runner", fmu=fmu, h=CONTACT_STEP,
+                                  steps=CONTACT_STEPS, contacts=2, outputs=CONTACT_OUTPUTS)["outputs"])
+            for runtime, fmu in contact_fmus.items()}
+
+
+def test_railcontact_runtimes_give_the_same_sleeper_outputs_over_the_defects(moving_contacts: dict) -> None:
+    """Every output of the native runtime within EQUAL of its peak of the Python runtime's, the defective sleepers'
+    (their own chains) and the intact ones' (the kernels, the defects' forces among the sources) alike. The hanging
+    sleeper's ballast force is 0 while it hangs and positive once it has landed: the run passes both ballast states."""
+    python, native = moving_contacts["python"], moving_contacts["native"]
+    peak = np.max(np.abs(python), axis=0)
+    assert np.all(peak > 0)
+    assert np.all(np.max(np.abs(native - python), axis=0) <= EQUAL * peak)
+    hanging = python[:, CONTACT_OUTPUTS.index("Q_ballast[3]")]
+    assert np.any(hanging == 0) and np.any(hanging > 0)
+
+
+def test_railcontact_states_with_sleepers_and_defects_swap_between_the_runtimes(contact_fmus: dict,
+                                                                                moving_contacts: dict) -> None:
+    """A state saved by either runtime as the first contact nears the hanging sleeper (from x = 1.3 m) continues in
+    a fresh instance of the other (its own history the start's at x = 0): 4 steps on, the outputs are the saver's,
+    within EQUAL of the moving run's peaks (the same loads over the same sleepers: the same scale)."""
+    result = run("profile_states", module="contact_runner", python=contact_fmus["python"],
+                 native=contact_fmus["native"], h=CONTACT_STEP, contacts=2, outputs=CONTACT_OUTPUTS, start={}, x0=1.3)
+    peak = np.max(np.abs(moving_contacts["python"]), axis=0)
+    for saver, restorer in (("python", "native"), ("native", "python")):
+        continued = np.array(result[f"{restorer}_from_{saver}"])
+        assert np.all(np.abs(continued - np.array(result[f"{saver}_saver"])) <= EQUAL * peak), (saver, restorer)
