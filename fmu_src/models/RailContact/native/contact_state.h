@@ -5,8 +5,9 @@
  * hash), then float64 values:
  * parameters, the contacts' wheel_phase and wheel_profile (0 or 1), inputs, the inputs the model started from, x at the last communication point, the rail's per-contact
  * arrays (RG_CONTACT_RAIL_ARRAYS of them), its last step and time, the defects' forces (D), the defective sleepers'
- * Q_pad, Q_ballast, z (3 D) and both chains' states (12 D), the stream's rings (contacts then defects), inputs, anchor
- * and far fields.
+ * Q_pad, Q_ballast, z (3 D) and both chains' states (12 D), the rail stream's rings (contacts then defects), inputs
+ * and anchor (the sleeper streams' are the same), then every stream's far field (the rail's, then each sleeper
+ * quantity's).
  * Checked here without a model, so the Python runtime's shim refuses damaged bytes as the native runtime does.
  */
 #ifndef CONTACT_STATE_H
@@ -23,8 +24,8 @@
 #define RG_CONTACT_HASH_LENGTH 64
 
 /* Bytes of a state of n contacts with `inputs` inputs each, `parameters` parameters, M lags, far_values far-field
- * values (0: exact method), `defects` defective sleepers (their force, values and two chains, and their samples in
- * the rings). */
+ * values (all streams'; 0: exact method), `defects` defective sleepers (their force, values and two chains, and their
+ * samples in the rings). */
 size_t rg_contact_state_size(int n, int inputs, int parameters, int64_t n_lags, size_t far_values, int defects);
 
 /* 0 if bytes are a state of this configuration (contract: its index in railgreen.contact.CONTRACTS), else -1 with
