@@ -31,7 +31,7 @@ from . import __version__, fmus
 from .fmus.fmi.model_description import can_interpolate_inputs, fmi3_groups, model_description, model_description3
 from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c_string, compile_library,
                               config_header, model_sources, platform_of)
-from .fmus.fmi.variables import SLEEPER_KERNEL_FILES, Variable
+from .fmus.fmi.variables import QUANTITY_KERNEL_FILES, Variable
 from .contact import CONTRACT_INPUTS, CONTRACTS, read_roughness, read_wheel_roughness
 from .contact_model import LONGEST_MAX_STEP, START_TOLERANCE, Table, defect_rows
 from .defects import MAX_SWITCHES, SupportParameters
@@ -39,7 +39,7 @@ from .fmus.models.RailContact import variables as railcontact
 from .fmus.models.RailTrack import variables as railtrack
 from .fmus.models.Wheel import variables as wheel_vars
 from .far_field import FarField
-from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings
+from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings, observer_quantities
 from .kernel_build import cached_kernel
 from .streaming import METHODS
 from .track import Defect, TrackParameters, default_track_path, read_defects, sleeper_positions
@@ -104,46 +104,64 @@ def guid_of(model_identifier: str) -> str:
 
 
 # ---- the RailTrack product ------------------------------------------------------------------------------
+def checked_observer_quantities(names: tuple[str, ...], observers: tuple[float, ...]) -> tuple[str, ...]:
+    """The observer quantities named (railgreen.kernel.observer_quantities), refused without observers."""
+    quantities = observer_quantities(names)
+    if quantities and not observers:
+        raise ValueError(f"--observer-quantities {','.join(quantities)} needs --observers: there is no observer")
+    return quantities
+
+
 def railtrack_config(*, contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...],
                      kernel: GreenKernel, method: str, sleepers: tuple[float, ...] = (),
-                     sleeper_kernels: tuple[GreenKernel, ...] = ()) -> dict:
+                     sleeper_kernels: tuple[GreenKernel, ...] = (),
+                     observer_kernels: dict[str, GreenKernel] | None = None) -> dict:
     """The one configuration of a RailTrack FMU (both runtimes read it: JSON or the generated C header);
     sleepers: positions (m, at (k + 1/2) d) read from sleeper_kernels (one per SLEEPER_QUANTITIES, in that order);
-    far_values: the float64 values of the far fields in a state (the rail's, then each sleeper quantity's, as
-    RailTrackModel writes them; 0 for the exact method)."""
+    observer_kernels: the kernel of each quantity the observers read besides w (OBSERVER_QUANTITIES' order);
+    far_values: the float64 values of the far fields in a state (the rail's, then each sleeper quantity's, then each
+    observer quantity's, as RailTrackModel writes them; 0 for the exact method)."""
     if method not in METHODS:
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     if sleepers and len(sleeper_kernels) != len(SLEEPER_QUANTITIES):
         raise ValueError(f"sleeper outputs need {len(SLEEPER_QUANTITIES)} kernels, got {len(sleeper_kernels)}")
-    far_values = far_field_values(kernel, contacts, contacts + len(observers), method,
-                                  sleeper_kernels if sleepers else (), len(sleepers))
+    observer_kernels = observer_kernels or {}
+    quantities = checked_observer_quantities(tuple(observer_kernels), observers)
+    streams = ((*((k, len(sleepers)) for k in sleeper_kernels if sleepers),
+                *((observer_kernels[q], len(observers)) for q in quantities)))
+    far_values = far_field_values(kernel, contacts, contacts + len(observers), method, streams)
     return {"contacts": contacts, "observers": list(observers), "initial_positions": list(initial_positions),
             "kernel_hash": kernel.metadata["kernel_hash"], "n_lags": kernel.n_lags, "fast": int(method == "fast"),
             "far_values": far_values, "sleepers": list(sleepers),
-            "sleeper_kernel_hashes": [k.metadata["kernel_hash"] for k in sleeper_kernels] if sleepers else []}
+            "sleeper_kernel_hashes": [k.metadata["kernel_hash"] for k in sleeper_kernels] if sleepers else [],
+            "observer_quantities": list(quantities),
+            "observer_kernel_hashes": [observer_kernels[q].metadata["kernel_hash"] for q in quantities]}
 
 
 def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description: str,
-                   sleeper_kernel_files: tuple[Path, ...] = ()) -> FmuSpec:
-    """What a RailTrack FMU is made of, for either runtime (sleeper_kernel_files: the cached kernel files of
-    config's sleeper_kernel_hashes)."""
+                   sleeper_kernel_files: tuple[Path, ...] = (), observer_kernel_files: tuple[Path, ...] = ()) -> FmuSpec:
+    """What a RailTrack FMU is made of, for either runtime (sleeper_kernel_files, observer_kernel_files: the cached
+    kernel files of config's sleeper_kernel_hashes and observer_kernel_hashes)."""
     variables = railtrack.railtrack_variables(config["contacts"], tuple(config["observers"]),
-                                              tuple(config["initial_positions"]), tuple(config["sleepers"]))
-    sleeper_files = tuple(SLEEPER_KERNEL_FILES[q] for q in SLEEPER_QUANTITIES) if config["sleepers"] else ()
+                                              tuple(config["initial_positions"]), tuple(config["sleepers"]),
+                                              tuple(config["observer_quantities"]))
+    quantities = (*(SLEEPER_QUANTITIES if config["sleepers"] else ()), *config["observer_quantities"])
+    files = tuple(QUANTITY_KERNEL_FILES[q] for q in quantities)
+    hashes = (*config["sleeper_kernel_hashes"], *config["observer_kernel_hashes"])
     return FmuSpec(
         name="RailTrack", variables=variables, description=description, step=step,
         runtime_modules=RAILTRACK_RUNTIME, attributes=railtrack.ATTRIBUTES,
-        resources={railtrack.KERNEL_FILE: kernel_file, **dict(zip(sleeper_files, sleeper_kernel_files))},
+        resources={railtrack.KERNEL_FILE: kernel_file,
+                   **dict(zip(files, (*sleeper_kernel_files, *observer_kernel_files)))},
         config=config, config_file=railtrack.CONFIG_FILE, arrays3=railtrack.ARRAYS,
         arrays={"observer_positions": tuple(config["observers"]), "sleeper_positions": tuple(config["sleepers"])},
         state_check=("rail_state", "rg_state_check(bytes, size, RG_CONTACTS, RG_OBSERVERS, RG_SLEEPERS, RG_N_LAGS, "
                                    "RG_FAR_VALUES, RG_KERNEL_HASH, why, why_size)"),
-        kernels=((railtrack.KERNEL_FILE, config["kernel_hash"]),
-                 *zip(sleeper_files, config["sleeper_kernel_hashes"])))
+        kernels=((railtrack.KERNEL_FILE, config["kernel_hash"]), *zip(files, hashes)))
 
 
 #: configuration lists the C header does not carry as a size: their values are in arrays or the kernel table
-_NOT_SIZES = ("initial_positions", "sleeper_kernel_hashes")
+_NOT_SIZES = ("initial_positions", "sleeper_kernel_hashes", "observer_kernel_hashes")
 
 
 def _c_defines(spec: FmuSpec) -> dict[str, object]:
@@ -167,12 +185,16 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
                         settings: KernelSettings = KernelSettings(), cache_dir: Path = DEFAULT_CACHE,
                         initial_positions: tuple[float, ...] | None = None, progress: bool = True,
                         runtime: str | None = None, platforms: tuple[str, ...] = ("linux64",), fmi: int = 2,
-                        method: str = "fast", sleepers: tuple[float, ...] = ()) -> dict:
+                        method: str = "fast", sleepers: tuple[float, ...] = (),
+                        observer_quantities: tuple[str, ...] = ()) -> dict:
     """Build and validate a RailTrack FMU; returns a summary (paths, sizes, accuracy, timings).
 
     sleepers: positions (m, at (k + 1/2) d; any other refused naming the nearest sleepers) whose rail-seat force
     Q_pad, ballast force Q_ballast and displacement z_sleeper are outputs, from a kernel of each quantity built
-    (cached) with the same settings.
+    (cached) with the same settings. observer_quantities: what the observers read besides w, some of "v", "a", "M"
+    (outputs v_obs[k] m/s, a_obs[k] m/s2, M_obs[k] N m, after the sleepers'): each a kernel of its own (built and
+    cached as the rail's: ~45 s, ~5 MB at the default settings) and a stream the step advances; each stream's values
+    are evaluated only when one of its outputs is read.
 
     runtime: "native" (compiled C, needs no Python in the host; the default where a C compiler exists) or
     "python" (pythonfmu, numpy; the fallback). platforms: the binaries of the native runtime ("linux64",
@@ -189,6 +211,7 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
         raise ValueError(f"--fmi must be 2 or 3 (3 with the native runtime only), got {fmi} with {runtime}")
     for platform in platforms:
         platform_of(platform)  # fail before the kernel is built if a compiler is missing
+    quantities = checked_observer_quantities(tuple(observer_quantities), tuple(observers))
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
     sleepers = sleeper_positions(tuple(sleepers), track.d)
@@ -196,18 +219,22 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
     positions = tuple(initial_positions) if initial_positions else tuple(0.0 - 2.5 * i for i in range(contacts))  # 0.0, -2.5, ... (no -0.0)
     if len(positions) != contacts:
         raise ValueError(f"{len(positions)} initial positions for {contacts} contacts")
-    sleeper_files = sleeper_kernels(track, settings, cache_dir, progress) if sleepers else {}
+    sleeper_files = quantity_kernels(track, settings, cache_dir, progress) if sleepers else {}
+    observer_files = quantity_kernels(track, settings, cache_dir, progress, quantities)
     config = railtrack_config(contacts=contacts, observers=tuple(observers), initial_positions=positions,
                               kernel=kernel, method=method, sleepers=sleepers,
-                              sleeper_kernels=tuple(k for k, _ in sleeper_files.values()))
+                              sleeper_kernels=tuple(k for k, _ in sleeper_files.values()),
+                              observer_kernels={q: k for q, (k, _) in observer_files.items()})
     accuracy = kernel.metadata["accuracy"]["max_error_over_peak"]
     spec = railtrack_spec(
         config=config, kernel_file=kernel_file, step=settings.dt,
         sleeper_kernel_files=tuple(path for _, path in sleeper_files.values()),
+        observer_kernel_files=tuple(path for _, path in observer_files.values()),
         description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
                      f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
                      f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak, {method} method"
-                     + (f"; sleeper outputs at x = {', '.join(f'{x:g}' for x in sleepers)} m" if sleepers else "")))
+                     + (f"; sleeper outputs at x = {', '.join(f'{x:g}' for x in sleepers)} m" if sleepers else "")
+                     + (f"; observers read {', '.join(quantities)}" if quantities else "")))
     tag = build_tag(spec, f"{runtime}-fmi{fmi}")
     if runtime == "native":
         model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=platforms, fmi=fmi)
@@ -218,7 +245,7 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
             "kernel_accuracy": accuracy,
             "kernel_bytes": kernel.metadata["stored_bytes"], "kernel_build_seconds": kernel.metadata.get("build_seconds"),
             "peak_at_range": kernel.metadata["peak_at_range_over_peak"], "seconds": time.perf_counter() - started,
-            "sleepers": list(sleepers), "problems": problems}
+            "sleepers": list(sleepers), "observer_quantities": list(quantities), "problems": problems}
 
 
 def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(), contacts: int = 1,
@@ -255,7 +282,7 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
     if sleepers and runtime == "native":
         raise ValueError("--sleepers: RailContact's native runtime has no sleeper outputs yet; build it with "
                          "--runtime python (RailTrack has them in both runtimes)")
-    sleeper_files = sleeper_kernels(track, settings, cache_dir, progress) if sleepers else {}
+    sleeper_files = quantity_kernels(track, settings, cache_dir, progress) if sleepers else {}
     defects = support_rows(track, read_defects(track_file, track.d))
     wheel_profile = ({"points": len(wheel_table[0]), "circumference": wheel_table[0][-1]} if wheel_table[0] else None)
     spec = contact_spec(contract=contract, contacts=contacts, positions=positions, method=method, kernel=kernel,
@@ -285,21 +312,22 @@ def support_rows(track: TrackParameters, defects: tuple[Defect, ...]) -> tuple[t
     return defect_rows(chain(track), tuple((d.sleeper, chain(d.support(track), d.gap)) for d in defects))
 
 
-def sleeper_kernels(track: TrackParameters, settings: KernelSettings, cache_dir: Path,
-                    progress: bool) -> dict[str, tuple[GreenKernel, Path]]:
-    """The kernel (and its cached file) of each sleeper quantity, tabulated as the rail's (settings)."""
+def quantity_kernels(track: TrackParameters, settings: KernelSettings, cache_dir: Path, progress: bool,
+                     quantities: tuple[str, ...] = SLEEPER_QUANTITIES) -> dict[str, tuple[GreenKernel, Path]]:
+    """The kernel (and its cached file) of each quantity (default: the sleepers'), tabulated as the rail's
+    (settings)."""
     return {quantity: cached_kernel(track, replace(settings, quantity=quantity), cache_dir, progress=progress)
-            for quantity in SLEEPER_QUANTITIES}
+            for quantity in quantities}
 
 
 def far_field_values(kernel: GreenKernel, sources: int, receivers: int, method: str,
-                     sleeper_kernels: tuple[GreenKernel, ...], sleepers: int) -> int:
-    """float64 values of the far fields in a state: the rail's (receivers: sources and observers) and each
-    sleeper quantity's (the sources and the sleepers); 0 for the exact method."""
+                     quantity_streams: tuple[tuple[GreenKernel, int], ...] = ()) -> int:
+    """float64 values of the far fields in a state: the rail's (receivers: sources and observers) and each quantity
+    stream's (its kernel and its receivers besides the sources); 0 for the exact method."""
     if method != "fast":
         return 0
     return FarField(kernel, sources, receivers).size() + sum(
-        FarField(k, sources, sources + sleepers).size() for k in sleeper_kernels)
+        FarField(k, sources, sources + count).size() for k, count in quantity_streams)
 
 
 def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], method: str, kernel: GreenKernel,
@@ -309,12 +337,12 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
                  defects: tuple[tuple[float, ...], ...] = ()) -> FmuSpec:
     """What a RailContact FMU is made of, for either runtime: one configuration (JSON for Python, the generated
     header for C) with the roughness table and the wheel profile compiled into C and resource files for Python;
-    with sleepers the sleeper quantities' kernels (sleeper_files: :func:`sleeper_kernels`)."""
+    with sleepers the sleeper quantities' kernels (sleeper_files: :func:`quantity_kernels`)."""
     inputs = CONTRACT_INPUTS[contract]
     sleeper_files = sleeper_files or {}
     sources = contacts + max(len(defects) - 1, 0)  # the defective sleepers' forces are the streams' sources too
-    far_values = far_field_values(kernel, sources, sources, method, tuple(k for k, _ in sleeper_files.values()),
-                                  len(sleepers))
+    far_values = far_field_values(kernel, sources, sources, method,
+                                  tuple((k, len(sleepers)) for k, _ in sleeper_files.values()))
     config = {"contract": contract, "contract_index": CONTRACTS.index(contract), "contacts": contacts,
               "initial_positions": list(positions), "method": method, "fast": int(method == "fast"),
               "far_values": far_values, "kernel_hash": kernel.metadata["kernel_hash"], "roughness_table": bool(table[0]),
@@ -326,7 +354,7 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
               "defect_rows": [list(row) for row in defects], "max_switches": MAX_SWITCHES,
               "sleeper_kernel_hashes": [k.metadata["kernel_hash"] for k, _ in sleeper_files.values()]}
     resources = {railcontact.KERNEL_FILE: kernel_file,
-                 **{SLEEPER_KERNEL_FILES[q]: path for q, (_, path) in sleeper_files.items()}}
+                 **{QUANTITY_KERNEL_FILES[q]: path for q, (_, path) in sleeper_files.items()}}
     if roughness is not None:
         resources[railcontact.ROUGHNESS_FILE] = Path(roughness)
     if wheel_roughness is not None:

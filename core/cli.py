@@ -127,6 +127,12 @@ def add_contact_options(parser: argparse.ArgumentParser, observers: bool = False
     if observers:
         group.add_argument("--observers", type=numbers, default=(), metavar="X,...",
                            help="fixed observer positions, m, comma-separated (default: none)")
+        group.add_argument("--observer-quantities", type=names,
+                           default=(), metavar="Q,...",
+                           help="what the observers read besides w, comma-separated, of v (v_obs, m/s), a (a_obs, "
+                                "m/s2), M (M_obs, N m, sagging positive): each is a kernel of its own (about 45 s to "
+                                "build once, 5 MB in the FMU at the default settings) and a stream every step "
+                                "advances (its outputs are evaluated only when read) (default: none)")
         group.add_argument("--sleepers", type=numbers, default=(), metavar="X,...",
                            help="sleepers whose rail-seat force Q_pad, ballast force Q_ballast and displacement "
                                 "z_sleeper are outputs: their positions (k + 1/2) d, m, comma-separated (any other "
@@ -188,7 +194,8 @@ def build_railtrack(args: argparse.Namespace) -> int:
     summary = build_railtrack_fmu(track_file=args.track, contacts=args.contacts, observers=args.observers, out=fmu,
                                   settings=settings, cache_dir=args.cache_dir, initial_positions=args.positions,
                                   runtime=args.runtime, platforms=args.platforms or ("linux64",), fmi=args.fmi,
-                                  method=args.method, sleepers=args.sleepers)
+                                  method=args.method, sleepers=args.sleepers,
+                                  observer_quantities=args.observer_quantities)
     print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, RailTrack, FMI {summary['fmi']}.0, "
           f"{summary['runtime']} runtime for {', '.join(summary['platforms'])}, {args.method} method, model "
           f"identifier {summary['model_identifier']}) in {summary['seconds']:.1f} s")

@@ -41,6 +41,7 @@ import hashlib
 import json
 import math
 import struct
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -71,6 +72,8 @@ KERNEL_QUANTITIES = {
     "M": ("N m", "rail bending moment, sagging positive"),
 }
 SLEEPER_QUANTITIES = ("Q_pad", "Q_ballast", "z_sleeper")
+#: the quantities an FMU's observers may read besides w (each a kernel and a stream of its own), in output order
+OBSERVER_QUANTITIES = ("v", "a", "M")
 #: how kernels of the other quantities are tabulated (part of their cache key): 2, time derivatives as lag derivatives
 QUANTITY_RULE = 2
 FILE_MAGIC = b"RGKERNEL"
@@ -154,6 +157,17 @@ class KernelSettings:
             settings["quantity_rule"] = QUANTITY_RULE
         payload = json.dumps({"track": track_hash, "settings": settings, "format": FORMAT_VERSION}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def observer_quantities(names: Sequence[str]) -> tuple[str, ...]:
+    """The observer quantities named (any of :data:`OBSERVER_QUANTITIES`, each once), in that order; ValueError
+    naming a bad one."""
+    for name in names:
+        if name not in OBSERVER_QUANTITIES:
+            raise ValueError(f"--observer-quantities: {name!r} is not one of {', '.join(OBSERVER_QUANTITIES)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--observer-quantities: a quantity named twice in {', '.join(names)}")
+    return tuple(q for q in OBSERVER_QUANTITIES if q in names)
 
 
 def complex_pairs(values: np.ndarray) -> np.ndarray:

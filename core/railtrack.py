@@ -2,8 +2,10 @@
 
 Variables are addressed by the attribute and index of the model's variable list: flags
 ``start_static``, ``cross_coupling``, ``delayed_inputs`` and observer positions ``x_obs`` (fixed
-parameters); inputs ``F`` (N), ``x`` (m), ``v`` (m/s) per contact; outputs :meth:`outputs` (w at the
-contacts, then the observers, m) and :meth:`coupling` ((w_pred, C0, C1) per contact). The C twin,
+parameters); inputs ``F`` (N), ``x`` (m), ``v`` (m/s) per contact; outputs :meth:`output` (w at the
+contacts, then the observers, m; then the sleeper and observer quantities) and :meth:`coupling` ((w_pred, C0, C1) per
+contact). Each quantity is a stream of its own (its kernel, fed the rail stream's inputs), evaluated only when one of
+its outputs is read (once per state). The C twin,
 ``rail_model.c``, follows the same rules with the same messages:
 
 * in initialization mode the outputs show the start under the current values; the stream starts
@@ -39,7 +41,7 @@ import struct
 
 import numpy as np
 
-from .kernel import SLEEPER_QUANTITIES, GreenKernel
+from .kernel import SLEEPER_QUANTITIES, GreenKernel, observer_quantities
 from .streaming import LONGEST_RAMP, RailStream, StepRefused, format_real, step_samples
 
 #: |value| limit of each real variable, in its unit (N, m, m/s, m): beyond it positions lose their meaning
@@ -92,29 +94,40 @@ def kernel_hash_bytes(kernel: GreenKernel) -> bytes:
     return str(kernel.metadata.get("kernel_hash", "")).encode().ljust(64, b"\0")[:64]
 
 
-def sleeper_streams(rail: GreenKernel, kernels: tuple[GreenKernel, ...], contacts: int, sleepers: tuple[float, ...],
-                    method: str) -> list[RailStream]:
-    """One stream per sleeper quantity (its kernel, in :data:`~railgreen.kernel.SLEEPER_QUANTITIES` order) observing
-    the sleepers (m); ValueError if the kernels are not those quantities' or not sampled as the rail's kernel (their
-    rings are the rail's in a state)."""
-    quantities = tuple(k.metadata.get("settings", {}).get("quantity", "w") for k in kernels)
-    if quantities != SLEEPER_QUANTITIES:
-        raise ValueError(f"sleeper outputs need kernels of {', '.join(SLEEPER_QUANTITIES)}, got {quantities}")
+def kernel_quantity(kernel: GreenKernel) -> str:
+    """What a kernel's receivers read (:data:`~railgreen.kernel.KERNEL_QUANTITIES`)."""
+    return kernel.metadata.get("settings", {}).get("quantity", "w")
+
+
+def quantity_streams(rail: GreenKernel, kernels: tuple[GreenKernel, ...], contacts: int, receivers: tuple[float, ...],
+                     method: str, quantities: tuple[str, ...] = SLEEPER_QUANTITIES) -> list[RailStream]:
+    """One stream per quantity (its kernel, in the order of quantities) observing the receivers (m); ValueError if the
+    kernels are not those quantities' or not sampled as the rail's kernel (their rings are the rail's in a state)."""
+    found = tuple(kernel_quantity(k) for k in kernels)
+    if found != quantities:
+        raise ValueError(f"these outputs need kernels of {', '.join(quantities)}, got {', '.join(found)}")
     for quantity, kernel in zip(quantities, kernels):
         if (kernel.dt, kernel.n_lags) != (rail.dt, rail.n_lags):
             raise ValueError(f"the {quantity} kernel has dt {kernel.dt} s and {kernel.n_lags} lags, the rail's kernel "
                              f"{rail.dt} s and {rail.n_lags}: build them with the same settings")
-    return [RailStream(kernel, contacts, sleepers, method=method) for kernel in kernels]
+    return [RailStream(kernel, contacts, receivers, method=method) for kernel in kernels]
+
+
+sleeper_streams = quantity_streams  # the sleeper quantities' streams, by RailContact's name (core/contact.py)
 
 
 class RailTrackModel:
-    """The RailTrack FMU's behaviour for N contacts and fixed observers, on one kernel."""
+    """The RailTrack FMU's behaviour for N contacts and fixed observers, on one kernel (and one per quantity of the
+    sleepers and observers)."""
 
     def __init__(self, kernel: GreenKernel, contacts: int, observers: tuple[float, ...] = (),
                  initial_positions: tuple[float, ...] | None = None, method: str = "fast",
-                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = ()) -> None:
+                 sleepers: tuple[float, ...] = (), sleeper_kernels: tuple[GreenKernel, ...] = (),
+                 observer_kernels: tuple[GreenKernel, ...] = ()) -> None:
         """sleepers: positions (m, at (k + 1/2) d) whose rail-seat force, ballast force and displacement are outputs,
-        read from sleeper_kernels (kernels of :data:`~railgreen.kernel.SLEEPER_QUANTITIES`, in that order)."""
+        read from sleeper_kernels (kernels of :data:`~railgreen.kernel.SLEEPER_QUANTITIES`, in that order);
+        observer_kernels: a kernel per quantity the observers read besides w (some of
+        :data:`~railgreen.kernel.OBSERVER_QUANTITIES`, in that order)."""
         self.kernel, self.contacts = kernel, int(contacts)
         self.start_observers = tuple(float(x) for x in observers)
         self.start_positions = tuple(float(x) for x in (initial_positions or (0.0,) * self.contacts))
@@ -122,8 +135,12 @@ class RailTrackModel:
             raise ValueError(f"{len(self.start_positions)} initial positions for {self.contacts} contacts")
         self.stream = RailStream(kernel, self.contacts, self.start_observers, method=method)
         self.sleepers = tuple(float(x) for x in sleepers)
-        self.sleeper_streams = (sleeper_streams(kernel, sleeper_kernels, self.contacts, self.sleepers, method)
+        self.sleeper_streams = (quantity_streams(kernel, sleeper_kernels, self.contacts, self.sleepers, method)
                                 if sleepers else [])
+        self.observer_quantities = observer_quantities(tuple(kernel_quantity(k) for k in observer_kernels))
+        self.observer_streams = quantity_streams(kernel, observer_kernels, self.contacts, self.start_observers, method,
+                                                 self.observer_quantities)
+        self._groups = self._output_groups()
         self.reset()
 
     def reset(self) -> None:
@@ -136,7 +153,23 @@ class RailTrackModel:
         self.started_with = np.zeros(3 * n)
         self.previous_x, self.previous_step = list(self.start_positions), 0.0  # x (m) at the last point, the step (s)
         self._clear_derivatives()
-        self._outputs = self._coupling = None
+        self._invalidate()
+
+    def _invalidate(self) -> None:
+        """The outputs and coupling terms belong to another state: evaluate them again when read."""
+        self._values: list[np.ndarray | None] = [None] * len(self._groups)
+        self._coupling = None
+
+    def _output_groups(self) -> list[tuple[RailStream, int, int]]:
+        """Per stream (the rail's, the sleeper quantities', the observer quantities'): the stream, the first of its
+        values that are outputs, and its first output's index (:meth:`output`)."""
+        groups, first = [(self.stream, 0, 0)], self.contacts + len(self.start_observers)
+        for streams, count in ((self.sleeper_streams, len(self.sleepers)),
+                               (self.observer_streams, len(self.start_observers))):
+            for stream in streams:
+                groups.append((stream, self.contacts, first))
+                first += count
+        return groups
 
     def _clear_derivatives(self) -> None:
         """No input derivative given for the coming step (F, v held; x moves at v)."""
@@ -155,7 +188,7 @@ class RailTrackModel:
                             "the last valid value is kept")
             raise ValueKept(self.problem)
         self.values[attribute][index] = float(value)
-        self._outputs = self._coupling = None
+        self._invalidate()
         if self.initialized and attribute in ("F", "x"):
             for stream in self._streams():
                 stream.set_input(0 if attribute == "F" else 1, index, float(value))
@@ -186,18 +219,28 @@ class RailTrackModel:
         if self.initialized:
             raise Refused(f"{attribute} is a fixed parameter: it can be set only before initialization ends")
         self.flags[attribute] = bool(value)
-        self._outputs = self._coupling = None
+        self._invalidate()
+
+    def output(self, index: int) -> float:
+        """Output index of :meth:`outputs`, evaluating only its stream (once per state)."""
+        group = next(g for g in range(len(self._groups) - 1, -1, -1) if self._groups[g][2] <= index)
+        _, skipped, first = self._groups[group]
+        return float(self._stream_values(group)[skipped + index - first])
 
     def outputs(self) -> np.ndarray:
         """w at the contacts, then at the observers (m), then per sleeper quantity (Q_pad N, Q_ballast N, z_sleeper
-        m) its values at the sleepers: at the current time, or in the delayed mode after its first step at the time
-        of the (delayed) inputs."""
+        m) its values at the sleepers, then per observer quantity (v m/s, a m/s2, M N m) its values at the observers:
+        at the current time, or in the delayed mode after its first step at the time of the (delayed) inputs."""
+        return np.concatenate([self._stream_values(g)[skipped:] for g, (_, skipped, _) in enumerate(self._groups)])
+
+    def _stream_values(self, group: int) -> np.ndarray:
+        """The values of stream group (:meth:`_output_groups`) at its receivers (the contacts, then its observers)."""
         self._ensure_started()
-        if self._outputs is None:
+        if self._values[group] is None:
+            stream = self._groups[group][0]
             delayed = self.flags["delayed_inputs"] and self.steps_done
-            values = [s.previous_displacements() if delayed else s.displacements() for s in self._streams()]
-            self._outputs = np.concatenate([values[0], *(v[self.contacts:] for v in values[1:])])
-        return self._outputs
+            self._values[group] = stream.previous_displacements() if delayed else stream.displacements()
+        return self._values[group]
 
     def coupling(self) -> np.ndarray:
         """(w_pred (m), C0 (m/N), C1 (m/N)) per contact, interleaved, for the next contact solve."""
@@ -237,7 +280,7 @@ class RailTrackModel:
             self._set_stream_inputs()
         self._clear_derivatives()
         self.steps_done += 1
-        self._outputs = self._coupling = None
+        self._invalidate()
 
     def _extrapolated(self, current_time: float, step_size: float) -> dict[str, list[float]]:
         """F, x, v at the end of a step of step_size s: each held, or moved by its given derivative times the
@@ -266,21 +309,26 @@ class RailTrackModel:
             self._start_stream()
 
     def _streams(self) -> list[RailStream]:
-        """The rail's stream and the sleepers' (one per sleeper quantity), fed the same inputs."""
-        return [self.stream, *self.sleeper_streams]
+        """The rail's stream, the sleepers' and the observers' (one per quantity), fed the same inputs."""
+        return [stream for stream, _, _ in self._groups]
 
     def _set_stream_inputs(self) -> None:
         for stream in self._streams():
             stream.set_inputs(self.values["F"], self.values["x"])
 
+    def _place_observers(self) -> None:
+        """The observers' streams read at x_obs."""
+        for stream in (self.stream, *self.observer_streams):
+            stream.observers = np.array(self.values["x_obs"])
+
     def _start_stream(self) -> None:
-        self.stream.observers = np.array(self.values["x_obs"])
+        self._place_observers()
         speeds = np.array(self.values["v"]) if self.flags["delayed_inputs"] else None
         for stream in self._streams():
             stream.cross_coupling = self.flags["cross_coupling"]
             stream.start(self.values["F"], self.values["x"], static=self.flags["start_static"], speeds=speeds)
         self.started_with = self._current()
-        self._outputs = self._coupling = None
+        self._invalidate()
 
     # ---- state: one layout for both runtimes -------------------------------------------------------
     def _layout(self) -> tuple[int, int]:
@@ -301,7 +349,7 @@ class RailTrackModel:
                                    self.kernel.n_lags, s["head"], s["interval"], self.steps_done,
                                    *(int(self.flags[f]) for f in FLAGS), len(self.sleepers),
                                    kernel_hash_bytes(self.kernel))
-        far = [] if s["far"] is None else [s["far"], *(stream.snapshot()["far"] for stream in self.sleeper_streams)]
+        far = [] if s["far"] is None else [s["far"], *(stream.snapshot()["far"] for stream in self._streams()[1:])]
         values = np.concatenate([s["force"].ravel(), s["position"].ravel(), s["inputs"].ravel(), s["anchor"].ravel(),
                                  self._current(), self.values["x_obs"], self.started_with, self.previous_x,
                                  [self.previous_step], *(self.derivatives[name] for name in INPUTS),
@@ -357,21 +405,21 @@ class RailTrackModel:
         self.given = {name: (given[q] == 1.0).tolist() for q, name in enumerate(INPUTS)}
         self.flags = dict(zip(FLAGS, (bool(start_static), bool(cross_coupling), bool(delayed_inputs))))
         self.steps_done, self.problem = int(steps_done), ""
-        self.stream.observers = np.array(self.values["x_obs"])
+        self._place_observers()
         fars = np.cumsum([0] + [self._stream_far_size(stream) for stream in self._streams()])
         for stream, first, last in zip(self._streams(), fars[:-1], fars[1:]):
             stream.cross_coupling = self.flags["cross_coupling"]
             stream.restore({"force": ring[0], "position": ring[1], "inputs": inputs.reshape(2, n),
                             "anchor": anchor.reshape(2, n), "head": int(head), "interval": int(interval),
                             "far": derivatives[6 * n + first: 6 * n + last]})
-        self._outputs = self._coupling = None
+        self._invalidate()
 
     @staticmethod
     def _stream_far_size(stream: RailStream) -> int:
         return 0 if stream.far is None else stream.far.size()
 
     def _far_size(self) -> int:
-        """float64 values of the far fields in a state: the rail's, then each sleeper quantity's."""
+        """float64 values of the far fields in a state: the rail's, then each sleeper and observer quantity's."""
         return sum(self._stream_far_size(stream) for stream in self._streams())
 
     def _fast(self) -> int:

@@ -13,14 +13,20 @@ from pythonfmu.enums import Fmi2Status
 from ...kernel import SLEEPER_QUANTITIES, GreenKernel
 from ...railtrack import Refused, ValueKept
 from .adapter import state_bytes
-from .variables import SLEEPER_KERNEL_FILES
+from .variables import QUANTITY_KERNEL_FILES
+
+
+def quantity_kernels(resources: Path, quantities: tuple[str, ...], hashes: list[str],
+                     fast_only: bool) -> tuple[GreenKernel, ...]:
+    """The kernels of these quantities in resources/ (none where hashes is empty), each checked against the
+    configuration's hash."""
+    return tuple(GreenKernel.load(resources / QUANTITY_KERNEL_FILES[quantity], expected_hash=expected,
+                                  fast_only=fast_only) for quantity, expected in zip(quantities, hashes))
 
 
 def sleeper_kernels(resources: Path, hashes: list[str], fast_only: bool) -> tuple[GreenKernel, ...]:
-    """The sleeper quantities' kernels in resources/ (none without sleepers: hashes empty), each checked against
-    the configuration's hash."""
-    return tuple(GreenKernel.load(resources / SLEEPER_KERNEL_FILES[quantity], expected_hash=expected,
-                                  fast_only=fast_only) for quantity, expected in zip(SLEEPER_QUANTITIES, hashes))
+    """The sleeper quantities' kernels in resources/ (:func:`quantity_kernels`; none without sleepers)."""
+    return quantity_kernels(resources, SLEEPER_QUANTITIES, hashes, fast_only)
 
 
 class ModelSlave(Fmi2Slave):

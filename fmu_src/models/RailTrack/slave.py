@@ -19,7 +19,7 @@ from pathlib import Path
 from ....kernel import GreenKernel
 from ....railtrack import RailTrackModel
 from ...fmi.adapter import fmi_variable
-from ...fmi.model_slave import ModelSlave, sleeper_kernels
+from ...fmi.model_slave import ModelSlave, quantity_kernels, sleeper_kernels
 from ...fmi.variables import Variable
 from .variables import CONFIG_FILE, KERNEL_FILE, railtrack_variables
 
@@ -36,11 +36,15 @@ class RailTrack(ModelSlave):
         config = json.loads((resources / CONFIG_FILE).read_text())
         kernel = GreenKernel.load(resources / KERNEL_FILE, expected_hash=config["kernel_hash"],
                                   fast_only=bool(config["fast"]))
-        self.model = RailTrackModel(kernel, config["contacts"], tuple(config["observers"]),
-                                    tuple(config["initial_positions"]), method="fast" if config["fast"] else "exact",
-                                    sleepers=tuple(config["sleepers"]), sleeper_kernels=sleeper_kernels(resources, config["sleeper_kernel_hashes"], bool(config["fast"])))
+        fast, observer_quantities = bool(config["fast"]), tuple(config["observer_quantities"])
+        self.model = RailTrackModel(
+            kernel, config["contacts"], tuple(config["observers"]), tuple(config["initial_positions"]),
+            method="fast" if fast else "exact", sleepers=tuple(config["sleepers"]),
+            sleeper_kernels=sleeper_kernels(resources, config["sleeper_kernel_hashes"], fast),
+            observer_kernels=quantity_kernels(resources, observer_quantities, config["observer_kernel_hashes"], fast))
         self._variables = railtrack_variables(config["contacts"], tuple(config["observers"]),
-                                             tuple(config["initial_positions"]), tuple(config["sleepers"]))
+                                             tuple(config["initial_positions"]), tuple(config["sleepers"]),
+                                             observer_quantities)
         for var in self._variables:
             self.register_variable(self._fmi_variable(var))
 
@@ -56,7 +60,7 @@ class RailTrack(ModelSlave):
     def _fmi_variable(self, var: Variable):
         model = self.model
         if var.attribute == "w":
-            getter, setter = (lambda i=var.index: float(model.outputs()[i])), None
+            getter, setter = (lambda i=var.index: model.output(i)), None
         elif var.attribute == "coupling":
             getter, setter = (lambda i=var.index: float(model.coupling()[i])), None
         elif var.kind == "Boolean":

@@ -3,14 +3,16 @@ description generator. Value references are the positions in this list."""
 
 from __future__ import annotations
 
-from ....kernel import SLEEPER_QUANTITIES
+from ....kernel import OBSERVER_QUANTITIES, SLEEPER_QUANTITIES
 from ....railtrack import FLAGS, LIMITS
-from ...fmi.variables import Variable, sleeper_variables
+from ...fmi.variables import Variable, quantity_variables, sleeper_variables
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel, read by both runtimes
 CONFIG_FILE = "railtrack.json"  # resources/ of the Python runtime: its configuration (the native one compiles it in)
 ATTRIBUTES = (*FLAGS, "x_obs", "F", "x", "v", "w", "coupling")  # the model fields the variables refer to
-ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"), "n_observers": ("x_obs", "w_obs"),
+OBSERVER_SUFFIX = "_obs"  # the observer quantities' names: v_obs, a_obs, M_obs
+ARRAYS = {"n_contacts": ("F", "x", "v", "w", "w_pred", "C0", "C1"),
+          "n_observers": ("x_obs", "w_obs", *(q + OBSERVER_SUFFIX for q in OBSERVER_QUANTITIES)),
           "n_sleepers": SLEEPER_QUANTITIES}  # FMI 3.0
 #: FMI 2.0 canInterpolateInputs: the inputs are extrapolated over a step and fmi2SetRealInputDerivatives is taken
 #: (first derivatives of F, x, v); read by the model description generator (fmi/model_description.py)
@@ -23,9 +25,9 @@ _OVER_A_STEP = ("; within a communication step (not with delayed_inputs) {what},
 
 
 def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_positions: tuple[float, ...],
-                        sleepers: tuple[float, ...] = ()) -> list[Variable]:
-    """All variables of a RailTrack FMU with n contacts, the given observer positions (m) and sleepers (m, at
-    (k + 1/2) d)."""
+                        sleepers: tuple[float, ...] = (), observer_quantities: tuple[str, ...] = ()) -> list[Variable]:
+    """All variables of a RailTrack FMU with n contacts, the given observer positions (m), sleepers (m, at
+    (k + 1/2) d) and the quantities the observers read besides w (of OBSERVER_QUANTITIES, in that order)."""
     out = [
         Variable("start_static", "Boolean", "parameter", "start in static equilibrium under the initial forces "
                  "at the initial positions (false: rail at rest, forces applied at t = 0)", start=True,
@@ -79,5 +81,10 @@ def railtrack_variables(n_contacts: int, observers: tuple[float, ...], initial_p
                      "positive down", unit="m", initial="calculated", attribute="w", index=n_contacts + k, depends=("F", "x"))
             for k in range(len(observers))]
     first = n_contacts + len(observers)  # RailTrackModel.outputs: the sleeper quantities after the observers
-    return out + sleeper_variables(sleepers, lambda quantity, k: ("w", first + SLEEPER_QUANTITIES.index(quantity)
-                                                                   * len(sleepers) + k), depends=("F", "x"))
+    out += sleeper_variables(sleepers, lambda quantity, k: ("w", first + SLEEPER_QUANTITIES.index(quantity)
+                                                             * len(sleepers) + k), depends=("F", "x"))
+    first += len(SLEEPER_QUANTITIES) * len(sleepers)  # then the observer quantities
+    return out + quantity_variables(observer_quantities, observers, "observer",
+                                    lambda quantity, k: ("w", first + observer_quantities.index(quantity)
+                                                         * len(observers) + k),
+                                    depends=("F", "x"), suffix=OBSERVER_SUFFIX, fixed=False)

@@ -10,12 +10,39 @@
 
 #define N RG_CONTACTS
 #define N_OBS RG_OBSERVERS
-#define N_STREAMS (1 + RG_SLEEPER_STREAMS)
+#define N_STREAMS (1 + RG_QUANTITY_STREAMS)
 
-/* Stream i of the model: 0 the rail's, 1 .. RG_SLEEPER_STREAMS the sleeper quantities' (fed the same inputs). */
+/* Stream i of the model: 0 the rail's, 1 .. RG_SLEEPER_STREAMS the sleeper quantities', then the observer
+ * quantities' (all fed the same inputs). */
 static rg_stream *stream_of(rg_model *m, int i)
 {
-    return i == 0 ? &m->stream : &m->sleeper_streams[i - 1];
+    return i == 0 ? &m->stream : &m->quantity_streams[i - 1];
+}
+
+/* Whether stream i reads at the observers (the rail's and the observer quantities') rather than at the sleepers. */
+static int observes(int i)
+{
+    return i == 0 || i > RG_SLEEPER_STREAMS;
+}
+
+/* The stream of output index, and the first output of that stream (RailTrackModel._output_groups). */
+static int output_stream(int index, int *first)
+{
+    int i = 0, start = 0, next = N + N_OBS;
+    while (index >= next) {
+        i++;
+        start = next;
+        next += observes(i) ? N_OBS : RG_SLEEPERS;
+    }
+    *first = start;
+    return i;
+}
+
+/* The outputs and coupling terms belong to another state: evaluate them again when read. */
+static void invalidate(rg_model *m)
+{
+    memset(m->valid, 0, sizeof m->valid);
+    m->coupling_valid = 0;
 }
 
 int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
@@ -24,8 +51,8 @@ int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
     m->kernel = kernels[0];
     size_t far_values = 0;
     for (int i = 0; i < N_STREAMS; i++) {
-        if (rg_stream_init(stream_of(m, i), kernels[i], N, i == 0 ? N_OBS : RG_SLEEPERS,
-                           i == 0 ? RG_OBSERVER_POSITIONS : RG_SLEEPER_POSITIONS, 1, RG_FAST) != 0) {
+        if (rg_stream_init(stream_of(m, i), kernels[i], N, observes(i) ? N_OBS : RG_SLEEPERS,
+                           observes(i) ? RG_OBSERVER_POSITIONS : RG_SLEEPER_POSITIONS, 1, RG_FAST) != 0) {
             rg_model_free(m);
             return -1;
         }
@@ -82,7 +109,8 @@ void rg_model_reset(rg_model *m)
             *real_field(m, var->attribute, var->index) = var->start;
         }
     }
-    m->initialized = m->outputs_valid = m->coupling_valid = 0;
+    m->initialized = 0;
+    invalidate(m);
     m->steps_done = 0;
     m->problem[0] = '\0';
     memset(m->started_with, 0, sizeof m->started_with);
@@ -98,16 +126,26 @@ static void current(const rg_model *m, double out[3 * N])
     memcpy(out + 2 * N, m->v, sizeof m->v);
 }
 
+/* The observers' streams read at x_obs. */
+static void place_observers(rg_model *m)
+{
+    for (int i = 0; i < N_STREAMS; i++) {
+        if (observes(i)) {
+            memcpy(stream_of(m, i)->observers, m->x_obs, (size_t)N_OBS * sizeof(double));
+        }
+    }
+}
+
 static void start_stream(rg_model *m)
 {
-    memcpy(m->stream.observers, m->x_obs, (size_t)N_OBS * sizeof(double));
+    place_observers(m);
     for (int i = 0; i < N_STREAMS; i++) {
         rg_stream *s = stream_of(m, i);
         s->cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
         rg_stream_start(s, m->F, m->x, m->flags[RG_ATTR_START_STATIC], m->flags[RG_ATTR_DELAYED_INPUTS] ? m->v : NULL);
     }
     current(m, m->started_with);
-    m->outputs_valid = m->coupling_valid = 0;
+    invalidate(m);
 }
 
 rg_verdict rg_model_exit_initialization(rg_model *m, char *why)
@@ -146,7 +184,7 @@ rg_verdict rg_model_set_real(rg_model *m, const rg_variable *var, double value, 
         return RG_KEPT;
     }
     *real_field(m, var->attribute, var->index) = value;
-    m->outputs_valid = m->coupling_valid = 0;
+    invalidate(m);
     if (m->initialized && (var->attribute == RG_ATTR_F || var->attribute == RG_ATTR_X)) {
         set_stream_inputs(m);
     }
@@ -199,7 +237,7 @@ rg_verdict rg_model_set_flag(rg_model *m, const rg_variable *var, int value, cha
         return refused(why, var->name);
     }
     m->flags[var->attribute] = value != 0;
-    m->outputs_valid = m->coupling_valid = 0;
+    invalidate(m);
     return RG_DONE;
 }
 
@@ -219,19 +257,23 @@ static void stream_values(const rg_model *m, rg_stream *s, double *out)
     }
 }
 
-static const double *outputs(rg_model *m)
+/* Output index, evaluating only its stream (once per state): a quantity stream's values at its observers (the
+ * sleepers or the observers) follow its values at the contacts, which are not outputs. */
+static double output(rg_model *m, int index)
 {
     ensure_started(m);
-    if (!m->outputs_valid) {
-        stream_values(m, &m->stream, m->outputs);
-        for (int q = 0; q < RG_SLEEPER_STREAMS; q++) { /* a sleeper stream's values at its observers, the sleepers */
-            double values[N + RG_SLEEPERS];
-            stream_values(m, &m->sleeper_streams[q], values);
-            memcpy(m->outputs + N + N_OBS + q * RG_SLEEPERS, values + N, (size_t)RG_SLEEPERS * sizeof(double));
+    int first, i = output_stream(index, &first);
+    if (!m->valid[i]) {
+        if (i == 0) {
+            stream_values(m, &m->stream, m->outputs);
+        } else {
+            double values[N + (N_OBS > RG_SLEEPERS ? N_OBS : RG_SLEEPERS)];
+            stream_values(m, stream_of(m, i), values);
+            memcpy(m->outputs + first, values + N, (size_t)stream_of(m, i)->n_obs * sizeof(double));
         }
-        m->outputs_valid = 1;
+        m->valid[i] = 1;
     }
-    return m->outputs;
+    return m->outputs[index];
 }
 
 static const double *coupling(rg_model *m)
@@ -256,7 +298,7 @@ static const double *coupling(rg_model *m)
 double rg_model_get_real(rg_model *m, const rg_variable *var)
 {
     switch (var->attribute) {
-    case RG_ATTR_W: return outputs(m)[var->index];
+    case RG_ATTR_W: return output(m, var->index);
     case RG_ATTR_COUPLING: return coupling(m)[var->index];
     default: return *real_field(m, var->attribute, var->index);
     }
@@ -337,7 +379,7 @@ rg_verdict rg_model_step(rg_model *m, double current_time, double step_size, cha
     }
     clear_derivatives(m);
     m->steps_done++;
-    m->outputs_valid = m->coupling_valid = 0;
+    invalidate(m);
     return RG_DONE;
 }
 
@@ -423,11 +465,11 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     m->flags[RG_ATTR_START_STATIC] = h.start_static != 0;
     m->flags[RG_ATTR_CROSS_COUPLING] = h.cross_coupling != 0;
     m->flags[RG_ATTR_DELAYED_INPUTS] = h.delayed_inputs != 0;
-    memcpy(rail->observers, m->x_obs, (size_t)N_OBS * sizeof(double));
+    place_observers(m);
     size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double), pair = 2 * N * sizeof(double);
     for (int i = 0; i < N_STREAMS; i++) {
         rg_stream *s = stream_of(m, i);
-        if (i > 0) { /* a sleeper stream's samples and inputs are the rail's */
+        if (i > 0) { /* a quantity stream's samples and inputs are the rail's */
             memcpy(s->force, rail->force, ring);
             memcpy(s->position, rail->position, ring);
             memcpy(s->inputs, rail->inputs, pair);
@@ -438,6 +480,6 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     }
     m->steps_done = h.steps_done;
     m->problem[0] = '\0';
-    m->outputs_valid = m->coupling_valid = 0;
+    invalidate(m);
     return RG_DONE;
 }

@@ -5,8 +5,10 @@
  * the (F, x, v) the stream started from [3n], x at the last communication point [n] and the step from it
  * [1] (s, 0 before the first step), the input derivatives given for the coming step (dF/dt, dx/dt,
  * dv/dt) [3][n] and whether each was given [3][n] (1.0 or 0.0), and with the fast method the far field's
- * values (rail_far.h): the rail's, then those of each sleeper quantity's stream (Q_pad, Q_ballast, z_sleeper; their
- * rings and inputs are the rail's, not stored again). The header's `sleepers` is the number of sleepers.
+ * values (rail_far.h): the rail's, then those of each sleeper quantity's stream (Q_pad, Q_ballast, z_sleeper), then
+ * each observer quantity's (of v, a, M; their rings and inputs are the rail's, not stored again). The header's
+ * `sleepers` is the number of sleepers; the observer quantities show in the far fields' size only (with the exact
+ * method a state carries none of them: it restores in the same FMU built with other observer quantities).
  * Slot s of a ring holds lag s - head (mod M).
  */
 #ifndef RAIL_STATE_H
