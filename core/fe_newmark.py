@@ -161,6 +161,7 @@ _MAX_ITERATIONS, _TOLERANCE = 100, 1e-12
 #: the sleeper outputs, each (n,) per step: rail-seat force Q_pad (N, pressing the sleeper down), ballast force
 #: Q_ballast (N, pressing the ballast), sleeper displacement z_sleeper (m, down)
 SLEEPER_OUTPUTS = ("Q_pad", "Q_ballast", "z_sleeper")
+OBSERVER_OUTPUTS = ("w_obs", "v_obs", "a_obs", "M_obs")  # simulate_moving_load_fe's outputs at the observers
 
 
 def _no_contacts(w_free: np.ndarray, compliance: np.ndarray) -> np.ndarray:
@@ -174,8 +175,9 @@ class FeNewmark:
     sleeper's k_bz, c_bz are 0: its ballast is one of hanging)."""
 
     def __init__(self, mesh: FeMesh, k: sp.csr_matrix, c: sp.csr_matrix, m: sp.csr_matrix, dt: float,
-                 vertical: np.ndarray, hanging: tuple[HangingSleeper, ...] = ()) -> None:
+                 vertical: np.ndarray, hanging: tuple[HangingSleeper, ...] = (), bending_stiffness: float = 0.0) -> None:
         self.mesh, self.k, self.c, self.m, self.dt = mesh, k, c, m, dt
+        self.bending_stiffness = bending_stiffness  # E I of the rail, N m2 (rail_moment)
         self.vertical, self.hanging = vertical, hanging
         self._a0, self._a1 = 4 / dt**2, 2 / dt
         band = _upper_band(k + self._a1 * c + self._a0 * m)
@@ -303,8 +305,22 @@ class FeNewmark:
 
     def rail_displacement(self, points: np.ndarray) -> np.ndarray:
         """The rail's v (m, down) at these points (m) now."""
+        return self.rail_response(points, self.u)
+
+    def rail_response(self, points: np.ndarray, field: np.ndarray) -> np.ndarray:
+        """A nodal field's (u, v or a: m, m/s, m/s2) rail vertical DOF at these points (m), linear in the element."""
         dofs, w = self.mesh.load_shape(points)
-        return (self.u[dofs] * w).sum(axis=1)
+        return (field[dofs] * w).sum(axis=1)
+
+    def rail_moment(self, points: np.ndarray) -> np.ndarray:
+        """The rail's sagging bending moment (N m) at these points (m) now: each element's -E I (theta_2 - theta_1) / h
+        (constant over a linear-theta element, O(h^2) at its midpoint) at its midpoint, linear between midpoints (at a
+        node the mean of its two elements': the central difference of theta). A kink of M (under a load, at a sleeper)
+        is rounded over one element; M's jump at a sleeper (the support's point moment) is averaged there."""
+        mesh, theta = self.mesh, self.u[self.mesh.rail[:, 2]]
+        midpoints = mesh.x0 + mesh.h * (np.arange(mesh.n_nodes - 1) + 0.5)
+        moments = -self.bending_stiffness * np.diff(theta) / mesh.h
+        return np.interp(np.asarray(points, float), midpoints, moments)
 
     def sleeper_outputs(self, indices: np.ndarray) -> dict[str, np.ndarray]:
         """:data:`SLEEPER_OUTPUTS` of the sleepers with these indices now: the pad's and the ballast's Kelvin
@@ -342,7 +358,7 @@ def build_fe_newmark(track: TrackParameters, n_bays: int = 400, per_bay: int = 2
     local defects of the sleepers' vertical support."""
     mesh = FeMesh(track, n_bays, per_bay)
     supports, hanging, vertical = _defective_supports(track, mesh, defects)
-    return FeNewmark(mesh, *mesh.system_matrices(track, supports), dt, vertical, hanging)
+    return FeNewmark(mesh, *mesh.system_matrices(track, supports), dt, vertical, hanging, track.bending_stiffness)
 
 
 def _record_sleepers(out: dict[str, np.ndarray], k: int, model: FeNewmark, indices: np.ndarray) -> None:
@@ -358,7 +374,8 @@ def simulate_moving_load_fe(track: TrackParameters, forces: np.ndarray, position
     """Prescribed point loads on the FE track with defects: forces (N, down) and positions (m), (steps,) for one load
     or (steps, loads); row i is time i dt. Row 0 is the start: at rest, unloaded (forces[0] is then not applied:
     ramp a load up from 0), or with static_start in static equilibrium under forces[0] at positions[0]. Returns t (s),
-    w (m, rail v under each load), w_obs (m, at each observer, m), and per sleeper (positions (k + 1/2) d, m)
+    w (m, rail v under each load); at each observer (m) w_obs (m), v_obs (m/s) and a_obs (m/s2), Newmark's velocity
+    and acceleration, M_obs (N m, :meth:`FeNewmark.rail_moment`); and per sleeper (positions (k + 1/2) d, m)
     :data:`SLEEPER_OUTPUTS`, each (steps, n)."""
     forces, positions = np.asarray(forces, float), np.asarray(positions, float)
     if forces.shape != positions.shape or forces.ndim not in (1, 2):
@@ -368,14 +385,18 @@ def simulate_moving_load_fe(track: TrackParameters, forces: np.ndarray, position
     model = build_fe_newmark(track, n_bays=n_bays, per_bay=per_bay, dt=dt, defects=defects)
     indices, points = model.mesh.sleeper_indices(sleepers), np.asarray(observers, float)
     steps = len(forces)
-    out = {"t": dt * np.arange(steps), "w": np.zeros(forces.shape), "w_obs": np.zeros((steps, points.size)),
+    out = {"t": dt * np.arange(steps), "w": np.zeros(forces.shape),
+           **{name: np.zeros((steps, points.size)) for name in OBSERVER_OUTPUTS},
            **{name: np.zeros((steps, indices.size)) for name in SLEEPER_OUTPUTS}}
     if static_start:
         model.start_static(positions[0], forces[0])
     for i in range(steps):
         if i:
             model.step(positions[i], forces[i])
-        out["w"][i], out["w_obs"][i] = model.rail_displacement(positions[i]), model.rail_displacement(points)
+        out["w"][i] = model.rail_displacement(positions[i])
+        out["w_obs"][i], out["v_obs"][i], out["a_obs"][i] = (model.rail_response(points, f)
+                                                             for f in (model.u, model.v, model.a))
+        out["M_obs"][i] = model.rail_moment(points)
         _record_sleepers(out, i, model, indices)
     return out
 

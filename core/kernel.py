@@ -69,7 +69,7 @@ KERNEL_QUANTITIES = {
     "z_sleeper": ("m", "sleeper vertical displacement, positive down"),
     "Q_pad": ("N", "vertical rail-seat force (rail pad on sleeper), positive pressing the sleeper down"),
     "Q_ballast": ("N", "vertical ballast force (sleeper on ballast), positive pressing the ballast"),
-    "M": ("N m", "rail bending moment, sagging positive"),
+    "M": ("N.m", "rail bending moment, sagging positive"),
 }
 SLEEPER_QUANTITIES = ("Q_pad", "Q_ballast", "z_sleeper")
 #: the quantities an FMU's observers may read besides w (each a kernel and a stream of its own), in output order

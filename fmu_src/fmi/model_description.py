@@ -14,7 +14,8 @@ from .variables import Variable
 
 UNITS = {"s": {"s": "1"}, "m": {"m": "1"}, "N": {"kg": "1", "m": "1", "s": "-2"}, "m/N": {"kg": "-1", "s": "2"},
          "kg": {"kg": "1"}, "m/s": {"m": "1", "s": "-1"}, "N/m1.5": {},  # N/m^1.5 has no integer base-unit form
-         "N/m": {"kg": "1", "s": "-2"}, "N.s/m": {"kg": "1", "s": "-1"}, "m/s2": {"m": "1", "s": "-2"}}
+         "N/m": {"kg": "1", "s": "-2"}, "N.s/m": {"kg": "1", "s": "-1"}, "m/s2": {"m": "1", "s": "-2"},
+         "N.m": {"kg": "1", "m": "2", "s": "-2"}}
 LOG_CATEGORIES = {"logStatusWarning": "warnings", "logStatusDiscard": "refused steps", "logStatusError": "errors",
                   "logStatusFatal": "fatal errors", "logAll": "all messages"}
 

@@ -1,0 +1,97 @@
+"""The observers' velocity, acceleration and bending moment against the independent FE model: v_obs, a_obs and M_obs
+(and w_obs beside them) at midspan (x = 0) and a quarter span (x = d/4) under a moving load, from their kernels (the
+FMUs' RailStream, default settings) and from railgreen.fe_newmark.simulate_moving_load_fe (the appendix typed
+literally, Newmark at the same dt: its velocity and acceleration are Newmark's, its moment the elements'
+-E I (theta_2 - theta_1) / h between their midpoints).
+
+    python benchmarks/bench_observers.py           # about 10 min (the v, a, M kernels build once, ~45 s each)
+
+Cases, from rest, at 40 m/s from x = -2 m (bench_sleepers.py's): a 100 kN load ramped up over 20 ms, then constant,
+and a 100 kN harmonic load at 150 Hz and 500 Hz. Errors: the largest difference over the run, of the FE peak (64
+elements a span), raw and after the same zero-phase low-pass (8th-order Butterworth at 2 kHz) of both; then the
+low-passed error against the FE model of 128 elements a span, and the FE model's own convergence: its 64-element
+solution against 128 elements, raw and low-passed, so the reader sees what limits the comparison. A moving point load
+on a Timoshenko rail makes the rail's slope jump under it (F / (kappa G A)): as it passes an observer, v jumps by V
+times that, a carries a Dirac pulse and M a kink; the FE model spreads the load over the element under it (linear
+shape functions) and resolves these over one element (h / V = 0.27 ms at 64 a span), the kernel over its band.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from bench_sleepers import LOAD, SPEED, X0, errors, load_history
+
+from railgreen import paper_track
+from railgreen.fe_newmark import simulate_moving_load_fe
+from railgreen.kernel import OBSERVER_QUANTITIES, KernelSettings
+from railgreen.kernel_build import cached_kernel
+from railgreen.streaming import RailStream
+
+QUANTITIES = ("w", *OBSERVER_QUANTITIES)
+UNITS = {"w": "m", "v": "m/s", "a": "m/s2", "M": "N m"}
+
+
+def kernel_run(kernels: dict, observers: np.ndarray, force: np.ndarray, position: np.ndarray) -> dict:
+    """Each quantity at the observers, row i at time i dt (row 0: the start, at rest), from its kernel."""
+    out = {}
+    for quantity, kernel in kernels.items():
+        stream = RailStream(kernel, 1, tuple(observers))
+        stream.start(force[:1], position[:1], static=False)
+        rows = [stream.displacements()[1:]]
+        for f, x in zip(force[1:], position[1:]):
+            stream.advance(1)
+            stream.set_inputs(np.array([f]), np.array([x]))
+            rows.append(stream.displacements()[1:])
+        out[quantity] = np.array(rows)
+    return out
+
+
+def fe_run(track, observers: np.ndarray, force: np.ndarray, position: np.ndarray, dt: float, per_bay: int) -> dict:
+    """The same quantities from the FE model (simulate_moving_load_fe's observer outputs)."""
+    fe = simulate_moving_load_fe(track, force, position, dt=dt, observers=tuple(observers), per_bay=per_bay)
+    return {quantity: fe[f"{quantity}_obs"] for quantity in QUANTITIES}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=0.12, help="s (default 0.12: the load passes both observers)")
+    parser.add_argument("--frequencies", default="0,150,500", help="Hz, 0: the ramped constant load")
+    parser.add_argument("--per-bay", type=int, default=64, help="FE elements a span (the check: twice as many)")
+    parser.add_argument("--cache-dir", type=Path, default=Path(".cache") / "kernels")
+    args = parser.parse_args(argv)
+    track, settings = paper_track(), KernelSettings()
+    started = time.perf_counter()
+    kernels = {q: cached_kernel(track, replace(settings, quantity=q), args.cache_dir)[0] for q in QUANTITIES}
+    print(f"kernels ready in {time.perf_counter() - started:.0f} s; load {LOAD:g} N at {SPEED:g} m/s from x = {X0:g} m")
+    observers, names = np.array([0.0, track.d / 4]), ("midspan", "quarter span")
+    dt = settings.dt
+    t = dt * np.arange(int(round(args.duration / dt)) + 1)
+    position = X0 + SPEED * t
+    fine = 2 * args.per_bay
+    print(f"| load | observer | quantity | FE peak | raw error / peak | low-passed (2 kHz) | low-passed, FE {fine} | "
+          f"FE {args.per_bay} vs {fine} raw | FE low-passed |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for f_hz in (float(f) for f in args.frequencies.split(",")):
+        force = load_history(t, f_hz)
+        ours = kernel_run(kernels, observers, force, position)
+        fe, finer = (fe_run(track, observers, force, position, dt, n) for n in (args.per_bay, fine))
+        for k, name in enumerate(names):
+            for quantity in QUANTITIES:
+                ref = fe[quantity][:, k:k + 1]
+                best = finer[quantity][:, k:k + 1]
+                raw, smooth = errors(ours[quantity][:, k:k + 1], ref, dt)
+                _, smooth_fine = errors(ours[quantity][:, k:k + 1], best, dt)
+                own_raw, own_smooth = errors(ref, best, dt)
+                label = f"{f_hz:g} Hz" if f_hz else "constant"
+                print(f"| {label} | {name} | {quantity} | {np.abs(ref).max():.4g} {UNITS[quantity]} | {100 * raw:.3f} % | "
+                      f"{100 * smooth:.3f} % | {100 * smooth_fine:.3f} % | {100 * own_raw:.3f} % | "
+                      f"{100 * own_smooth:.3f} % |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
