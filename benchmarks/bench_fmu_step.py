@@ -13,9 +13,10 @@ is a Newmark step of the time-domain FE model of the same track (benchmarks/fe_n
 banded Cholesky). Everything is built and timed in this one run: read the ratios, absolute times drift
 with the machine's load (the fast method's C-loop times are the least of three runs). Last, the fast method at
 an MBS tool's communication steps (0.1 and 1 ms: 4 and 40 kernel samples a step). --no-long skips the 1 s memory
-builds (a few minutes of kernel build the first time, 1.5 GB for the exact method's table). The sleeper outputs'
-cost: N = 2 with 5 sleepers (Q_pad, Q_ballast, z_sleeper: three more streams) against none, C loop (and its
-instructions with --instructions); --sleepers-only runs that part alone.
+builds (a few minutes of kernel build the first time, 1.5 GB for the exact method's table). The quantity streams'
+cost: N = 2 with 5 sleepers (Q_pad, Q_ballast, z_sleeper: three more streams) or 2 observers reading v, a, M (three
+more), reading w only or every output (NATIVE_STEP_OUTPUTS=all), against none, C loop (and its instructions with
+--instructions); --sleepers-only runs that part alone.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from fmpy.fmi2 import FMU2Slave
 from fe_newmark import fe_newmark_us_per_step
 from railgreen.build import build_railtrack_fmu
 from railgreen.fmus.fmi.native import CFLAGS, fmi_headers
-from railgreen.kernel import KernelSettings
+from railgreen.kernel import OBSERVER_QUANTITIES, KernelSettings
 from railgreen.track import TrackParameters, default_track_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -106,12 +107,18 @@ def _loop_command(program: Path, warmup: int, steps: int, step: float = DT,
             repr(SPACING), repr(FREQUENCY), *map(repr, positions)]
 
 
+def _loop_environment(simd: str, read_all: bool) -> dict[str, str]:
+    """native_step's environment: the SIMD flavour (RAILGREEN_SIMD) and which outputs it reads (w, or all)."""
+    return {**os.environ, "RAILGREEN_SIMD": simd, "NATIVE_STEP_OUTPUTS": "all" if read_all else "w"}
+
+
 def c_us_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, repeats: int = 1, simd: str = "",
-                  step: float = DT, positions: tuple[float, ...] = ()) -> float:
+                  step: float = DT, positions: tuple[float, ...] = (), read_all: bool = False) -> float:
     """The same loop in C, linked with the FMU's sources/ (the runtime's cost alone): the least of `repeats` runs.
-    simd "sse2": the hot loops' SSE2 compilation even where the CPU has AVX2 (RAILGREEN_SIMD, rail_simd.h)."""
+    simd "sse2": the hot loops' SSE2 compilation even where the CPU has AVX2 (RAILGREEN_SIMD, rail_simd.h);
+    read_all: every output read after each step (else the contacts' w)."""
     command = _loop_command(c_program(fmu, tmp), warmup, steps, step, positions)
-    environment = {**os.environ, "RAILGREEN_SIMD": simd}
+    environment = _loop_environment(simd, read_all)
     return min(float(subprocess.run(command, check=True, capture_output=True, text=True, env=environment).stdout.split()[0])
                for _ in range(repeats))
 
@@ -130,10 +137,10 @@ def instructions_per_step(command: Callable[[int], list[str]], warmup: int, step
 
 
 def c_instructions_per_step(fmu: Path, tmp: Path, warmup: int, steps: int, simd: str = "", step: float = DT,
-                            positions: tuple[float, ...] = ()) -> float:
-    """:func:`instructions_per_step` of the C loop (simd, step, positions as :func:`c_us_per_step`)."""
+                            positions: tuple[float, ...] = (), read_all: bool = False) -> float:
+    """:func:`instructions_per_step` of the C loop (simd, step, positions, read_all as :func:`c_us_per_step`)."""
     return instructions_per_step(lambda n: _loop_command(c_program(fmu, tmp), warmup, n, step, positions), warmup,
-                                 steps, {**os.environ, "RAILGREEN_SIMD": simd})
+                                 steps, _loop_environment(simd, read_all))
 
 
 def fmpy_instructions_per_step(fmu: Path, n: int, warmup: int, steps: int) -> float:
@@ -150,30 +157,34 @@ class Bench:
         self.tmp, self.steps, self.python_steps = tmp, steps, python_steps
         self.trivial: Path | None = None  # the trivial pythonfmu FMU (fmpy's own cost), once built
 
-    def fmu(self, runtime: str, method: str, n: int, memory: float, span: float, sleepers: int = 0) -> Path:
+    def fmu(self, runtime: str, method: str, n: int, memory: float, span: float, sleepers: int = 0,
+            observers: int = 0) -> Path:
         """The FMU of a configuration; sleepers: that many sleeper outputs where the contacts pass in the timed steps
-        (from x = 3.14 m, k = 4, 5, ...)."""
-        out = self.tmp / f"{runtime}-{method}-{n}-{memory}-{span}-{sleepers}.fmu"
+        (from x = 3.14 m, k = 4, 5, ...); observers: that many observers reading v, a and M besides w (from midway
+        between those sleepers on, x = 4 d, 5 d, ...)."""
+        out = self.tmp / f"{runtime}-{method}-{n}-{memory}-{span}-{sleepers}-{observers}.fmu"
         if not out.exists():
             settings = KernelSettings(dt=DT, memory=memory, influence_range=span)
             d = TrackParameters.from_toml(default_track_path()).d
             positions = tuple((k + 0.5) * d for k in range(4, 4 + sleepers))
             build_railtrack_fmu(contacts=n, out=out, progress=False, runtime=runtime, method=method, settings=settings,
-                                sleepers=positions)
+                                sleepers=positions, observers=tuple(k * d for k in range(4, 4 + observers)),
+                                observer_quantities=OBSERVER_QUANTITIES if observers else ())
         return out
 
     def native(self, method: str, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "",
-               step: float = DT, sleepers: int = 0) -> float:
+               step: float = DT, sleepers: int = 0, observers: int = 0, read_all: bool = False) -> float:
         """The C loop of communication steps `step` s; the fast method's few microseconds are the least of 3 runs
         (the exact one's: one run)."""
         warmup, steps = int(round(memory / step)), max(100, int(round(self.steps * DT / step)))
-        return c_us_per_step(self.fmu("native", method, n, memory, span, sleepers), self.tmp, warmup, steps,
-                             repeats=3 if method == "fast" else 1, simd=simd, step=step)
+        return c_us_per_step(self.fmu("native", method, n, memory, span, sleepers, observers), self.tmp, warmup,
+                             steps, repeats=3 if method == "fast" else 1, simd=simd, step=step, read_all=read_all)
 
-    def instructions(self, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "", sleepers: int = 0) -> float:
+    def instructions(self, n: int, memory: float = 0.1, span: float = 6.0, simd: str = "", sleepers: int = 0,
+                     observers: int = 0, read_all: bool = False) -> float:
         """The fast C loop's instructions per steady step (:func:`c_instructions_per_step`, 1000 steps)."""
-        return c_instructions_per_step(self.fmu("native", "fast", n, memory, span, sleepers), self.tmp,
-                                       int(round(memory / DT)), 1000, simd=simd)
+        return c_instructions_per_step(self.fmu("native", "fast", n, memory, span, sleepers, observers), self.tmp,
+                                       int(round(memory / DT)), 1000, simd=simd, read_all=read_all)
 
     def fmpy(self, runtime: str, method: str, n: int, memory: float = 0.1, span: float = 6.0,
              step: float = DT) -> float:
@@ -182,16 +193,28 @@ class Bench:
                                 step)
 
 
-def print_sleepers(bench: Bench, instructions: bool, sleepers: int = 5) -> None:
-    """The native C loop's cost with sleeper outputs against none, N = 2, fast method (least of 3 rounds)."""
-    rounds = [(bench.native("fast", 2), bench.native("fast", 2, sleepers=sleepers)) for _ in range(3)]
-    base, with_sleepers = min(r[0] for r in rounds), min(r[1] for r in rounds)
-    line = (f"\nsleeper outputs, native C loop, N = 2, fast: {sleepers} sleepers {with_sleepers:.2f} us/step, none "
-            f"{base:.2f} ({with_sleepers / base:.2f} x)")
-    if instructions and shutil.which("valgrind") is not None:
-        counts = [bench.instructions(2, sleepers=k) for k in (0, sleepers)]
-        line += f"; instructions {counts[1]:.0f} vs {counts[0]:.0f} ({counts[1] / counts[0]:.2f} x)"
-    print(line)
+#: the quantity streams' configurations print_quantity_streams compares: (label, sleepers, observers, read_all)
+QUANTITY_CASES = (("5 sleepers, w read", 5, 0, False), ("5 sleepers, all read", 5, 0, True),
+                  ("2 observers v a M, w read", 0, 2, False), ("2 observers v a M, all read", 0, 2, True))
+
+
+def print_quantity_streams(bench: Bench, instructions: bool) -> None:
+    """The native C loop's cost with quantity streams (the sleepers' Q_pad, Q_ballast, z_sleeper; the observers' v,
+    a, M) against none, N = 2, fast method (least of 3 rounds), reading only w or every output: a stream's values are
+    evaluated only when one of its outputs is read, its far field advanced every step."""
+    count = shutil.which("valgrind") is not None and instructions
+    base = min(bench.native("fast", 2) for _ in range(3))
+    plain = bench.instructions(2) if count else None
+    print(f"\nquantity streams, native C loop, N = 2, fast: none {base:.2f} us/step"
+          + (f", {plain:.0f} instructions" if count else ""))
+    for label, sleepers, observers, read_all in QUANTITY_CASES:
+        time = min(bench.native("fast", 2, sleepers=sleepers, observers=observers, read_all=read_all)
+                   for _ in range(3))
+        line = f"  {label}: {time:.2f} us/step ({time / base:.2f} x)"
+        if count:
+            steps = bench.instructions(2, sleepers=sleepers, observers=observers, read_all=read_all)
+            line += f", {steps:.0f} instructions ({steps / plain:.2f} x)"
+        print(line, flush=True)
 
 
 def _row(label: str, values: list[float | None], width: int = 13) -> str:
@@ -221,7 +244,8 @@ def main() -> None:
                         help="also count instructions per step with valgrind (machine-independent): the native C "
                              "loop's, and the Python runtime's fmpy loop for 2 contacts")
     parser.add_argument("--sleepers-only", action="store_true",
-                        help="only the sleeper outputs' cost (5 sleepers vs none, N = 2, native C loop)")
+                        help="only the quantity streams' cost (5 sleepers, 2 observers reading v, a, M, vs none; "
+                             "w read or every output; N = 2, native C loop)")
     parser.add_argument("--fmpy-loop", nargs=4, metavar=("FMU", "N", "WARMUP", "STEPS"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.fmpy_loop:  # one fmpy loop alone (fmpy_instructions_per_step counts it); N = 0: the trivial FMU
@@ -232,7 +256,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         bench = Bench(Path(folder), args.steps, args.python_steps)
         if args.sleepers_only:
-            print_sleepers(bench, args.instructions)
+            print_quantity_streams(bench, args.instructions)
             return
         trivial = bench.trivial = pythonfmu.FmuBuilder.build_FMU(ROOT / "benchmarks" / "trivial_slave.py",
                                                                  dest=Path(folder))
@@ -267,7 +291,7 @@ def main() -> None:
             python = bench.fmpy("python", "fast", 2, **options)
             print(f"{label}, Python fmpy, fast: {python:.1f} us/step ({python / python_base:.2f} x memory 0.1 s, range 6 m)")
         print_communication_steps(bench)
-        print_sleepers(bench, args.instructions)
+        print_quantity_streams(bench, args.instructions)
 
 
 def print_communication_steps(bench: Bench) -> None:

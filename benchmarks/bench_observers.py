@@ -8,32 +8,31 @@ literally, Newmark at the same dt: its velocity and acceleration are Newmark's, 
 
 Cases, from rest, at 40 m/s from x = -2 m (bench_sleepers.py's): a 100 kN load ramped up over 20 ms, then constant,
 and a 100 kN harmonic load at 150 Hz and 500 Hz. Errors: the largest difference over the run, of the FE peak (64
-elements a span), raw and after the same zero-phase low-pass (8th-order Butterworth at 2 kHz) of both; then the
-low-passed error against the FE model of 128 elements a span, and the FE model's own convergence: its 64-element
+elements a span), raw; and after the same zero-phase low-pass (8th-order Butterworth at 2 kHz) of both, of the
+low-passed FE peak, 5 ms at each end left out (the filter's edge transients); then the low-passed error against the
+FE model of 128 elements a span, and the FE model's own convergence: its 64-element
 solution against 128 elements, raw and low-passed, so the reader sees what limits the comparison. A moving point load
 on a Timoshenko rail makes the rail's slope jump under it (F / (kappa G A)): as it passes an observer, v jumps by V
 times that, a carries a Dirac pulse and M a kink; the FE model spreads the load over the element under it (linear
 shape functions) and resolves these over one element (h / V = 0.27 ms at 64 a span), the kernel over its band.
+Newmark's acceleration also rings at the Nyquist frequency after each node crossing (the trapezoidal rule does not
+damp it): the FE model's raw peak of a is a spike that grows as the mesh is refined, so only its low-passed
+figures compare.
 """
 
 from __future__ import annotations
 
-import argparse
-import time
-from dataclasses import replace
-from pathlib import Path
-
 import numpy as np
-from bench_sleepers import LOAD, SPEED, X0, errors, load_history
+from bench_sleepers import LOAD, SPEED, X0, arguments, errors, load_history, quantity_kernels
 
 from railgreen import paper_track
 from railgreen.fe_newmark import simulate_moving_load_fe
 from railgreen.kernel import OBSERVER_QUANTITIES, KernelSettings
-from railgreen.kernel_build import cached_kernel
 from railgreen.streaming import RailStream
 
 QUANTITIES = ("w", *OBSERVER_QUANTITIES)
 UNITS = {"w": "m", "v": "m/s", "a": "m/s2", "M": "N m"}
+EDGE = 5e-3  # s: left out of the low-passed comparison at each end (the zero-phase filter's edge transients)
 
 
 def kernel_run(kernels: dict, observers: np.ndarray, force: np.ndarray, position: np.ndarray) -> dict:
@@ -58,21 +57,15 @@ def fe_run(track, observers: np.ndarray, force: np.ndarray, position: np.ndarray
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=0.12, help="s (default 0.12: the load passes both observers)")
-    parser.add_argument("--frequencies", default="0,150,500", help="Hz, 0: the ramped constant load")
-    parser.add_argument("--per-bay", type=int, default=64, help="FE elements a span (the check: twice as many)")
-    parser.add_argument("--cache-dir", type=Path, default=Path(".cache") / "kernels")
-    args = parser.parse_args(argv)
+    args = arguments(__doc__.splitlines()[0], argv)
     track, settings = paper_track(), KernelSettings()
-    started = time.perf_counter()
-    kernels = {q: cached_kernel(track, replace(settings, quantity=q), args.cache_dir)[0] for q in QUANTITIES}
-    print(f"kernels ready in {time.perf_counter() - started:.0f} s; load {LOAD:g} N at {SPEED:g} m/s from x = {X0:g} m")
+    kernels = quantity_kernels(QUANTITIES, args.cache_dir)
+    print(f"load {LOAD:g} N at {SPEED:g} m/s from x = {X0:g} m")
     observers, names = np.array([0.0, track.d / 4]), ("midspan", "quarter span")
     dt = settings.dt
     t = dt * np.arange(int(round(args.duration / dt)) + 1)
     position = X0 + SPEED * t
-    fine = 2 * args.per_bay
+    fine, edge = 2 * args.per_bay, int(round(EDGE / dt))
     print(f"| load | observer | quantity | FE peak | raw error / peak | low-passed (2 kHz) | low-passed, FE {fine} | "
           f"FE {args.per_bay} vs {fine} raw | FE low-passed |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -84,9 +77,9 @@ def main(argv: list[str] | None = None) -> None:
             for quantity in QUANTITIES:
                 ref = fe[quantity][:, k:k + 1]
                 best = finer[quantity][:, k:k + 1]
-                raw, smooth = errors(ours[quantity][:, k:k + 1], ref, dt)
-                _, smooth_fine = errors(ours[quantity][:, k:k + 1], best, dt)
-                own_raw, own_smooth = errors(ref, best, dt)
+                raw, smooth = errors(ours[quantity][:, k:k + 1], ref, dt, edge)
+                _, smooth_fine = errors(ours[quantity][:, k:k + 1], best, dt, edge)
+                own_raw, own_smooth = errors(ref, best, dt, edge)
                 label = f"{f_hz:g} Hz" if f_hz else "constant"
                 print(f"| {label} | {name} | {quantity} | {np.abs(ref).max():.4g} {UNITS[quantity]} | {100 * raw:.3f} % | "
                       f"{100 * smooth:.3f} % | {100 * smooth_fine:.3f} % | {100 * own_raw:.3f} % | "

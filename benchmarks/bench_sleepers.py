@@ -73,26 +73,40 @@ def fe_run(track, sleepers: np.ndarray, force: np.ndarray, position: np.ndarray,
     return {quantity: rows[:, q] for q, quantity in enumerate(SLEEPER_QUANTITIES)}
 
 
-def errors(kernel: np.ndarray, fe: np.ndarray, dt: float) -> tuple[float, float]:
-    """(raw, low-passed) largest difference over the FE peak, worst sleeper."""
+def errors(kernel: np.ndarray, fe: np.ndarray, dt: float, edge: int = 0) -> tuple[float, float]:
+    """(raw, low-passed) largest difference over the FE peak, worst receiver; edge > 0: the low-passed difference
+    leaves out that many samples at each end (the zero-phase filter's edge transients) and is over the low-passed FE
+    peak (for a quantity whose raw peak is a spike of the FE mesh, not the signal both represent)."""
     sos = butter(8, LOW_PASS, fs=1 / dt, output="sos")
     peak = np.abs(fe).max(axis=0)
     raw = np.abs(kernel - fe).max(axis=0) / peak
-    smooth = np.abs(sosfiltfilt(sos, kernel, axis=0) - sosfiltfilt(sos, fe, axis=0)).max(axis=0) / peak
+    ours, theirs = (sosfiltfilt(sos, values, axis=0)[edge:len(values) - edge] for values in (kernel, fe))
+    smooth = np.abs(ours - theirs).max(axis=0) / (np.abs(theirs).max(axis=0) if edge else peak)
     return float(raw.max()), float(smooth.max())
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=0.12, help="s (default 0.12: the load passes 3 sleepers)")
+def arguments(description: str, argv: list[str] | None) -> argparse.Namespace:
+    """The options of the moving-load benchmarks against the FE model (this one, bench_observers.py)."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--duration", type=float, default=0.12, help="s (default 0.12: the load passes x = 0 to 2 m)")
     parser.add_argument("--frequencies", default="0,150,500", help="Hz, 0: the ramped constant load")
-    parser.add_argument("--per-bay", type=int, default=64, help="FE elements a span")
+    parser.add_argument("--per-bay", type=int, default=64, help="FE elements a span (the check: twice as many)")
     parser.add_argument("--cache-dir", type=Path, default=Path(".cache") / "kernels")
-    args = parser.parse_args(argv)
-    track, settings = paper_track(), KernelSettings()
+    return parser.parse_args(argv)
+
+
+def quantity_kernels(quantities: tuple[str, ...], cache_dir: Path) -> dict:
+    """The paper track's kernel of each quantity at the default settings (cached), saying how long they took."""
     started = time.perf_counter()
-    kernels = {q: cached_kernel(track, replace(settings, quantity=q), args.cache_dir)[0] for q in SLEEPER_QUANTITIES}
-    print(f"sleeper kernels ready in {time.perf_counter() - started:.0f} s")
+    kernels = {q: cached_kernel(paper_track(), replace(KernelSettings(), quantity=q), cache_dir)[0] for q in quantities}
+    print(f"kernels of {', '.join(quantities)} ready in {time.perf_counter() - started:.0f} s")
+    return kernels
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = arguments(__doc__.splitlines()[0], argv)
+    track, settings = paper_track(), KernelSettings()
+    kernels = quantity_kernels(SLEEPER_QUANTITIES, args.cache_dir)
     sleepers = np.array([-0.5, 0.5, 1.5]) * track.d
     dt = settings.dt
     t = dt * np.arange(1, int(round(args.duration / dt)) + 1)

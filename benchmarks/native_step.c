@@ -1,6 +1,6 @@
 /*
  * Per-step cost of a native RailTrack or RailContact FMU without a Python master: doStep + fmi2SetReal(inputs) +
- * fmi2GetReal(w) in a C loop, linked with the FMU's own sources/ (see bench_fmu_step.py, bench_train.py; compiled
+ * fmi2GetReal(w) (with NATIVE_STEP_OUTPUTS=all in the environment: every output) in a C loop, linked with the FMU's own sources/ (see bench_fmu_step.py, bench_train.py; compiled
  * with -DRG_CONFIG_HEADER naming the FMU's generated header, RailTrack's by default).
  *
  *     native_step RESOURCE_FOLDER DT WARMUP STEPS SPEED SPACING FREQUENCY [X0...]    -> prints "<us per step>"
@@ -115,11 +115,18 @@ int main(int argc, char **argv)
     if (c == NULL) {
         return 1;
     }
-    fmi2ValueReference in[3 * RG_CONTACTS], out[RG_CONTACTS];
+    fmi2ValueReference in[3 * RG_CONTACTS], out[RG_N_VARIABLES];
     int kind[3 * RG_CONTACTS], contact[3 * RG_CONTACTS], count = input_refs(in, kind, contact);
-    double values[3 * RG_CONTACTS], w[RG_CONTACTS], sink = 0.0;
-    for (int i = 0; i < RG_CONTACTS; i++) {
-        out[i] = (fmi2ValueReference)vr_of("w", i);
+    double values[3 * RG_CONTACTS], w[RG_N_VARIABLES], sink = 0.0;
+    const char *read = getenv("NATIVE_STEP_OUTPUTS");
+    int every = read != NULL && strcmp(read, "all") == 0, n_out = 0;
+    for (unsigned vr = 0; every && vr < RG_N_VARIABLES; vr++) {
+        if (RG_VARIABLES[vr].causality == RG_OUTPUT) {
+            out[n_out++] = (fmi2ValueReference)vr;
+        }
+    }
+    for (int i = 0; !every && i < RG_CONTACTS; i++) {
+        out[n_out++] = (fmi2ValueReference)vr_of("w", i);
     }
     fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
     set_parameter(c, "roughness_amplitude", RAIL_ROUGHNESS);
@@ -138,7 +145,7 @@ int main(int argc, char **argv)
         int failed = fmi2DoStep(c, k * dt, dt, fmi2True) != fmi2OK;
         inputs((k + 1) * dt, speed, frequency, x0, count, kind, contact, values);
         failed |= fmi2SetReal(c, in, (size_t)count, values) != fmi2OK;
-        failed |= fmi2GetReal(c, out, RG_CONTACTS, w) != fmi2OK;
+        failed |= fmi2GetReal(c, out, (size_t)n_out, w) != fmi2OK;
         if (failed) {
             return 1;
         }

@@ -9,7 +9,8 @@ import dataclasses
 import numpy as np
 import pytest
 from fmu_runner import run
-from test_sleepers import CACHE, COARSE, EQUAL, LOAD, STEPS, sleeper_outputs, sleepers_at
+from test_sleepers import (CACHE, COARSE, EQUAL, LOAD, STEPS, assert_runtimes_agree_and_swap_states, sleeper_outputs,
+                           sleepers_at)
 
 from railgreen.build import build_railtrack_fmu
 from railgreen.kernel import OBSERVER_QUANTITIES, SLEEPER_QUANTITIES, GreenKernel
@@ -53,9 +54,9 @@ def test_a_standing_load_moves_nothing_and_bends_the_rail_by_the_kernels_static_
 
     Error model. Exact method: v's and a's kernels are lag derivatives whose static sums are 0 before the tables are
     rounded to float32, so each sum is off by at most n_lags rounding errors of the largest lag's value, eps32 / 2 of
-    it (measured: 4e-8 of that bound); M is the table sum itself, to float64 rounding. Fast method: the lags past L
+    it (measured: 7e-4 of that bound); M is the table sum itself, to float64 rounding. Fast method: the lags past L
     are the far field's poles, each off by at most the fit error (metadata: of the kernel's peak), so M may differ
-    from the table sum by n_lags fit errors (measured: 7e-6 of the static moment, a sixtieth of the bound); v and a
+    from the table sum by n_lags fit errors (measured: 7e-6 of the static moment; the bound: 0.14); v and a
     are not tested here: the fit does not keep their static sums at 0 (measured at a quarter span, a node midpoint:
     v 2.6e-5 m/s, a 0.55 m/s2, 7e-4 and 4e-4 of their peaks under this load moving at 40 m/s; 1e-7 elsewhere)."""
     observers = np.array(observers_of(track))
@@ -107,17 +108,7 @@ def test_both_runtimes_give_the_same_observer_quantities_and_swap_states(fmus: d
     serialized by either runtime continued by the other."""
     assert all(summary["problems"] == [] and summary["observer_quantities"] == list(OBSERVER_QUANTITIES)
                for summary in fmus.values())
-    saved = {runtime: run("serialized_state", fmu=fmus[runtime]["fmu"], dt=COARSE.dt, steps=STEPS, outputs=OUTPUTS)
-             for runtime in ("python", "native")}
-    after = {runtime: np.array(saved[runtime]["after"]).reshape(STEPS, -1) for runtime in saved}
-    scale = np.max(np.abs(after["python"]), axis=0)
-    assert np.all(scale > 0) and np.all(np.max(np.abs(after["native"] - after["python"]), axis=0) <= EQUAL * scale)
-    assert len(saved["python"]["state"]) == len(saved["native"]["state"])
-    for source, target in (("python", "native"), ("native", "python")):
-        continued = run("continue_from", fmu=fmus[target]["fmu"], state=saved[source]["state"], dt=COARSE.dt,
-                        k0=STEPS, steps=STEPS, outputs=OUTPUTS)
-        got = np.array(continued["after"]).reshape(STEPS, -1)
-        assert np.all(np.max(np.abs(got - after[source]), axis=0) <= EQUAL * scale), (source, target)
+    assert_runtimes_agree_and_swap_states(fmus, OUTPUTS)
 
 
 def test_fmi3_observer_arrays_give_the_fmi2_values(fmus: dict) -> None:

@@ -88,7 +88,13 @@ def test_both_runtimes_give_the_same_sleeper_outputs_and_swap_states(fmus: dict)
     """The moving two-contact run (fmu_runner.moving_steps), its sleeper outputs, and a state serialized by either
     runtime continued by the other."""
     assert all(summary["problems"] == [] for summary in fmus.values())
-    outputs = ["w[1]", "w_pred[1]", *sleeper_outputs(5)]
+    assert_runtimes_agree_and_swap_states(fmus, ["w[1]", "w_pred[1]", *sleeper_outputs(5)])
+
+
+def assert_runtimes_agree_and_swap_states(fmus: dict, outputs: list[str]) -> None:
+    """The outputs of the moving two-contact run (fmu_runner.moving_steps) after a state is saved: the Python and the
+    native FMU's (fmus["python"], fmus["native"]) alike to EQUAL of each output's largest, and each runtime's state
+    continued by the other gives them again."""
     saved = {runtime: run("serialized_state", fmu=fmus[runtime]["fmu"], dt=COARSE.dt, steps=STEPS, outputs=outputs)
              for runtime in ("python", "native")}
     after = {runtime: np.array(saved[runtime]["after"]).reshape(STEPS, -1) for runtime in saved}
