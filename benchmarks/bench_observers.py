@@ -23,37 +23,24 @@ figures compare.
 from __future__ import annotations
 
 import numpy as np
-from bench_sleepers import LOAD, SPEED, X0, arguments, errors, load_history, quantity_kernels
+from bench_sleepers import LOAD, SPEED, X0, arguments, errors, kernel_run, load_history, quantity_kernels
 
 from railgreen import paper_track
 from railgreen.fe_newmark import simulate_moving_load_fe
 from railgreen.kernel import OBSERVER_QUANTITIES, KernelSettings
-from railgreen.streaming import RailStream
 
 QUANTITIES = ("w", *OBSERVER_QUANTITIES)
 UNITS = {"w": "m", "v": "m/s", "a": "m/s2", "M": "N m"}
 EDGE = 5e-3  # s: left out of the low-passed comparison at each end (the zero-phase filter's edge transients)
 
 
-def kernel_run(kernels: dict, observers: np.ndarray, force: np.ndarray, position: np.ndarray) -> dict:
-    """Each quantity at the observers, row i at time i dt (row 0: the start, at rest), from its kernel."""
-    out = {}
-    for quantity, kernel in kernels.items():
-        stream = RailStream(kernel, 1, tuple(observers))
-        stream.start(force[:1], position[:1], static=False)
-        rows = [stream.displacements()[1:]]
-        for f, x in zip(force[1:], position[1:]):
-            stream.advance(1)
-            stream.set_inputs(np.array([f]), np.array([x]))
-            rows.append(stream.displacements()[1:])
-        out[quantity] = np.array(rows)
-    return out
-
-
 def fe_run(track, observers: np.ndarray, force: np.ndarray, position: np.ndarray, dt: float, per_bay: int) -> dict:
-    """The same quantities from the FE model (simulate_moving_load_fe's observer outputs)."""
-    fe = simulate_moving_load_fe(track, force, position, dt=dt, observers=tuple(observers), per_bay=per_bay)
-    return {quantity: fe[f"{quantity}_obs"] for quantity in QUANTITIES}
+    """The quantities at the observers from the FE model (simulate_moving_load_fe's observer outputs), at the times
+    dt, 2 dt, ... of force and position (its row 0, the start at rest, left out)."""
+    fe = simulate_moving_load_fe(track, np.concatenate([[0.0], force]), np.concatenate([position[:1] - SPEED * dt,
+                                                                                          position]),
+                                 dt=dt, observers=tuple(observers), per_bay=per_bay)
+    return {quantity: fe[f"{quantity}_obs"][1:] for quantity in QUANTITIES}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -63,7 +50,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"load {LOAD:g} N at {SPEED:g} m/s from x = {X0:g} m")
     observers, names = np.array([0.0, track.d / 4]), ("midspan", "quarter span")
     dt = settings.dt
-    t = dt * np.arange(int(round(args.duration / dt)) + 1)
+    t = dt * np.arange(1, int(round(args.duration / dt)) + 1)
     position = X0 + SPEED * t
     fine, edge = 2 * args.per_bay, int(round(EDGE / dt))
     print(f"| load | observer | quantity | FE peak | raw error / peak | low-passed (2 kHz) | low-passed, FE {fine} | "

@@ -43,11 +43,12 @@ def load_history(t: np.ndarray, f_hz: float) -> np.ndarray:
     return LOAD * rise * rise * (3 - 2 * rise)
 
 
-def kernel_run(kernels: dict, sleepers: np.ndarray, force: np.ndarray, position: np.ndarray) -> dict:
-    """Each sleeper quantity at the sleepers, sample by sample, from its kernel."""
+def kernel_run(kernels: dict, receivers: np.ndarray, force: np.ndarray, position: np.ndarray) -> dict:
+    """Each quantity at the receivers (m; the sleepers, or bench_observers.py's observers), sample by sample (the load's
+    force and position at dt, 2 dt, ..., from rest), from its kernel."""
     out = {}
     for quantity, kernel in kernels.items():
-        stream = RailStream(kernel, 1, tuple(sleepers))
+        stream = RailStream(kernel, 1, tuple(receivers))
         stream.start(np.zeros(1), position[:1] - SPEED * kernel.dt, static=False)
         rows = []
         for f, x in zip(force, position):
