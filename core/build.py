@@ -31,7 +31,8 @@ from . import __version__, fmus
 from .fmus.fmi.model_description import can_interpolate_inputs, fmi3_groups, model_description, model_description3
 from .fmus.fmi.native import (FMI_DIR, PLATFORMS, PLUMBING, build_description, c_string, compile_library,
                               config_header, model_sources, platform_of)
-from .fmus.fmi.variables import QUANTITY_KERNEL_FILES, Variable
+from .fmus.fmi.quantities import QUANTITY_KERNEL_FILES
+from .fmus.fmi.variables import Variable
 from .contact import CONTRACT_INPUTS, CONTRACTS, read_roughness, read_wheel_roughness
 from .contact_model import LONGEST_MAX_STEP, START_TOLERANCE, Table, defect_rows
 from .defects import MAX_SWITCHES, SupportParameters
@@ -548,6 +549,7 @@ def _vendor(package: Path, spec: FmuSpec) -> None:
     for sub in ("", "fmus/", "fmus/fmi/", "fmus/models/", f"fmus/models/{spec.name}/"):
         files[f"{sub}__init__.py"] = None  # plain markers: railgreen's own __init__ imports the physics (scipy)
     files.update({"fmus/fmi/adapter.py": FMUS / "fmi" / "adapter.py", "fmus/fmi/variables.py": FMUS / "fmi" / "variables.py",
+                  "fmus/fmi/quantities.py": FMUS / "fmi" / "quantities.py",
                   "fmus/fmi/model_slave.py": FMUS / "fmi" / "model_slave.py",
                   f"fmus/models/{spec.name}/variables.py": spec.folder / "variables.py",
                   f"fmus/models/{spec.name}/slave.py": spec.folder / "slave.py"})

@@ -41,7 +41,7 @@ import hashlib
 import json
 import math
 import struct
-from collections.abc import Sequence
+from typing import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import NamedTuple

@@ -137,9 +137,9 @@ def test_settings_are_validated() -> None:
         KernelSettings(dt=0.1, memory=0.1)
 
 
-VENDORED = [f"core/{name}" for name in (*build.RAILTRACK_RUNTIME, *build.WHEEL_RUNTIME)] + [
-    "fmu_src/fmi/adapter.py", "fmu_src/fmi/variables.py", *(f"fmu_src/models/{model}/{name}" for model in ("RailTrack", "Wheel")
-                                                           for name in ("variables.py", "slave.py"))]
+VENDORED = [f"core/{name}" for name in dict.fromkeys((*build.CONTACT_RUNTIME, *build.WHEEL_RUNTIME))] + [
+    *(f"fmu_src/fmi/{name}" for name in ("adapter.py", "variables.py", "quantities.py", "model_slave.py")),
+    *(f"fmu_src/models/{model}/{name}" for model in ("RailTrack", "RailContact", "Wheel") for name in ("variables.py", "slave.py"))]
 
 
 @pytest.mark.parametrize("module", VENDORED)
@@ -150,7 +150,8 @@ def test_fmu_runtime_imports_numpy_only(module: str) -> None:
     imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     imported |= {node.module.split(".")[0] for node in ast.walk(tree)
                  if isinstance(node, ast.ImportFrom) and node.module and node.level == 0}
-    allowed = {"numpy", "pythonfmu", "__future__", "dataclasses", "hashlib", "json", "math", "pathlib", "struct", "typing"}
+    allowed = {"numpy", "pythonfmu", "__future__", "csv", "dataclasses", "hashlib", "json", "math", "pathlib", "struct",
+               "typing"}
     assert imported <= allowed, imported - allowed
 
 

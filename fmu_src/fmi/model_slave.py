@@ -13,7 +13,7 @@ from pythonfmu.enums import Fmi2Status
 from ...kernel import SLEEPER_QUANTITIES, GreenKernel
 from ...railtrack import Refused, ValueKept
 from .adapter import state_bytes
-from .variables import QUANTITY_KERNEL_FILES
+from .quantities import QUANTITY_KERNEL_FILES
 
 
 def quantity_kernels(resources: Path, quantities: tuple[str, ...], hashes: list[str],

@@ -6,7 +6,8 @@ from __future__ import annotations
 from ....contact import CONTRACT_INPUTS, CONTRACT_OUTPUTS
 from ....kernel import SLEEPER_QUANTITIES
 from ....contact_model import LIMITS, LONGEST_MAX_STEP, PARAMETER_DEFAULTS, PARAMETERS, Table, wheel_profile_defaults
-from ...fmi.variables import Variable, sleeper_variables
+from ...fmi.quantities import sleeper_variables
+from ...fmi.variables import Variable
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel
 CONFIG_FILE = "railcontact.json"  # resources/: contract, contacts, initial positions, kernel hash, method

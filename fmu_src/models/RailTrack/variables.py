@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from ....kernel import OBSERVER_QUANTITIES, SLEEPER_QUANTITIES
 from ....railtrack import FLAGS, LIMITS
-from ...fmi.variables import Variable, quantity_variables, sleeper_variables
+from ...fmi.quantities import quantity_variables, sleeper_variables
+from ...fmi.variables import Variable
 
 KERNEL_FILE = "kernel.bin"  # resources/: the kernel, read by both runtimes
 CONFIG_FILE = "railtrack.json"  # resources/ of the Python runtime: its configuration (the native one compiles it in)
