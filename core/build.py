@@ -375,7 +375,7 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
                    macros={"RG_CONTRACT_INPUTS": "{" + ", ".join(f"RG_ATTR_{name.upper()}" for name in inputs) + "}",
                            "RG_CONTRACT_NAME": c_string(contract)},
                    kernels=((railcontact.KERNEL_FILE, config["kernel_hash"]),
-                            *((SLEEPER_KERNEL_FILES[q], k.metadata["kernel_hash"]) for q, (k, _) in sleeper_files.items())))
+                            *((QUANTITY_KERNEL_FILES[q], k.metadata["kernel_hash"]) for q, (k, _) in sleeper_files.items())))
 
 
 def build_wheel_fmu(*, out: Path = Path("dist") / "Wheel.fmu", step: float = KernelSettings().dt,
