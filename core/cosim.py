@@ -20,6 +20,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.logging import addLoggerProxy
 
 from .contact import CONTRACT_CONNECTIONS
+from .kernel import SLEEPER_QUANTITIES
 
 LOG_LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
@@ -109,14 +110,18 @@ def connection_names(pairs: list[tuple[str, str]], unit: int, contacts: int,
 def run_vehicle_on_rail(rail: str, vehicles: list[str], contract: str, step: float, steps: int,
                         rail_start: dict[str, float | bool] | None = None,
                         vehicle_starts: list[dict[str, float | bool]] | None = None,
-                        contacts_per_vehicle: int = 2, vehicle_names: dict[str, str] | None = None) -> dict[str, np.ndarray]:
+                        contacts_per_vehicle: int = 2, vehicle_names: dict[str, str] | None = None,
+                        sleepers: int = 0) -> dict[str, np.ndarray]:
     """Run the co-simulation for ``steps`` communication steps of ``step`` s.
 
     rail, vehicles: unzipped FMU folders (:func:`extracted`), one vehicle instance per entry (a train: one per half
     bogie); vehicle_names: the vehicles' variable of each of the contract's vehicle-side names, ``{i}`` the contact
     (default ``name[{i}]``, as the example vehicles). Returns t (s, (k + 1) h for k = 0 .. steps - 1) and per contact
     (columns) the rail's contact force F (N, positive pressing the rail) and displacement w (m, positive down) after
-    every step, and x_start, v_start (m, m/s): each contact's position and speed at the start. Raises
+    every step, and x_start, v_start (m, m/s): each contact's position and speed at the start; with ``sleepers`` (the
+    rail FMU's sleeper outputs, k = 1 .. sleepers) also per sleeper (columns) after every step Q_pad (N, rail-seat
+    force, positive pressing the sleeper down), Q_ballast (N, positive pressing the ballast) and z_sleeper (m,
+    positive down), railgreen.kernel.SLEEPER_QUANTITIES. Raises
     :class:`CosimulationError` with the FMUs' logged reasons if a call fails."""
     to_rail, to_vehicle = CONTRACT_CONNECTIONS[contract]
     n = contacts_per_vehicle
@@ -124,8 +129,9 @@ def run_vehicle_on_rail(rail: str, vehicles: list[str], contract: str, step: flo
                      for u in range(len(vehicles))]
     to_vehicle_names = [connection_names(list(to_vehicle.items()), u, n, vehicle_names) for u in range(len(vehicles))]
     contacts = len(vehicles) * n
-    forces, displacements = ([f"{q}[{i + 1}]" for i in range(contacts)] for q in ("F", "w"))
-    record = {"F": np.empty((steps, contacts)), "w": np.empty((steps, contacts))}
+    recorded = {**{q: [f"{q}[{i + 1}]" for i in range(contacts)] for q in ("F", "w")},
+                **{q: [f"{q}[{k + 1}]" for k in range(sleepers)] for q in SLEEPER_QUANTITIES if sleepers}}
+    record = {q: np.empty((steps, len(names))) for q, names in recorded.items()}
     instances: list[FmuInstance] = []
     messages: list[str] = []
     try:
@@ -153,8 +159,8 @@ def run_vehicle_on_rail(rail: str, vehicles: list[str], contract: str, step: flo
             rail_instance.slave.doStep(k * step, step)
             for unit in units:
                 unit.slave.doStep(k * step, step)
-            record["F"][k] = rail_instance.get(forces)
-            record["w"][k] = rail_instance.get(displacements)
+            for quantity, names in recorded.items():
+                record[quantity][k] = rail_instance.get(names)
     except Exception as err:
         logged = [m for m in messages if "[OK]" not in m.split(" ", 2)[:2]]
         raise CosimulationError("; ".join([str(err) or type(err).__name__, *logged[-4:]])) from err

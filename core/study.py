@@ -26,7 +26,7 @@ from fmpy import read_model_description
 from .contact import CONTRACT_CONNECTIONS, CONTRACTS, ContactParameters, train_positions
 from .excitation import NAMED_SPECTRA
 from .kernel import KernelSettings
-from .track import TrackParameters, default_track_path
+from .track import TrackParameters, default_track_path, sleeper_positions
 from .units import UnitError, to_si
 from .vehicles.half_bogie import Parameters as HalfBogieParameters
 
@@ -59,7 +59,7 @@ RUN_KEYS = {"step": S, "duration": S, "settle": S, "cross_coupling": bool, "refe
             "spectrum_contact": int}
 #: settings a study may also sweep: the rail's cross coupling (RailContact's parameter) and the track file
 SWEPT_SETTINGS = {"cross_coupling": bool, "track": str}
-SECTIONS = {"study": {"name", "description"}, "track": {"file", *KERNEL_KEYS},
+SECTIONS = {"study": {"name", "description"}, "track": {"file", "sleepers", *KERNEL_KEYS},
             "vehicle": {"contract", "model", "fmu", "connections", "contacts", "x0", "cars", "parameters"},
             "excitation": None, "run": set(RUN_KEYS), "sweep": None, "draws": {"count", "seed", "vary"}}
 
@@ -103,6 +103,7 @@ class Study:
     grid: dict[str, list[object]]
     draws: dict[str, object]
     run: dict[str, object] = field(default_factory=dict)
+    sleepers: tuple[float, ...] = ()  # m, at (k + 1/2) d: the rail's sleeper outputs recorded (Q_pad[k], ...)
 
     def runs(self) -> list[Run]:
         """Every run: the grid's combinations times the draws (draw d gets ``draw`` = d and, for a random
@@ -122,16 +123,17 @@ class Study:
 
     def settings_key(self) -> dict[str, object]:
         """What every run shares and its result depends on (part of each run's id)."""
-        return {"contract": self.contract, "x0": self.x0, "kernel": repr(self.kernel), "vehicle": repr(self.vehicle),
-                "run": {k: v for k, v in self.run.items() if k not in SWEPT_SETTINGS}}
+        shared = {"contract": self.contract, "x0": self.x0, "kernel": repr(self.kernel), "vehicle": repr(self.vehicle),
+                  "run": {k: v for k, v in self.run.items() if k not in SWEPT_SETTINGS}}
+        return {**shared, "sleepers": self.sleepers} if self.sleepers else shared  # ids without sleepers as before
 
     def summary(self) -> dict[str, object]:
         """What the study file said, checked and in SI (OUT/study.json)."""
         return {"study": str(self.path), "name": self.name, "contract": self.contract, "x0": self.x0,
                 "vehicle": {"fmu": str(self.vehicle.fmu or "example"), "names": self.vehicle.names,
                             "contacts": self.vehicle.contacts},
-                "kernel": repr(self.kernel), "run": self.run, "fixed": self.fixed, "grid": self.grid,
-                "draws": self.draws}
+                "kernel": repr(self.kernel), "sleepers": self.sleepers, "run": self.run, "fixed": self.fixed,
+                "grid": self.grid, "draws": self.draws}
 
     def contacts(self) -> int:
         """Contacts on the rail: the vehicle's per instance, one instance per x0."""
@@ -201,7 +203,8 @@ class StudyReader:
         study = Study(path=self.path, name=str(self.table("study").get("name", self.path.stem)),
                       kernel=self.kernel_settings(), contract=contract, x0=x0,
                       vehicle=self.vehicle_spec(vehicle, contract), explicit=explicit,
-                      fixed=fixed, grid=grid, draws=draws, run=run)
+                      fixed=fixed, grid=grid, draws=draws, run=run,
+                      sleepers=self.sleepers([track_file, *map(Path, grid.get("track", []))]))
         self.check_step(study)
         if run["reference"] and (study.vehicle.fmu is not None or len(x0) != 1):
             raise self.fail("run.reference", "the monolithic reference is the example half bogie's: it needs the "
@@ -378,9 +381,23 @@ class StudyReader:
             raise self.fail(key, str(err)) from None
         return path
 
+    def sleepers(self, tracks: list[Path]) -> tuple[float, ...]:
+        """``track.sleepers``: positions (m) that are sleepers' ((k + 1/2) d) on every track the study runs."""
+        values = self.table("track").get("sleepers", [])
+        if not isinstance(values, list):
+            raise self.fail("track.sleepers", f'must be a list of positions, e.g. ["-0.349 m", "0.349 m"], got {values!r}')
+        positions = tuple(self.quantity("track.sleepers", v, M) for v in values)
+        snapped = positions
+        for track in dict.fromkeys(tracks):
+            try:
+                snapped = sleeper_positions(positions, TrackParameters.from_toml(track).d)
+            except ValueError as err:
+                raise self.fail("track.sleepers", f"{err} (track {track.name})") from None
+        return snapped
+
     def kernel_settings(self) -> KernelSettings:
         values = {KERNEL_KEYS[k][0]: self.quantity(f"track.{k}", v, KERNEL_KEYS[k][1])
-                  for k, v in self.table("track").items() if k != "file"}
+                  for k, v in self.table("track").items() if k in KERNEL_KEYS}
         try:
             return KernelSettings(**values)
         except ValueError as err:

@@ -9,6 +9,7 @@ import numpy as np
 
 from .answers import run_answers
 from .excitation import resolved_bands, third_octave_spectrum
+from .kernel import SLEEPER_QUANTITIES
 from .study_io import SPECTRUM
 from .vehicles import CONTRACT_MODELS
 
@@ -31,11 +32,25 @@ def answers_of(result: dict[str, np.ndarray], task) -> dict[str, object]:
         record[name] = float(worst(values)) if np.any(np.isfinite(values)) else float("nan")
     for i, answers in enumerate(per_contact):
         record.update({f"{name}_{i + 1}": float(value) for name, value in answers.items()})
+    record.update(sleeper_answers(result, kept))
     resolved = resolved_bands(int(np.count_nonzero(kept)), task.step).size > 0  # a short run has no spectrum
     record[SPECTRUM] = {str(i + 1): np.column_stack(third_octave_spectrum(force[kept, i] - task.static_force,
                                                                           task.step)).tolist()
                         for i in range(force.shape[1])} if resolved else {}
     return record
+
+
+def sleeper_answers(result: dict[str, np.ndarray], kept: np.ndarray) -> dict[str, float]:
+    """Per recorded sleeper k (1, 2, ...) the largest of each sleeper quantity over the kept steps: ``Q_pad_max_k``,
+    ``Q_ballast_max_k`` (N, compression positive) and ``z_sleeper_max_k`` (m, down); none without sleepers."""
+    return {sleeper_answer(quantity, k): float(np.max(result[quantity][kept, k - 1]))
+            for quantity in SLEEPER_QUANTITIES if quantity in result
+            for k in range(1, result[quantity].shape[1] + 1)}
+
+
+def sleeper_answer(quantity: str, sleeper: int) -> str:
+    """The results column of a sleeper quantity's peak at sleeper ``sleeper`` (from 1): ``Q_ballast_max_2``."""
+    return f"{quantity}_max_{sleeper}"
 
 
 def defect_times(task, x_start: np.ndarray, v_start: np.ndarray) -> list[float | None]:

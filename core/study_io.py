@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .kernel import KERNEL_QUANTITIES, SLEEPER_QUANTITIES
 from .study import Run
 
 SPECTRUM = "spectrum"  # the record's key of the contacts' one-third-octave spectra: {contact: [[centre Hz, rms N]]}
@@ -38,16 +39,25 @@ def read_records(folder: Path) -> dict[str, dict]:
 
 
 def write_series(path: Path, series: dict[str, np.ndarray], record: dict) -> None:
-    """A run's time series as NetCDF (xarray, NetCDF-3 by scipy): F (N) and w (m) over time (s) and contact, the
-    run's values as attributes."""
+    """A run's time series as NetCDF (xarray, NetCDF-3 by scipy): F (N) and w (m) over time (s) and contact; with
+    sleepers (``x_sleeper``, m) Q_pad, Q_ballast (N) and z_sleeper (m) over time and sleeper (1, 2, ...; coordinate
+    x_sleeper); the run's values as attributes."""
     import xarray as xr
 
     contacts = np.arange(1, series["F"].shape[1] + 1)
-    data = xr.Dataset({"F": (("time", "contact"), series["F"], {"units": "N", "long_name": "contact force, positive "
-                                                                "pressing the rail down"}),
-                       "w": (("time", "contact"), series["w"], {"units": "m", "long_name": "rail displacement at the "
-                                                                "contact, positive down"})},
-                      coords={"time": ("time", series["t"], {"units": "s"}), "contact": contacts},
+    sleepers = np.asarray(series.get("x_sleeper", ()), float)
+    variables = {"F": (("time", "contact"), series["F"], {"units": "N", "long_name": "contact force, positive "
+                                                          "pressing the rail down"}),
+                 "w": (("time", "contact"), series["w"], {"units": "m", "long_name": "rail displacement at the "
+                                                          "contact, positive down"})}
+    for quantity in SLEEPER_QUANTITIES if sleepers.size else ():
+        unit, meaning = KERNEL_QUANTITIES[quantity]
+        variables[quantity] = (("time", "sleeper"), series[quantity], {"units": unit, "long_name": meaning})
+    sleeper_coords = ({"sleeper": np.arange(1, sleepers.size + 1),
+                       "x_sleeper": ("sleeper", sleepers, {"units": "m", "long_name": "sleeper position"})}
+                      if sleepers.size else {})
+    data = xr.Dataset(variables,
+                      coords={"time": ("time", series["t"], {"units": "s"}), "contact": contacts, **sleeper_coords},
                       attrs={k: (int(v) if isinstance(v, bool) else v) for k, v in record.items()
                              if isinstance(v, (int, float, str)) and k != SPECTRUM})
     path.parent.mkdir(parents=True, exist_ok=True)

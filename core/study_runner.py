@@ -25,6 +25,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Iterable, Iterator
 
+import numpy as np
 
 from fmpy import read_model_description
 
@@ -64,6 +65,7 @@ class RunTask:
     settle: float
     series: bool
     reference: bool
+    sleepers: tuple[float, ...] = ()  # m: the rail's sleeper outputs (Q_pad[k], Q_ballast[k], z_sleeper[k]) recorded
 
 
 def run_study(study: Study, out: Path, *, workers: int | None = None, scheduler: str | None = None,
@@ -178,7 +180,7 @@ class RailFmu:
     @cached_property  # the track file is read once per rail, not at every use of the key
     def key(self) -> str:
         built = [self.study.contract, self.study.contacts(), repr(self.study.kernel),
-                 TrackParameters.from_toml(self.track).content_hash()]
+                 TrackParameters.from_toml(self.track).content_hash(), *([self.study.sleepers] if self.study.sleepers else [])]
         return f"{self.profiles.key}-{hashlib.sha256(repr(built).encode()).hexdigest()[:8]}"
 
 
@@ -192,20 +194,24 @@ def rail_fmus(client, study: Study, rails: Iterable[RailFmu], out: Path) -> tupl
             fmus[key] = client.scatter(path.read_bytes())
         else:
             fmus[key] = client.submit(build_rail, study.contract, rail.track.read_text(), study.kernel, study.contacts(),
-                                      rail.profiles, str(KERNEL_CACHE.resolve()), key=f"build-{key}-{time.time_ns()}")
+                                      rail.profiles, str(KERNEL_CACHE.resolve()), study.sleepers,
+                                      key=f"build-{key}-{time.time_ns()}")
             builds[fmus[key]] = path
     return fmus, builds
 
 
-def build_rail(contract: str, track_toml: str, settings, contacts: int, profiles: RunProfiles, cache_dir: str) -> bytes:
-    """A RailContact FMU's bytes, built where this runs (a worker) from the track file's text and the tables; the
-    kernel comes from ``cache_dir`` (built there if missing)."""
+def build_rail(contract: str, track_toml: str, settings, contacts: int, profiles: RunProfiles, cache_dir: str,
+               sleepers: tuple[float, ...] = ()) -> bytes:
+    """A RailContact FMU's bytes, built where this runs (a worker) from the track file's text (its [[defect]] tables
+    included) and the tables, with the sleeper outputs at ``sleepers`` (m); the kernels come from ``cache_dir``
+    (built there if missing)."""
     with tempfile.TemporaryDirectory(prefix="railgreen_rail_") as tmp:
         folder = Path(tmp)
         track = folder / "track.toml"
         track.write_text(track_toml)
         build_contact_fmu(contract=contract, track_file=track, contacts=contacts, out=folder / "RailContact.fmu",
-                          settings=settings, cache_dir=Path(cache_dir), progress=False,
+                          settings=settings, cache_dir=Path(cache_dir), progress=False, sleepers=sleepers,
+                          runtime="python" if sleepers else None,  # SLEEPERS-NATIVE: native once RailContact has them
                           **profiles.write_tables(folder))
         return (folder / "RailContact.fmu").read_bytes()
 
@@ -239,7 +245,8 @@ def run_task(study: Study, run: Run, rail: RailFmu, vehicle_parameters: tuple[st
                    static_force=values["static_load"] + values["wheel_mass"] * values["gravity"],
                    impact=profile.impact, phase=profile.phase,
                    wheel_circumference=None if profile.wheel is None else float(profile.wheel[0][-1]),
-                   settle=study.run["settle"], series=study.run["series"], reference=study.run["reference"])
+                   settle=study.run["settle"], series=study.run["series"], reference=study.run["reference"],
+                   sleepers=study.sleepers)
 
 
 #: the RailContact FMU's parameters the study's quantities may set (railgreen.contact.ContactParameters)
@@ -283,12 +290,13 @@ def execute_run(task: RunTask, rail_fmu: bytes, vehicle_fmu: bytes) -> tuple[dic
         rail, vehicle = unzipped(task.rail_key, rail_fmu), unzipped(task.vehicle_key, vehicle_fmu)
         result = run_vehicle_on_rail(rail, [vehicle] * len(task.vehicle_starts), task.contract, task.step, task.steps,
                                      rail_start=task.rail_start, vehicle_starts=list(task.vehicle_starts),
-                                     contacts_per_vehicle=task.contacts_per_vehicle, vehicle_names=task.vehicle_names)
+                                     contacts_per_vehicle=task.contacts_per_vehicle, vehicle_names=task.vehicle_names,
+                                     sleepers=len(task.sleepers))
         record.update(answers_of(result, task))
         if task.reference:
             record.update(reference_error(result, task, rail))
         record.update(status="ok", error="")
-        series = result if task.series else None
+        series = {**result, "x_sleeper": np.array(task.sleepers)} if task.series else None
     except Exception as err:  # any failure of one run is that run's result; the others go on
         record.update(failure(f"{type(err).__name__}: {err}"))
     record["seconds"] = time.perf_counter() - started
