@@ -1,5 +1,7 @@
 """A study's figures from its tables (matplotlib, the ``plots`` extra): the answers against speed per case with the
-spread over seeds or draws, the dynamic force's one-third-octave spectra, and the worst run's time history."""
+spread over seeds or draws, the dynamic force's one-third-octave spectra, the worst run's time history, and with
+sleeper outputs the rail-seat loads against the wheel's position and, over tracks of one hanging sleeper each, the
+peak forces against the gap."""
 
 from __future__ import annotations
 
@@ -7,6 +9,9 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from .study_answers import sleeper_answer
+from .track import SLEEPER_POSITION_TOLERANCE, Defect, TrackParameters, read_defects
 
 SPREAD = ("excitation.seed", "draw")  # what a spread is taken over; the other swept values make the cases
 SHOWN = (("F_max", "peak contact force"), ("P2", "P2 force"), ("F_min", "minimum contact force"))
@@ -32,6 +37,10 @@ def plot_study(out: Path) -> list[Path]:
         figures.append(spectra(ok, pd.read_csv(out / "spectra.csv"), out / "spectra.png",
                                int(settings.get("run", {}).get("spectrum_contact", 1))))
     figures.append(worst_run(ok, out / "series", out / "worst_run.png"))
+    sleepers = tuple(settings.get("sleepers", ()))
+    if sleepers:
+        figures.append(rail_seat_loads(ok, out / "series", settings, out / "rail_seat_loads.png"))
+        figures.append(hanging_sleeper(ok, sleepers, out / "hanging_sleeper.png"))
     return [f for f in figures if f is not None]
 
 
@@ -106,8 +115,9 @@ def case_keys(table) -> list[str]:
 
 
 def label_of(keys: list[str], values) -> str:
-    """"wheelbase = 1.8 m, cross_coupling = True": each value with its SI unit."""
-    return ", ".join(f"{k} = {v:g}{unit_of(k)}" if isinstance(v, float) else f"{k} = {v}" for k, v in zip(keys, values))
+    """"wheelbase = 1.8 m, cross_coupling = True": each value with its SI unit (a track file by its name)."""
+    return ", ".join(f"{k} = {v:g}{unit_of(k)}" if isinstance(v, float) else
+                     f"{k} = {Path(v).name if k == 'track' else v}" for k, v in zip(keys, values))
 
 
 def unit_of(name: str) -> str:
@@ -140,6 +150,90 @@ def worst_run(table, series: Path, path: Path) -> Path | None:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, ncol=4)
     return save(fig, path)
+
+
+def rail_seat_loads(table, series: Path, settings: dict, path: Path) -> Path | None:
+    """The rail-seat force Q_pad of each recorded sleeper over the static wheel load F0, against the leading wheel's
+    position (x0 + v t, m), for the runs of the first case: the lowest, middle and highest speed as line styles."""
+    import matplotlib.pyplot as plt
+    import xarray as xr
+
+    rows = cases(table)[0][1]
+    speeds = sorted(rows["speed"].unique()) if "speed" in rows else []
+    shown = rows[rows["speed"].isin(speeds[:: max(1, (len(speeds) - 1) // 2)][:3])] if speeds else rows.iloc[:1]
+    files = [(row, series / f"{row['run_id']}.nc") for _, row in shown.iterrows()]
+    files = [(row, file) for row, file in files if file.exists()]
+    if not files:
+        return None
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    colours = plt.get_cmap("tab10").colors
+    for (row, file), style in zip(files, ("-", "--", ":")):
+        with xr.open_dataset(file, engine="scipy") as data:
+            static = data.attrs["static_load"] + data.attrs["wheel_mass"] * data.attrs["gravity"]
+            x = settings["x0"][0] + data.attrs["speed"] * data["time"].values
+            for k, colour in zip(range(data.sizes["sleeper"]), colours):
+                label = (f"x = {float(data['x_sleeper'][k]):.3f} m" if style == "-" else None)
+                ax.plot(x, data["Q_pad"].values[:, k] / static, style, color=colour, lw=1, label=label)
+        ax.plot([], [], style, color="k", lw=1, label=f"{row['speed']:g} m/s")
+    positions = np.asarray(settings["sleepers"], float)
+    spacing = float(np.min(np.diff(np.sort(positions)))) if positions.size > 1 else 1.0
+    ax.set(xlim=(positions.min() - 2 * spacing, positions.max() + 2 * spacing), xlabel="leading wheel's position (m)",
+           ylabel="rail-seat force Q_pad / F0", title=f"rail-seat loads ({cases(table)[0][0]})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    return save(fig, path)
+
+
+def hanging_sleeper(table, sleepers: tuple[float, ...], path: Path) -> Path | None:
+    """Over a sweep of track files with one hanging sleeper each (and an intact track: the left-most point): the
+    peak contact force and the peak ballast forces of the hanging sleeper and of its two neighbours against the gap,
+    one curve per speed. None unless the hanging sleeper and both neighbours are recorded sleepers."""
+    import matplotlib.pyplot as plt
+
+    if "track" not in table or table["track"].nunique() < 2:
+        return None
+    hanging = {track: hanging_defect(track) for track in table["track"].unique()}
+    defects = {d.sleeper for d in hanging.values() if d is not None}
+    spacing = min((TrackParameters.from_toml(t).d for t in hanging), default=0.0)
+    columns = [sleeper_column(sleepers, x) for x in (*defects, *(x + s for x in defects for s in (-spacing, spacing)))]
+    if len(defects) != 1 or None in columns:
+        return None
+    at, before, after = (sleeper_answer("Q_ballast", k) for k in columns)
+    intact_at = -0.6  # mm: where the intact track's point is drawn
+    gaps = table["track"].map(lambda t: intact_at if hanging[t] is None else 1e3 * hanging[t].gap)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 9))
+    speeds = sorted(table["speed"].unique())
+    colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, len(speeds)))
+    for ax, column, style in ((axes[0], "F_max", "-"), (axes[1], at, "-"), (axes[2], before, "-"), (axes[2], after, "--")):
+        for speed, colour in zip(speeds, colours):
+            here = table["speed"] == speed
+            order = np.argsort(gaps[here].values)
+            ax.plot(gaps[here].values[order], table.loc[here, column].values[order] / 1e3, "o" + style, color=colour,
+                    ms=4, label=f"{speed:g} m/s" if column == "F_max" else None)
+        ax.grid(True, alpha=0.3)
+    for ax, label in zip(axes, ("peak contact force", "hanging sleeper: peak ballast force", "neighbours: peak ballast force")):
+        ax.set(ylabel=f"{label} (kN)")
+    axes[2].plot([], [], "k-", label="the sleeper before")
+    axes[2].plot([], [], "k--", label="the sleeper after")
+    axes[0].legend(fontsize=8, ncol=3)
+    axes[2].legend(fontsize=8)
+    ticks = sorted({*gaps.unique()})
+    axes[2].set_xticks(ticks, ["intact" if g == intact_at else f"{g:g}" for g in ticks])
+    axes[2].set(xlabel="gap under the hanging sleeper (mm)")
+    axes[0].set_title(f"a hanging sleeper at x = {next(iter(defects)):.3f} m")
+    return save(fig, path)
+
+
+def hanging_defect(track: str) -> Defect | None:
+    """The track file's first hanging sleeper (a defect with a gap; None: none)."""
+    defects = read_defects(track, TrackParameters.from_toml(track).d)
+    return next((d for d in defects if d.gap is not None), None)
+
+
+def sleeper_column(sleepers: tuple[float, ...], x: float) -> int | None:
+    """The number k (from 1) of the recorded sleeper at x (m), as in the columns Q_pad_max_k (None: not recorded)."""
+    matches = [k for k, position in enumerate(sleepers, start=1) if abs(position - x) < SLEEPER_POSITION_TOLERANCE]
+    return matches[0] if matches else None
 
 
 def save(fig, path: Path) -> Path:

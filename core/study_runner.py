@@ -35,7 +35,7 @@ from .kernel_build import cached_kernel
 from .contact import ContactParameters
 from .cosim import run_vehicle_on_rail
 from .study import ALIASES, VEHICLE_QUANTITIES, Run, Study
-from .track import TrackParameters
+from .track import TrackParameters, read_defects
 from .study_excitation import RunProfiles, run_profiles
 from .vehicles import CONTRACT_MODELS
 from .study_io import atomic_write, read_records, write_series, write_tables
@@ -179,8 +179,10 @@ class RailFmu:
 
     @cached_property  # the track file is read once per rail, not at every use of the key
     def key(self) -> str:
-        built = [self.study.contract, self.study.contacts(), repr(self.study.kernel),
-                 TrackParameters.from_toml(self.track).content_hash(), *([self.study.sleepers] if self.study.sleepers else [])]
+        track = TrackParameters.from_toml(self.track)
+        defects = read_defects(self.track, track.d)  # not in the parameters' hash: a track file's [[defect]] tables
+        built = [self.study.contract, self.study.contacts(), repr(self.study.kernel), track.content_hash(),
+                 *([repr(defects)] if defects else []), *([self.study.sleepers] if self.study.sleepers else [])]
         return f"{self.profiles.key}-{hashlib.sha256(repr(built).encode()).hexdigest()[:8]}"
 
 

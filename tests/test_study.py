@@ -29,9 +29,10 @@ COARSE_TRACK = '[track]\ndt = "0.1 ms"\nf_max = "2200 Hz"\n'
 DIP = '[excitation]\nkind = "dip"\ndepth = "0.5 mm"\nlength = "0.4 m"\nat = "1.5 m"\n'
 
 
-def study_file(folder: Path, body: str, name: str = "study.toml") -> Path:
+def study_file(folder: Path, body: str, name: str = "study.toml", track: str = "") -> Path:
+    """A study file of the coarse kernel (``track``: more of its [track] table) and the suspension contract."""
     path = folder / name
-    path.write_text(f'[study]\nname = "test"\n{COARSE_TRACK}[vehicle]\ncontract = "suspension"\n{body}')
+    path.write_text(f'[study]\nname = "test"\n{COARSE_TRACK}{track}[vehicle]\ncontract = "suspension"\n{body}')
     return path
 
 
@@ -156,18 +157,23 @@ def test_a_train_is_a_half_bogie_per_bogie_on_one_rail(tmp_path: Path) -> None:
 
 
 def test_a_kept_rail_fmu_is_reused_only_for_the_same_contract_and_kernel(tmp_path: Path) -> None:
-    """OUT/fmus/rail-<key>.fmu: the key changes with the contract and the kernel, not only with the excitation."""
+    """OUT/fmus/rail-<key>.fmu: the key changes with the contract, the kernel and the sleeper outputs, not only with
+    the excitation."""
     from railgreen.study_excitation import run_profiles
     from railgreen.study_runner import RailFmu
+    from railgreen.track import default_track_path
 
-    def key(body: str, name: str) -> str:
-        study = load_study(study_file(tmp_path, DIP + body, name))
+    def key(body: str, name: str, track: str = "") -> str:
+        study = load_study(study_file(tmp_path, DIP + body, name, track))
         run = study.runs()[0]
         return RailFmu(run_profiles(study, [run])[run.run_id], Path(str(run.values["track"])), study).key
 
     base = key("", "a.toml")
     assert key("", "b.toml") == base
     assert key('[run]\nstep = "0.2 ms"\n', "c.toml") == base  # the step is the master's, not the FMU's
+    assert key("", "s.toml", 'sleepers = ["0.349 m"]\n') != base  # the sleeper outputs are the FMU's
+    (tmp_path / "hanging.toml").write_text(default_track_path().read_text() + HANGING_1MM)
+    assert key("", "t.toml", 'file = "hanging.toml"\n') != base  # so are the track file's defects
     with_kernel = study_file(tmp_path, DIP, "d.toml")
     with_kernel.write_text(with_kernel.read_text().replace('f_max = "2200 Hz"', 'f_max = "3000 Hz"'))
     study = load_study(with_kernel)
@@ -178,3 +184,38 @@ def test_a_kept_rail_fmu_is_reused_only_for_the_same_contract_and_kernel(tmp_pat
     study = load_study(wheel)
     run = study.runs()[0]
     assert RailFmu(run_profiles(study, [run])[run.run_id], Path(str(run.values["track"])), study).key != base
+
+
+HANGING_1MM = '\n[[defect]]\nsleeper = "0.349 m"\ngap = "1 mm"\n'  # the sleeper at d/2 hangs 1 mm over its ballast
+SLEEPERS = 'sleepers = ["-0.349 m", "0.349 m", "1.047 m"]\n'  # the hanging sleeper's neighbours either side, and it
+
+
+def test_sleeper_positions_are_checked_against_the_tracks_sleepers(tmp_path: Path) -> None:
+    with pytest.raises(StudyFileError, match=r"track.sleepers: sleeper position 0.3 m is no sleeper's: sleepers stand "
+                                             r"at \(k \+ 1/2\) d \(d = 0.698 m\); the nearest are at -0.349 m and 0.349 m"):
+        load_study(study_file(tmp_path, "", track='sleepers = ["0.3 m"]\n'))
+
+
+def test_a_hanging_sleeper_unloads_its_ballast_onto_its_neighbours(tmp_path: Path) -> None:
+    """The example half bogie at 40 m/s over the intact track and over one with the sleeper at d/2 hanging 1 mm, the
+    sleepers either side recorded: every per-sleeper answer is there and finite; the hanging sleeper's peak ballast
+    force is below the intact one's, its neighbours' above (they carry what it does not). The margins are tens of kN
+    against kernel errors of ~1e-3 of the peak (docs/fmu-reference.md, sleeper outputs), so the signs are robust."""
+    from railgreen.track import default_track_path
+    import xarray as xr
+
+    (tmp_path / "hanging.toml").write_text(default_track_path().read_text() + HANGING_1MM)
+    path = study_file(tmp_path, 'x0 = "-1 m"\n[run]\nstep = "0.1 ms"\nduration = "0.07 s"\nsettle = "2 ms"\n'
+                                '[sweep]\ntrack = ["paper", "hanging.toml"]\n', track=SLEEPERS)
+    out = tmp_path / "out"
+    assert run_study(load_study(path), out, workers=2, progress=False)["failed"] == 0
+    rows = {Path(r["track"]).name: r for r in (json.loads(p.read_text()) for p in (out / "runs").glob("*.json"))}
+    intact, hanging = rows["paper.toml"], rows["hanging.toml"]
+    names = [f"{q}_max_{k}" for q in ("Q_pad", "Q_ballast", "z_sleeper") for k in (1, 2, 3)]
+    assert all(np.isfinite(row[name]) for row in (intact, hanging) for name in names)
+    assert hanging["Q_ballast_max_2"] < intact["Q_ballast_max_2"]
+    assert hanging["Q_ballast_max_1"] > intact["Q_ballast_max_1"] and hanging["Q_ballast_max_3"] > intact["Q_ballast_max_3"]
+    assert hanging["z_sleeper_max_2"] > 1e-3  # it landed: moved down by more than the gap
+    with xr.open_dataset(out / "series" / f"{hanging['run_id']}.nc", engine="scipy") as series:
+        assert series["Q_ballast"].shape == (700, 3) and list(series["x_sleeper"].values) == [-0.349, 0.349, 1.047]
+        assert float(series["Q_ballast"].max("time")[1]) == hanging["Q_ballast_max_2"]  # settle: the peak is later
