@@ -160,7 +160,7 @@ def rail_seat_loads(table, series: Path, settings: dict, path: Path) -> Path | N
 
     rows = cases(table)[0][1]
     speeds = sorted(rows["speed"].unique()) if "speed" in rows else []
-    shown = rows[rows["speed"].isin(speeds[:: max(1, (len(speeds) - 1) // 2)][:3])] if speeds else rows.iloc[:1]
+    shown = rows[rows["speed"].isin({speeds[0], speeds[len(speeds) // 2], speeds[-1]})] if speeds else rows.iloc[:1]
     files = [(row, series / f"{row['run_id']}.nc") for _, row in shown.iterrows()]
     files = [(row, file) for row, file in files if file.exists()]
     if not files:
