@@ -208,7 +208,13 @@ def test_a_hanging_sleeper_unloads_its_ballast_onto_its_neighbours(tmp_path: Pat
     path = study_file(tmp_path, 'x0 = "-1 m"\n[run]\nstep = "0.1 ms"\nduration = "0.07 s"\nsettle = "2 ms"\n'
                                 '[sweep]\ntrack = ["paper", "hanging.toml"]\n', track=SLEEPERS)
     out = tmp_path / "out"
-    assert run_study(load_study(path), out, workers=2, progress=False)["failed"] == 0
+    # a process of its own: an earlier test's hand run instantiates pythonfmu FMUs in this one, which puts their resources (an
+    # embedded pythonfmu without its binaries) on sys.path, inherited by a LocalCluster's workers, whose Python-runtime
+    # builds (a rail with sleepers) would then pack no binaries
+    done = subprocess.run([sys.executable, "-m", "railgreen", "study", str(path), "--out", str(out), "--workers", "2",
+                           "--quiet", "--no-plots"], cwd=ROOT, capture_output=True, text=True,
+                          env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert done.returncode == 0 and "(0 failed)" in done.stdout, done.stdout + done.stderr
     rows = {Path(r["track"]).name: r for r in (json.loads(p.read_text()) for p in (out / "runs").glob("*.json"))}
     intact, hanging = rows["paper.toml"], rows["hanging.toml"]
     names = [f"{q}_max_{k}" for q in ("Q_pad", "Q_ballast", "z_sleeper") for k in (1, 2, 3)]
