@@ -385,7 +385,8 @@ class StudyReader:
         """``track.sleepers``: positions (m) that are sleepers' ((k + 1/2) d) on every track the study runs."""
         values = self.table("track").get("sleepers", [])
         if not isinstance(values, list):
-            raise self.fail("track.sleepers", f'must be a list of positions, e.g. ["-0.349 m", "0.349 m"], got {values!r}')
+            raise self.fail("track.sleepers", f'must be a list of positions, e.g. ["-0.349 m", "0.349 m"], '
+                                              f"got {values!r}")
         positions = tuple(self.quantity("track.sleepers", v, M) for v in values)
         snapped = positions
         for track in dict.fromkeys(tracks):

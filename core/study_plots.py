@@ -204,14 +204,16 @@ def hanging_sleeper(table, sleepers: tuple[float, ...], path: Path) -> Path | No
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 9))
     speeds = sorted(table["speed"].unique())
     colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, len(speeds)))
-    for ax, column, style in ((axes[0], "F_max", "-"), (axes[1], at, "-"), (axes[2], before, "-"), (axes[2], after, "--")):
+    curves = ((axes[0], "F_max", "-"), (axes[1], at, "-"), (axes[2], before, "-"), (axes[2], after, "--"))
+    for ax, column, style in curves:
         for speed, colour in zip(speeds, colours):
             here = table["speed"] == speed
             order = np.argsort(gaps[here].values)
             ax.plot(gaps[here].values[order], table.loc[here, column].values[order] / 1e3, "o" + style, color=colour,
                     ms=4, label=f"{speed:g} m/s" if column == "F_max" else None)
         ax.grid(True, alpha=0.3)
-    for ax, label in zip(axes, ("peak contact force", "hanging sleeper: peak ballast force", "neighbours: peak ballast force")):
+    labels = ("peak contact force", "hanging sleeper: peak ballast force", "neighbours: peak ballast force")
+    for ax, label in zip(axes, labels):
         ax.set(ylabel=f"{label} (kN)")
     axes[2].plot([], [], "k-", label="the sleeper before")
     axes[2].plot([], [], "k--", label="the sleeper after")

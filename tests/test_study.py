@@ -191,8 +191,9 @@ SLEEPERS = 'sleepers = ["-0.349 m", "0.349 m", "1.047 m"]\n'  # the hanging slee
 
 
 def test_sleeper_positions_are_checked_against_the_tracks_sleepers(tmp_path: Path) -> None:
-    with pytest.raises(StudyFileError, match=r"track.sleepers: sleeper position 0.3 m is no sleeper's: sleepers stand "
-                                             r"at \(k \+ 1/2\) d \(d = 0.698 m\); the nearest are at -0.349 m and 0.349 m"):
+    with pytest.raises(StudyFileError, match=r"track.sleepers: sleeper position 0.3 m is no sleeper's: sleepers "
+                                             r"stand at \(k \+ 1/2\) d \(d = 0.698 m\); the nearest are at "
+                                             r"-0.349 m and 0.349 m"):
         load_study(study_file(tmp_path, "", track='sleepers = ["0.3 m"]\n'))
 
 
@@ -208,9 +209,9 @@ def test_a_hanging_sleeper_unloads_its_ballast_onto_its_neighbours(tmp_path: Pat
     path = study_file(tmp_path, 'x0 = "-1 m"\n[run]\nstep = "0.1 ms"\nduration = "0.07 s"\nsettle = "2 ms"\n'
                                 '[sweep]\ntrack = ["paper", "hanging.toml"]\n', track=SLEEPERS)
     out = tmp_path / "out"
-    # a process of its own: an earlier test's hand run instantiates pythonfmu FMUs in this one, which puts their resources (an
-    # embedded pythonfmu without its binaries) on sys.path, inherited by a LocalCluster's workers, whose Python-runtime
-    # builds (a rail with sleepers) would then pack no binaries
+    # a process of its own: an earlier test's hand run instantiates pythonfmu FMUs in this one, which puts their
+    # resources (an embedded pythonfmu without its binaries) on sys.path, inherited by a LocalCluster's workers, whose
+    # Python-runtime builds (a rail with sleepers) would then pack no binaries
     done = subprocess.run([sys.executable, "-m", "railgreen", "study", str(path), "--out", str(out), "--workers", "2",
                            "--quiet", "--no-plots"], cwd=ROOT, capture_output=True, text=True,
                           env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
@@ -220,7 +221,7 @@ def test_a_hanging_sleeper_unloads_its_ballast_onto_its_neighbours(tmp_path: Pat
     names = [f"{q}_max_{k}" for q in ("Q_pad", "Q_ballast", "z_sleeper") for k in (1, 2, 3)]
     assert all(np.isfinite(row[name]) for row in (intact, hanging) for name in names)
     assert hanging["Q_ballast_max_2"] < intact["Q_ballast_max_2"]
-    assert hanging["Q_ballast_max_1"] > intact["Q_ballast_max_1"] and hanging["Q_ballast_max_3"] > intact["Q_ballast_max_3"]
+    assert all(hanging[f"Q_ballast_max_{k}"] > intact[f"Q_ballast_max_{k}"] for k in (1, 3))  # the neighbours
     assert hanging["z_sleeper_max_2"] > 1e-3  # it landed: moved down by more than the gap
     with xr.open_dataset(out / "series" / f"{hanging['run_id']}.nc", engine="scipy") as series:
         assert series["Q_ballast"].shape == (700, 3) and list(series["x_sleeper"].values) == [-0.349, 0.349, 1.047]
