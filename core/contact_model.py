@@ -217,10 +217,25 @@ class ContactRailModel:
         them (the first contact so affected, and how many others): wheel: S[i] against static_load; suspension:
         za[i] (k za against static_load); hertz: z[i] (the Hertz force there against static_load + m g)."""
         clauses = [clause for i in range(self.contacts) if (clause := self._contradiction(i))]
-        if not clauses:
-            return ""
         others = f" (and at {len(clauses) - 1} more contact(s))" if len(clauses) > 1 else ""
-        return f"start values contradict the parameters: {clauses[0]}{others}"
+        warnings = [f"start values contradict the parameters: {clauses[0]}{others}"] if clauses else []
+        return "; ".join(warnings + ([defect] if (defect := self._defect_contradiction()) else []))
+
+    def _defect_contradiction(self) -> str:
+        """A defective sleeper the start loads (railgreen.defects.Defects.start_mismatch) by more than START_TOLERANCE
+        of the static contact force: the start is then not in equilibrium; or ""."""
+        defects = self.rail.defects
+        if defects is None:
+            return ""
+        mismatch = defects.start_mismatch()
+        j = int(np.argmax(np.abs(mismatch)))
+        static = self.parameters["static_load"] + self.parameters["mass"] * self.parameters["gravity"]
+        if not abs(mismatch[j]) > START_TOLERANCE * static:
+            return ""
+        return (f"the defective sleeper at {format_real(defects.positions[j])} m is loaded at the start: its support "
+                f"carries {abs(mismatch[j]):.6g} N {'less' if mismatch[j] > 0 else 'more'} than an intact one would "
+                f"under the start's rail, which the start leaves out (not in equilibrium: a transient follows); start "
+                f"the contacts beyond the influence range ({format_real(self.kernel.influence_range)} m) of every defect")
 
     def _contradiction(self, i: int) -> str:
         """Contact i's start value that contradicts the parameters (see :meth:`_start_warning`), or ""."""

@@ -77,6 +77,10 @@ class SupportChain:
         z = (p.k_pad * w + k_b * (p.gap or 0.0)) / (p.k_pad + k_b)
         self.state = np.array([z, 0.0, 0.0, w, w, 1.0 if touching else 0.0])
 
+    def static_pad_force(self) -> float:
+        """The pad's force (N) of the state as if at rest: k_pad (w - z), with the seat's displacement w."""
+        return self.parameters.k_pad * (self.state[3] - self.state[0])
+
     def ballast_force(self, z: float, vz: float, touching: bool) -> float:
         """B (N, positive pressing the ballast) at sleeper displacement z (m) and velocity vz (m/s)."""
         p = self.parameters
@@ -125,6 +129,12 @@ class Defects:
         for chains in (self.intact, self.defective):
             for chain, w in zip(chains, w_seat):
                 chain.rest(float(w))
+
+    def start_mismatch(self) -> np.ndarray:
+        """Per defect, the force (N) its support lacks at the start (intact minus defective pad force, at rest under
+        the start's rail): the streams start without the defects' forces, so this is the start's departure from
+        equilibrium (0 where the contacts start beyond the kernel's reach of the defect)."""
+        return np.array([i.static_pad_force() - d.static_pad_force() for i, d in zip(self.intact, self.defective)])
 
     def guess(self) -> np.ndarray:
         """The ballast states to try first: the last sample's."""

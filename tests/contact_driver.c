@@ -77,7 +77,8 @@ static fmi2Component start(const char *uri, int every_wheel)
         }
     }
     expect(isfinite(get_real(c, "F[1]")), "outputs in initialization mode");
-    expect(fmi2ExitInitializationMode(c) == fmi2OK, "exit init");
+    fmi2Status entered = fmi2ExitInitializationMode(c); /* a start that loads a defective sleeper is warned of */
+    expect(entered == fmi2OK || entered == fmi2Warning, "exit init");
     return c;
 }
 

@@ -107,33 +107,38 @@ def test_the_correction_meets_its_limits(kernel, track) -> None:
     assert np.abs(zero_gap - same)[pulling[0]:].max() > 1e-6 * intact.max()
 
 
-def _refusal_without_cross_coupling(fmu: str) -> str:
-    """What the FMU logs when initialization ends with cross_coupling = false: it must refuse (fmi2Error) and say
-    why even with logging off (a master that never turns it on still gets the error and its reason)."""
+def _initialization_messages(fmu: str, reals: dict[str, float], flags: dict[str, bool]) -> tuple[str, bool]:
+    """What the FMU logs when initialization ends with these start values (logging off: errors and warnings are
+    still reported), and whether it refused (fmi2Error)."""
     description, messages = read_model_description(fmu), []
+    refs = {v.name: v.valueReference for v in description.modelVariables}
     slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(fmu), instanceName="rail",
                       modelIdentifier=description.coSimulation.modelIdentifier)
     slave.instantiate(callbacks=message_callbacks(messages))
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
-    slave.setBoolean([next(v.valueReference for v in description.modelVariables if v.name == "cross_coupling")],
-                     [False])
-    with pytest.raises(FMICallException):
+    slave.setReal([refs[name] for name in reals], list(reals.values()))
+    slave.setBoolean([refs[name] for name in flags], list(flags.values()))
+    try:
         slave.exitInitializationMode()
+        refused = False
+    except FMICallException:
+        refused = True
     slave.freeInstance()
-    return " ".join(messages)
+    return " ".join(messages), refused
 
 
 def test_both_runtimes_carry_the_defects_alike(tmp_path: Path) -> None:
     """Native and Python RailContact over a half-stiff and a hanging sleeper: the same forces to 1e-12 of the peak
     (the runtimes' agreement elsewhere, tests/test_contact.py); without cross coupling both refuse to start, saying
-    why."""
+    why; a start that loads a defective sleeper (not in equilibrium: the streams start without the defects' forces)
+    is warned of in the same words, one beyond the influence range is not."""
     track = track_file(tmp_path, '[[defect]]\nsleeper = "-0.349 m"\nballast_factor = 0.5\n'
                                  '[[defect]]\nsleeper = "0.349 m"\ngap = "1 mm"\n')
     t = np.arange(0.0, 0.1201, 2e-4)
     signal = np.array(list(zip(t, -3.0 + SPEED * t, -5.5 + SPEED * t)),
                       dtype=[("time", float), ("x[1]", float), ("x[2]", float)])
-    forces = {}
+    forces, warnings = {}, {}
     for runtime in ("native", "python"):
         fmu = build_contact_fmu(contract="suspension", contacts=2, out=tmp_path / f"{runtime}.fmu", settings=COARSE,
                                 runtime=runtime, progress=False, initial_positions=(-3.0, -5.5), track_file=track,
@@ -141,6 +146,12 @@ def test_both_runtimes_carry_the_defects_alike(tmp_path: Path) -> None:
         result = simulate_fmu(fmu, stop_time=0.12, step_size=2e-4, output=["F[1]", "F[2]"], input=signal,
                               start_values={"v[1]": SPEED, "v[2]": SPEED})
         forces[runtime] = np.column_stack([result["F[1]"], result["F[2]"]])
-        assert "defects need cross_coupling" in _refusal_without_cross_coupling(fmu)  # logging off: still an error
+        refusal, refused = _initialization_messages(fmu, {}, {"cross_coupling": False})
+        assert refused and "defects need cross_coupling" in refusal  # with logging off too
+        near, refused = _initialization_messages(fmu, {"x[1]": 0.0, "x[2]": -2.5}, {})
+        far, _ = _initialization_messages(fmu, {"x[1]": -7.0, "x[2]": -9.5}, {})
+        assert not refused and "is loaded at the start" not in far
+        warnings[runtime] = near[near.index("the defective sleeper"):]
     assert forces["python"].max() > 1.05 * ContactParameters().static_force  # the defects are felt
+    assert warnings["native"] == warnings["python"] and "the defective sleeper at 0.349 m" in warnings["native"]
     np.testing.assert_allclose(forces["native"], forces["python"], atol=1e-12 * forces["python"].max())

@@ -350,21 +350,54 @@ static int contradiction(const rg_model *m, int i, char *text, size_t size)
 
 /* RG_WARNED with the warning in why if start values contradict the parameters (the first contact so affected, and
  * how many others), else RG_DONE. */
+/* A defective sleeper the start loads by more than RG_START_TOLERANCE of the static contact force into text[size]
+ * (railgreen.contact_model._defect_contradiction); 0 if none. */
+static int defect_contradiction(const rg_model *m, char *text, size_t size)
+{
+    int worst = -1;
+    double largest = 0.0;
+    for (int j = 0; j < m->rail.n_defects; j++) {
+        double mismatch = rg_defect_start_mismatch(&m->rail, j);
+        if (worst < 0 || fabs(mismatch) > fabs(largest)) {
+            worst = j;
+            largest = mismatch;
+        }
+    }
+    const double *p = m->parameters;
+    double stat = p[RG_ATTR_STATIC_LOAD] + p[RG_ATTR_MASS] * p[RG_ATTR_GRAVITY];
+    if (worst < 0 || !(fabs(largest) > RG_START_TOLERANCE * stat)) {
+        return 0;
+    }
+    snprintf(text, size, "the defective sleeper at %s m is loaded at the start: its support carries %.6g N %s than an "
+             "intact one would under the start's rail, which the start leaves out (not in equilibrium: a transient "
+             "follows); start the contacts beyond the influence range (%s m) of every defect",
+             rg_format_real(m->rail.defect_x[worst]).text, fabs(largest), largest > 0 ? "less" : "more",
+             rg_format_real(m->kernel->influence_range).text);
+    return 1;
+}
+
 static rg_verdict start_warning(const rg_model *m, char *why)
 {
-    char first[RG_WHY_SIZE / 2], clause[RG_WHY_SIZE / 2];
-    int found = 0;
+    char first[RG_WHY_SIZE / 2], clause[RG_WHY_SIZE / 2], defect[RG_WHY_SIZE / 2];
+    int found = 0, loaded = defect_contradiction(m, defect, sizeof defect);
     for (int i = 0; i < N; i++) {
         found += contradiction(m, i, found ? clause : first, sizeof first);
     }
-    if (found == 0) {
+    if (found == 0 && !loaded) {
         return RG_DONE;
     }
     char others[64] = "";
     if (found > 1) {
         snprintf(others, sizeof others, " (and at %d more contact(s))", found - 1);
     }
-    snprintf(why, RG_WHY_SIZE, "start values contradict the parameters: %s%s", first, others);
+    char text[2 * RG_WHY_SIZE];
+    if (found == 0) {
+        snprintf(text, sizeof text, "%s", defect);
+    } else {
+        snprintf(text, sizeof text, "start values contradict the parameters: %s%s%s%s", first, others,
+                 loaded ? "; " : "", loaded ? defect : "");
+    }
+    snprintf(why, RG_WHY_SIZE, "%.*s", RG_WHY_SIZE - 1, text);
     return RG_WARNED;
 }
 

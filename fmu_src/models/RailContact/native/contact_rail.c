@@ -134,6 +134,13 @@ static void chain_rest(rg_chain *c, double w)
     memcpy(c->state, state, sizeof state);
 }
 
+double rg_defect_start_mismatch(const rg_contact_rail *rail, int j)
+{
+    const rg_chain *intact = &rail->intact[j], *defective = &rail->defective[j];
+    return intact->p.k_pad * (intact->state[3] - intact->state[0]) -
+           defective->p.k_pad * (defective->state[3] - defective->state[0]);
+}
+
 /* Solve the d x d system a x = b for `columns` right-hand sides (row-major b [d][columns], overwritten by x):
  * Gaussian elimination with partial pivoting (a is overwritten). */
 static void solve_small(int d, double *a, int columns, double *b)

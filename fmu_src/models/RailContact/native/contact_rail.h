@@ -88,6 +88,9 @@ void rg_contact_free(rg_contact_rail *rail);
 void rg_contact_start(rg_contact_rail *rail, const rg_contact_inputs *in);
 /* Advance `samples` kernel samples from the current communication point, whose inputs these are. */
 void rg_contact_step(rg_contact_rail *rail, const rg_contact_inputs *in, int64_t samples);
+/* The force (N) defect j's support lacks at the start: intact minus defective pad force at rest under the start's
+ * rail (railgreen.defects.Defects.start_mismatch; the streams start without the defects' forces). */
+double rg_defect_start_mismatch(const rg_contact_rail *rail, int j);
 /* F (N) with F_i = C_H max(base_i - sum_j slopes_ij F_j, 0)^1.5 from guess (Gauss-Seidel); 0, or -1 if it
  * does not converge. */
 int rg_contact_forces(int n, const double *base, const double *slopes, double hertz_constant, double *force);
