@@ -12,6 +12,10 @@ Contracts (:data:`CONTRACTS`; what the vehicle model keeps, what it exchanges pe
 * ``hertz``: rail side = the Hertz contact only. In: the wheel's ``z``, ``vz``, ``x``, ``v``. Out: ``F``,
   ``F_mean``, ``F_apply``, ``w``.
 
+A track's defective sleepers (:mod:`railgreen.defects`) are standing sources of the rail's stream after the
+contacts, their forces solved with the contacts at every sample; sleeper outputs (Q_pad, Q_ballast, z_sleeper) come
+from one more stream per quantity, fed the same sources.
+
 Every contract also takes ``r_wheel`` (m, wheel-fixed roughness, held over a step); the rail-fixed roughness
 (a table and a sine, :class:`Roughness`) is evaluated at each contact's position at every sample, and so is a
 wheel-fixed profile (:class:`WheelProfile`, a flat or an out-of-round wheel) at the distance each contact has
