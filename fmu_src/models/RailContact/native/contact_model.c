@@ -562,17 +562,8 @@ static void stream_arrays(rg_model *m, double *arrays[STREAM_ARRAYS], size_t siz
 /* Every sleeper stream's rings are the rail stream's (the same sources); all continue at the saved counters. */
 static void resume_streams(rg_model *m, int64_t head, int64_t interval)
 {
-    const rg_stream *rail = &m->streams[0];
-    size_t ring = sizeof(double) * RG_SOURCES * (size_t)m->kernel->n_lags, pair = 2 * RG_SOURCES * sizeof(double);
-    for (int k = 0; k < RG_KERNEL_COUNT; k++) {
-        rg_stream *s = &m->streams[k];
-        if (k > 0) {
-            memcpy(s->force, rail->force, ring);
-            memcpy(s->position, rail->position, ring);
-            memcpy(s->inputs, rail->inputs, pair);
-            memcpy(s->anchor, rail->anchor, pair);
-        }
-        rg_stream_resume(s, head, interval);
+    for (int k = RG_KERNEL_COUNT - 1; k >= 0; k--) { /* the sleeper streams' history is the rail's */
+        rg_stream_resume_as(&m->streams[k], &m->streams[0], head, interval);
     }
 }
 

@@ -466,17 +466,10 @@ rg_verdict rg_model_restore(rg_model *m, const unsigned char *bytes, size_t size
     m->flags[RG_ATTR_CROSS_COUPLING] = h.cross_coupling != 0;
     m->flags[RG_ATTR_DELAYED_INPUTS] = h.delayed_inputs != 0;
     place_observers(m);
-    size_t ring = (size_t)N * (size_t)m->kernel->n_lags * sizeof(double), pair = 2 * N * sizeof(double);
-    for (int i = 0; i < N_STREAMS; i++) {
+    for (int i = N_STREAMS - 1; i >= 0; i--) { /* a quantity stream's samples and inputs are the rail's */
         rg_stream *s = stream_of(m, i);
-        if (i > 0) { /* a quantity stream's samples and inputs are the rail's */
-            memcpy(s->force, rail->force, ring);
-            memcpy(s->position, rail->position, ring);
-            memcpy(s->inputs, rail->inputs, pair);
-            memcpy(s->anchor, rail->anchor, pair);
-        }
         s->cross_coupling = m->flags[RG_ATTR_CROSS_COUPLING];
-        rg_stream_resume(s, h.head, h.interval);
+        rg_stream_resume_as(s, rail, h.head, h.interval);
     }
     m->steps_done = h.steps_done;
     m->problem[0] = '\0';

@@ -697,6 +697,18 @@ void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c
     }
 }
 
+void rg_stream_resume_as(rg_stream *s, const rg_stream *history, int64_t head, int64_t interval)
+{
+    if (s != history) {
+        size_t ring = (size_t)s->n * (size_t)s->kernel->n_lags * sizeof(double), pair = 2 * (size_t)s->n * sizeof(double);
+        memcpy(s->force, history->force, ring);
+        memcpy(s->position, history->position, ring);
+        memcpy(s->inputs, history->inputs, pair);
+        memcpy(s->anchor, history->anchor, pair);
+    }
+    rg_stream_resume(s, head, interval);
+}
+
 void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval)
 {
     int64_t m = s->kernel->n_lags;

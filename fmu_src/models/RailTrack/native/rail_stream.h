@@ -81,5 +81,8 @@ void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c
 /* Continue from a saved history written into force, position, inputs, anchor (and the far field's values):
  * set the counters and recompute the stencils. */
 void rg_stream_resume(rg_stream *s, int64_t head, int64_t interval);
+/* rg_stream_resume of a stream whose history is another's (a quantity stream fed the same sources: its samples,
+ * inputs and anchor copied from `history`, which has as many sources and lags; `history` may be s itself). */
+void rg_stream_resume_as(rg_stream *s, const rg_stream *history, int64_t head, int64_t interval);
 
 #endif
