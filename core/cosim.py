@@ -59,11 +59,7 @@ class FmuInstance:
         unknown = sorted(set(values) - set(self.references))
         if unknown:
             raise KeyError(f"{self.name} has no variable {', '.join(unknown)}")
-        for name, value in values.items():
-            if self.types[name] == "Boolean":
-                self.slave.setBoolean([self.references[name]], [bool(value)])
-            else:
-                self.slave.setReal([self.references[name]], [float(value)])
+        set_values(self.slave, self.references, self.types, values)
 
     def get(self, names: list[str]) -> list[float]:
         return self.slave.getReal([self.references[n] for n in names])
@@ -74,6 +70,18 @@ class FmuInstance:
         except Exception:  # an instance whose initialization failed may refuse it: it is freed all the same
             pass
         self.slave.freeInstance()
+
+
+def set_values(slave: FMU2Slave, references: dict[str, int], types: dict[str, str],
+               values: dict[str, float | bool | str]) -> None:
+    """Set variables by name, each by its model-description type (Boolean, String, else Real)."""
+    for name, value in values.items():
+        if types[name] == "Boolean":
+            slave.setBoolean([references[name]], [bool(value)])
+        elif types[name] == "String":
+            slave.setString([references[name]], [str(value)])
+        else:
+            slave.setReal([references[name]], [float(value)])
 
 
 def message_callbacks(messages: list[str]) -> fmi2CallbackFunctions:

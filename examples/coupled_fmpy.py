@@ -21,6 +21,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from railgreen.cosim import set_values
+
 
 class Instance:
     """An initialised FMU2Slave with access by variable name."""
@@ -38,13 +40,7 @@ class Instance:
         self.slave.exitInitializationMode()
 
     def set(self, values: dict) -> None:
-        for name, value in values.items():
-            if self.kind[name] == "Boolean":
-                self.slave.setBoolean([self.vr[name]], [bool(value)])
-            elif self.kind[name] == "String":
-                self.slave.setString([self.vr[name]], [str(value)])
-            else:
-                self.slave.setReal([self.vr[name]], [float(value)])
+        set_values(self.slave, self.vr, self.kind, values)
 
     def get(self, names: list[str]) -> list[float]:
         return self.slave.getReal([self.vr[n] for n in names])
