@@ -15,9 +15,11 @@ of their own (unique per build), keeping their relative imports.
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import shutil
 import string
+import subprocess
 import sys
 import tempfile
 import time
@@ -481,8 +483,6 @@ def pack_native(*, spec: FmuSpec, tag: str, out: Path, platforms: tuple[str, ...
 def pack_python(*, spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
     """The FMU with the Python runtime (pythonfmu): the slave module, the vendored railgreen package and the
     resources, pythonfmu's library behind railgreen's shim. Returns (identifier, problems)."""
-    import pythonfmu
-
     model_identifier, guid = f"{spec.name}_{tag}", guid_of(f"{spec.name}_{tag}")
     package, module = f"rgrt_{tag}", f"{spec.name.lower()}_{tag}"
     with tempfile.TemporaryDirectory(prefix="railgreen_fmu_") as tmp:
@@ -496,12 +496,12 @@ def pack_python(*, spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
             resources.append(staging / spec.config_file)
             resources[-1].write_text(json.dumps(spec.config, indent=2))
         built = Path(tmp) / f"{model_identifier}.fmu"
-        pythonfmu.FmuBuilder.build_FMU(script, dest=built, project_files=[staging / package, *map(Path, resources)])
+        _pythonfmu_build(script, built, [staging / package, *map(Path, resources)])
         check_value_references(built, spec.variables)
         shim = _compile_shim(spec, Path(tmp), guid, inner=f"{model_identifier}_python.so", module=module)
         xml = model_description(variables=spec.variables, model_name=spec.name, model_identifier=model_identifier,
                                 guid=guid, step=spec.step, description=spec.description,
-                                tool=f"pythonfmu {pythonfmu.__version__}")
+                                tool=f"pythonfmu {importlib.metadata.version('pythonfmu')}")
         with tempfile.TemporaryDirectory(prefix="railgreen_unpack_") as unpack:
             with zipfile.ZipFile(built) as src:
                 src.extractall(unpack)
@@ -515,6 +515,16 @@ def pack_python(*, spec: FmuSpec, tag: str, out: Path) -> tuple[str, list[str]]:
             files[f"binaries/linux64/{model_identifier}.so"] = shim
             _zip(out, xml, files)
     return model_identifier, _validate(out)
+
+
+def _pythonfmu_build(script: Path, dest: Path, project_files: list[Path]) -> None:
+    """pythonfmu's builder in a process of its own: in this one, ``import pythonfmu`` may find the copy that a
+    Python-runtime FMU opened here earlier put on sys.path (its resources/pythonfmu, without the builder's
+    binaries), not the installed package."""
+    command = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest), *map(str, project_files)]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0 or not dest.is_file():
+        raise RuntimeError(f"pythonfmu could not build {dest.name}: {(done.stderr or done.stdout).strip()[-2000:]}")
 
 
 def entry_module(model: str, package: str) -> str:

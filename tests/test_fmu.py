@@ -1,11 +1,13 @@
 """The RailTrack FMU: build, model description, accuracy against the offline solution, FMI behaviour.
 
-FMUs are built in-process (pythonfmu only imports the slave class); every test that loads an FMU
+FMUs are built in-process (pythonfmu's builder in a process of its own: it only imports the slave class); every test that loads an FMU
 binary runs it in a subprocess of its own through tests/fmu_runner.py.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
@@ -223,3 +225,35 @@ def test_default_runtime_is_native_with_a_python_fallback(monkeypatch: pytest.Mo
     assert build.resolved_runtime("native") == "native"  # asked for: the compile step will say why it fails
     with pytest.raises(ValueError, match="--runtime"):
         build.resolved_runtime("java")
+
+
+def test_python_runtime_builds_after_one_ran_in_the_process(single: dict, cache: Path, tmp_path: Path) -> None:
+    """A Python-runtime FMU opened in a process puts its bundled copy of pythonfmu (no builder binaries) on sys.path;
+    a Python-runtime build after it in that process must still use the installed pythonfmu. A fresh interpreter,
+    so that nothing imported pythonfmu before the FMU did (as in a test worker whose first test ran such an FMU)."""
+    if single["runtime"] != "python":
+        pytest.skip("the Python runtime's builder")
+    script = f"""
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from railgreen.build import build_railtrack_fmu
+from railgreen.green import PAPER_F_MAX_HZ
+from railgreen.kernel import KernelSettings
+fmu = {str(single["fmu"])!r}
+description = read_model_description(fmu)
+slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(fmu, {str(tmp_path / "unzipped")!r}),
+                  modelIdentifier=description.coSimulation.modelIdentifier, instanceName="first")
+slave.instantiate()
+import pythonfmu
+print("pythonfmu imported from", pythonfmu.__file__)
+built = build_railtrack_fmu(contacts=1, out=Path({str(tmp_path / "second.fmu")!r}), runtime="python", progress=False,
+                            settings=KernelSettings(dt=1e-4, f_max=PAPER_F_MAX_HZ), cache_dir=Path({str(cache)!r}))
+print("problems", built["problems"])
+slave.terminate()
+slave.freeInstance()
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert str(tmp_path / "unzipped") in done.stdout  # the hazard was there: pythonfmu came from the FMU's copy
+    assert "problems []" in done.stdout and (tmp_path / "second.fmu").is_file()
