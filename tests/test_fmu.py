@@ -1,7 +1,7 @@
 """The RailTrack FMU: build, model description, accuracy against the offline solution, FMI behaviour.
 
-FMUs are built in-process (pythonfmu's builder in a process of its own: it only imports the slave class); every test that loads an FMU
-binary runs it in a subprocess of its own through tests/fmu_runner.py.
+FMUs are built in-process (pythonfmu's builder runs in a process of its own and only imports the slave class);
+every test that loads an FMU binary runs it in a subprocess of its own through tests/fmu_runner.py.
 """
 
 from __future__ import annotations
