@@ -4,8 +4,9 @@ A study file (TOML; docs/studies.md has the schema, ``examples/studies/`` one fi
 kernel, the contract and vehicle, the excitation, the communication step and duration, and the swept quantities:
 a grid (``[sweep]``: every combination) and/or Monte-Carlo draws (``[draws]``). :func:`load_study` reads it and
 refuses a bad file naming the key and the reason (:class:`StudyFileError`); :meth:`Study.runs` expands it into runs,
-each with its values and a stable id (a hash of everything that decides its result, so a resumed study reads back
-exactly the runs it has). Running them is :mod:`railgreen.study_runner`'s job.
+each with its values and a stable id (a hash of everything that decides its result, the content of the files it reads
+(track, excitation, vehicle FMU) included, so a resumed study reads back exactly the runs it has, and runs again what a
+changed file changes). Running them is :mod:`railgreen.study_runner`'s job.
 
 Quantities are SI numbers or unit strings (``"40 m/s"``, ``"0.6 mm"``), as in track files.
 """
@@ -59,6 +60,8 @@ RUN_KEYS = {"step": S, "duration": S, "settle": S, "cross_coupling": bool, "refe
             "spectrum_contact": int}
 #: settings a study may also sweep: the rail's cross coupling (RailContact's parameter) and the track file
 SWEPT_SETTINGS = {"cross_coupling": bool, "track": str}
+#: run values that name a file the run reads (its content goes into the run's id, not only its path)
+FILE_VALUES = ("track", "excitation.path", "excitation.levels")
 SECTIONS = {"study": {"name", "description"}, "track": {"file", "sleepers", *KERNEL_KEYS},
             "vehicle": {"contract", "model", "fmu", "connections", "contacts", "x0", "cars", "parameters"},
             "excitation": None, "run": set(RUN_KEYS), "sweep": None, "draws": {"count", "seed", "vary"}}
@@ -113,17 +116,22 @@ class Study:
         rng = np.random.default_rng(int(self.draws.get("seed", 1)))
         drawn = [{"draw": d + 1, **{name: draw(rng, spec) for name, spec in self.draws.get("vary", {}).items()}}
                  for d in range(count)] or [{}]
-        runs = []
+        runs, digests = [], {}  # digests: each file a run reads, its content's (read once)
+        settings = self.settings_key()
         for combo, extra in itertools.product(combos, drawn):
             values = {**self.fixed, **combo, **extra}
             if (values["excitation.kind"] in RANDOM_EXCITATIONS and "excitation.seed" not in values):
                 values["excitation.seed"] = int(extra.get("draw", 1))
-            runs.append(Run(values, run_id(self.settings_key(), values)))
+            files = {key: values[key] for key in FILE_VALUES if Path(str(values.get(key, ""))).is_file()}
+            for path in files.values():
+                digests.setdefault(path, file_digest(Path(path)))
+            runs.append(Run(values, run_id({**settings, "files": {k: digests[v] for k, v in files.items()}}, values)))
         return runs
 
     def settings_key(self) -> dict[str, object]:
         """What every run shares and its result depends on (part of each run's id)."""
-        shared = {"contract": self.contract, "x0": self.x0, "kernel": repr(self.kernel), "vehicle": repr(self.vehicle),
+        vehicle = {"spec": repr(self.vehicle), "fmu": file_digest(self.vehicle.fmu) if self.vehicle.fmu else None}
+        shared = {"contract": self.contract, "x0": self.x0, "kernel": repr(self.kernel), "vehicle": vehicle,
                   "run": {k: v for k, v in self.run.items() if k not in SWEPT_SETTINGS}}
         return {**shared, "sleepers": self.sleepers} if self.sleepers else shared  # ids without sleepers as before
 
@@ -144,6 +152,11 @@ def draw(rng: np.random.Generator, spec: tuple[str, tuple[float, float]]) -> flo
     """One draw of (distribution, (a, b)): uniform on [a, b] or normal with mean a and standard deviation b."""
     kind, (a, b) = spec
     return float(rng.uniform(a, b) if kind == "uniform" else rng.normal(a, b))
+
+
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes: what a run read from it (a run id changes when the file does)."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def run_id(settings: dict[str, object], values: dict[str, object]) -> str:

@@ -186,6 +186,24 @@ def test_a_kept_rail_fmu_is_reused_only_for_the_same_contract_and_kernel(tmp_pat
     assert RailFmu(run_profiles(study, [run])[run.run_id], Path(str(run.values["track"])), study).key != base
 
 
+
+def test_run_ids_follow_the_content_of_the_files_a_run_reads(tmp_path: Path) -> None:
+    """A resumed study must not read back a run whose track file (or excitation file) has changed since: the ids hash
+    the files' content, so an edited file runs again and an unchanged one (anywhere on disk) does not."""
+    from railgreen.track import default_track_path
+
+    track = tmp_path / "track.toml"
+    track.write_text(default_track_path().read_text())
+    study = study_file(tmp_path, DIP + '[sweep]\nspeed = ["30 m/s", "40 m/s"]\n', track='file = "track.toml"\n')
+    ids = [run.run_id for run in load_study(study).runs()]
+    assert len(set(ids)) == 2 and [run.run_id for run in load_study(study).runs()] == ids
+    track.write_text(default_track_path().read_text() + HANGING_1MM)
+    edited = [run.run_id for run in load_study(study).runs()]
+    assert not set(edited) & set(ids)
+    track.write_text(default_track_path().read_text())
+    assert [run.run_id for run in load_study(study).runs()] == ids
+
+
 HANGING_1MM = '\n[[defect]]\nsleeper = "0.349 m"\ngap = "1 mm"\n'  # the sleeper at d/2 hangs 1 mm over its ballast
 SLEEPERS = 'sleepers = ["-0.349 m", "0.349 m", "1.047 m"]\n'  # the hanging sleeper's neighbours either side, and it
 
