@@ -128,11 +128,13 @@ def _initialization_messages(fmu: str, reals: dict[str, float], flags: dict[str,
     return " ".join(messages), refused
 
 
-def test_both_runtimes_carry_the_defects_alike(tmp_path: Path) -> None:
+def test_both_runtimes_carry_the_defects_alike(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Native and Python RailContact over a half-stiff and a hanging sleeper: the same forces to 1e-12 of the peak
-    (the runtimes' agreement elsewhere, tests/test_contact.py); without cross coupling both refuse to start, saying
-    why; a start that loads a defective sleeper (not in equilibrium: the streams start without the defects' forces)
-    is warned of in the same words, one beyond the influence range is not."""
+    (the runtimes' agreement elsewhere, tests/test_contact.py; the native runtime sums the defects' standing sources
+    from tables of their own, in another order); the native loops compiled for AVX2 and SSE2 give the same bits;
+    without cross coupling both refuse to start, saying why; a start that loads a defective sleeper (not in
+    equilibrium: the streams start without the defects' forces) is warned of in the same words, one beyond the
+    influence range is not."""
     track = track_file(tmp_path, '[[defect]]\nsleeper = "-0.349 m"\nballast_factor = 0.5\n'
                                  '[[defect]]\nsleeper = "0.349 m"\ngap = "1 mm"\n')
     t = np.arange(0.0, 0.1201, 2e-4)
@@ -155,3 +157,8 @@ def test_both_runtimes_carry_the_defects_alike(tmp_path: Path) -> None:
     assert forces["python"].max() > 1.05 * ContactParameters().static_force  # the defects are felt
     assert warnings["native"] == warnings["python"] and "the defective sleeper at 0.349 m" in warnings["native"]
     np.testing.assert_allclose(forces["native"], forces["python"], atol=1e-12 * forces["python"].max())
+    if "avx2" in Path("/proc/cpuinfo").read_text():  # (the kernel is loaded anew, and its loops chosen, per run)
+        monkeypatch.setenv("RAILGREEN_SIMD", "sse2")
+        result = simulate_fmu(tmp_path / "native.fmu", stop_time=0.12, step_size=2e-4, output=["F[1]", "F[2]"],
+                              input=signal, start_values={"v[1]": SPEED, "v[2]": SPEED})
+        assert np.array_equal(np.column_stack([result["F[1]"], result["F[2]"]]), forces["native"])

@@ -41,6 +41,11 @@ int rg_contact_init(rg_contact_rail *rail, rg_contract contract, int n, rg_strea
         rail->intact[j].p = supports[0];
         rail->defective[j].p = supports[j + 1];
     }
+    for (int k = 0; k < n_streams; k++) { /* the defects' sources stand still at their sleepers */
+        if (rg_stream_stand_still(&streams[k], n_defects, defect_x) != 0) {
+            return -1;
+        }
+    }
     return 0;
 }
 

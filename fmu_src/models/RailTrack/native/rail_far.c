@@ -86,8 +86,13 @@ void rg_far_free(rg_far *far)
     free(far->loads);
     free(far->batch);
     free(far->in_batch);
+    free(far->standing_bay);
+    free(far->standing_first);
+    free(far->standing_weights);
+    free(far->standing_residues);
     memset(far, 0, sizeof *far);
 }
+
 
 void rg_far_reset(rg_far *far)
 {
@@ -222,16 +227,59 @@ static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
                           (size_t)p) * (size_t)far->poles) * 2;
 }
 
+int rg_far_stand_still(rg_far *far, int standing, const double *positions)
+{
+    int64_t nn = far->nodes, n2 = 2 * far->poles, offsets = 2 * far->kernel->bays + 1;
+    far->standing_bay = malloc((size_t)standing * sizeof(int64_t));
+    far->standing_first = malloc((size_t)standing * sizeof(int64_t));
+    far->standing_weights = malloc((size_t)(4 * standing) * sizeof(double));
+    far->standing_residues = calloc((size_t)(standing * offsets * nn * n2), sizeof(double));
+    if (far->standing_bay == NULL || far->standing_first == NULL || far->standing_weights == NULL ||
+        far->standing_residues == NULL) {
+        return -1;
+    }
+    far->standing = standing;
+    for (int j = 0; j < standing; j++) {
+        double *w = far->standing_weights + 4 * j;
+        rg_bay_stencil(far->kernel, positions[j], &far->standing_bay[j], &far->standing_first[j], w);
+        for (int64_t o = 0; o < offsets; o++) {
+            for (int64_t y = 0; y < nn; y++) {
+                double *summed = far->standing_residues + ((j * offsets + o) * nn + y) * n2;
+                for (int a = 0; a < 4; a++) {
+                    const double *residue = residues_at(far, o - far->kernel->bays, far->standing_first[j] + a, y);
+                    for (int64_t q = 0; q < n2; q++) {
+                        summed[q] += w[a] * residue[q];
+                    }
+                }
+            }
+        }
+    }
+    return 0;
+}
+
+/* The standing index of a source (-1: it moves). */
+static int standing_index(const rg_far *far, int source)
+{
+    int index = source - (far->sources - far->standing);
+    return index >= 0 ? index : -1;
+}
+
 /* Add one sample of a source to the batch: its loads on the 4 nodes of its stencil times its pole weights (the
  * state of a bay slot that a newer bay takes over is lost, after the batch so far went in). */
 RG_HOT void absorb_body(rg_far *far, int source, double position, double force, const double *weight)
 {
     int64_t bay, first, q_count = far->poles, nn = far->nodes;
-    double stencil[4];
+    double stencil[4] = {1.0, 0.0, 0.0, 0.0};
+    int index = standing_index(far, source), touched = index >= 0 ? 1 : 4;
     if (far->batch_source != source) { /* a batch is one source's */
         rg_far_flush(far);
     }
-    rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    if (index >= 0) { /* its loads unweighted, on its first node (flush_body spreads them) */
+        bay = far->standing_bay[index];
+        first = far->standing_first[index];
+    } else {
+        rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    }
     int64_t slot = ((bay % far->bay_slots) + far->bay_slots) % far->bay_slots;
     double *tag = far->tags + (size_t)source * (size_t)far->bay_slots + (size_t)slot;
     if (*tag != (double)bay) {
@@ -242,7 +290,7 @@ RG_HOT void absorb_body(rg_far *far, int source, double position, double force, 
         memset(state_at(far, source, slot, 0), 0, (size_t)(nn * q_count * 2) * sizeof(double));
     }
     far->batch_source = source;
-    for (int a = 0; a < 4; a++) {
+    for (int a = 0; a < touched; a++) {
         int64_t entry = slot * nn + first + a;
         if (!far->in_batch[entry]) {
             far->in_batch[entry] = 1;
@@ -297,21 +345,26 @@ RG_HOT void add_batch_lanes(double *cache, const double *const *residues, const 
  * more than B bays from all the batch's takes nothing (skipped: its cost a comparison, the sum the same). */
 RG_HOT void flush_body(rg_far *far)
 {
-    int source = far->batch_source;
+    int source = far->batch_source, index = standing_index(far, source);
     int64_t nn = far->nodes, n2 = 2 * far->poles, bays = far->kernel->bays;
+    const double unit[4] = {1.0, 0.0, 0.0, 0.0}, *spread = index >= 0 ? far->standing_weights + 4 * index : unit;
     double lowest = INFINITY, highest = -INFINITY; /* the batch's bays */
     for (int64_t i = 0; i < far->batch_count; i++) {
         int64_t entry = far->batch[i];
         double tag = far->tags[(size_t)source * (size_t)far->bay_slots + (size_t)(entry / nn)];
         lowest = tag < lowest ? tag : lowest;
         highest = tag > highest ? tag : highest;
-        double *state = state_at(far, source, entry / nn, entry % nn), *load = far->loads + entry * n2;
-        double *turned = far->turned_loads + entry * n2;
+        double *load = far->loads + entry * n2, *turned = far->turned_loads + entry * n2;
+        for (int a = 0; a < (index >= 0 ? 4 : 1); a++) { /* a standing source's load over its stencil's nodes */
+            double *state = state_at(far, source, entry / nn, entry % nn + a);
+            for (int64_t q = 0; q < n2; q += 2) {
+                double scaled[2];
+                cmul(load + q, far->scale + q, scaled);
+                state[q] += spread[a] * scaled[0];
+                state[q + 1] += spread[a] * scaled[1];
+            }
+        }
         for (int64_t q = 0; q < n2; q += 2) {
-            double scaled[2];
-            cmul(load + q, far->scale + q, scaled);
-            state[q] += scaled[0];
-            state[q + 1] += scaled[1];
             turned[q] = -load[q + 1];
             turned[q + 1] = load[q];
         }
@@ -338,7 +391,9 @@ RG_HOT void flush_body(rg_far *far)
                 int64_t offset = receiver_bay - (int64_t)far->tags[(size_t)source * (size_t)far->bay_slots +
                                                                    (size_t)(entry / nn)];
                 if (offset >= -bays && offset <= bays) {
-                    residues[count] = residues_at(far, offset, entry % nn, node);
+                    residues[count] = index < 0 ? residues_at(far, offset, entry % nn, node)
+                                                : far->standing_residues +
+                                                      (((int64_t)index * (2 * bays + 1) + offset + bays) * nn + node) * n2;
                     entries[count++] = entry;
                 }
             }

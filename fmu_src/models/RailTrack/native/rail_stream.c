@@ -107,6 +107,9 @@ void rg_stream_free(rg_stream *s)
     free(s->scaled);
     free(s->inputs);
     free(s->anchor);
+    free(s->standing_x);
+    free(s->standing_bay);
+    free(s->standing_rows);
     rg_far_free(&s->far);
     memset(s, 0, sizeof *s);
 }
@@ -525,6 +528,163 @@ RG_HOT void pair_sum_body(const rg_stream *s, int j, const rg_point *r, int64_t 
 RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead, double *total),
             (s, j, r, lo, hi, lead, total), s->kernel->wide)
 
+/* ---- sources that stand still (rg_stream_stand_still) --------------------------------------------- */
+int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
+{
+    const rg_kernel *k = s->kernel;
+    if (!s->fast || standing <= 0) {
+        return 0;
+    }
+    int64_t offsets = 2 * k->bays + 1, nn = k->nodes, span = k->near_span, near = k->near_lags, poles = span - near;
+    s->standing_x = malloc((size_t)standing * sizeof(double));
+    s->standing_bay = malloc((size_t)standing * sizeof(int64_t));
+    s->standing_rows = calloc((size_t)standing * (size_t)(offsets * nn * span), sizeof(double));
+    if (s->standing_x == NULL || s->standing_bay == NULL || s->standing_rows == NULL) {
+        return -1;
+    }
+    s->standing = standing;
+    if (rg_far_stand_still(&s->far, standing, positions) != 0) {
+        return -1;
+    }
+    for (int j = 0; j < standing; j++) {
+        int64_t first;
+        double wp[4];
+        s->standing_x[j] = positions[j];
+        rg_bay_stencil(k, positions[j], &s->standing_bay[j], &first, wp);
+        for (int64_t o = 0; o < offsets; o++) {
+            for (int64_t y = 0; y < nn; y++) {
+                double *row = s->standing_rows + ((j * offsets + o) * nn + y) * span;
+                for (int a = 0; a < 4; a++) {
+                    int64_t block = (o * nn + first + a) * nn + y; /* rows (offset, source node, receiver node) */
+                    for (int64_t l = 0; l < near; l++) {
+                        row[l] += wp[a] * k->near_support[block * near + l];
+                    }
+                    for (int64_t l = 0; l < poles; l++) {
+                        row[near + l] += wp[a] * k->pole_support[block * poles + l];
+                    }
+                }
+            }
+        }
+    }
+    return 0;
+}
+
+/* A standing source's rows at receiver r (its 4 receiver nodes, span apart), or NULL beyond the bays they hold. */
+static const double *standing_rows_at(const rg_stream *s, int index, const rg_point *r)
+{
+    const rg_kernel *k = s->kernel;
+    int64_t offset = r->bay - s->standing_bay[index];
+    if (offset < -k->bays || offset > k->bays) {
+        return NULL;
+    }
+    return s->standing_rows + (((int64_t)index * (2 * k->bays + 1) + offset + k->bays) * k->nodes + r->first) *
+                              k->near_span;
+}
+
+/* The near lags' taper of a standing pair at distance (m) as fill_segment takes it (0 beyond the range), and the
+ * reference table's first node and weights (*reference 0 beyond its table). */
+static double standing_taper(const rg_kernel *k, double distance, int *reference, int64_t *f, double wr[4])
+{
+    double reach = (double)(k->ref_nodes - 1) * k->reference_step;
+    *reference = distance <= reach && distance <= k->influence_range;
+    if (*reference) {
+        rg_stencil(distance / k->reference_step, k->ref_nodes - 1, f, wr);
+    }
+    if (!(distance <= k->influence_range)) {
+        return 0.0;
+    }
+    return distance <= k->influence_range - k->taper && distance <= reach ? 1.0 : rg_range_taper(k, distance);
+}
+
+/* sums[c] = sum over i < count of force[i] rows[c][i] (c < 4), 4 lags at a time, the last ones lag by lag. */
+RG_HOT void rows_dot(const double *force, const double *const rows[4], int64_t count, double sums[4])
+{
+    rg_v4d lanes[4] = {RG_SPLAT4(0.0), RG_SPLAT4(0.0), RG_SPLAT4(0.0), RG_SPLAT4(0.0)};
+    int64_t i = 0;
+    for (; i + 4 <= count; i += 4) {
+        rg_v4d f = RG_LOAD4(force + i);
+        for (int c = 0; c < 4; c++) {
+            lanes[c] += f * RG_LOAD4(rows[c] + i);
+        }
+    }
+    for (int c = 0; c < 4; c++) {
+        sums[c] = RG_SUM4(lanes[c]);
+        for (int64_t tail = i; tail < count; tail++) {
+            sums[c] += force[tail] * rows[c][tail];
+        }
+    }
+}
+
+/* sum_c w[c] (forces . rows[c] from column `column`, rows `stride` apart). */
+RG_HOT double weighted_dot(const double *force, const double *rows, int64_t stride, int64_t column, int64_t count,
+                           const double w[4])
+{
+    const double *const at[4] = {rows + column, rows + stride + column, rows + 2 * stride + column,
+                                 rows + 3 * stride + column};
+    double sums[4];
+    rows_dot(force, at, count, sums);
+    return w[0] * sums[0] + w[1] * sums[1] + w[2] * sums[2] + w[3] * sums[3];
+}
+
+/* pair_sum_body for standing source j (fast method): its samples at stream lags lo..hi-1 at kernel lag lag + lead
+ * (the near lags, tapered, with the reference part; then the pole table's lags) from its rows. */
+RG_HOT void standing_sum_body(const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
+                              double *total)
+{
+    const rg_kernel *k = s->kernel;
+    int64_t m = k->n_lags, near = k->near_lags, span = k->near_span, split = near - lead, f = 0;
+    split = split < lo ? lo : split > hi ? hi : split;
+    int index = j - (s->n - s->standing), reference;
+    double wr[4], taper = standing_taper(k, fabs(r->x - s->standing_x[index]), &reference, &f, wr);
+    const double *rows = standing_rows_at(s, index, r), *ref_rows = k->near_reference + f * near;
+    double tapered = 0.0, poles = 0.0;
+    for (int64_t lag = lo; lag < hi;) { /* in runs of ring slots that do not wrap */
+        int64_t slot = slot_of(s, lag), end = lag + (m - slot < hi - lag ? m - slot : hi - lag);
+        const double *force = s->force + j * m + slot;
+        int64_t near_end = end < split ? end : split;
+        if (lag < near_end && taper > 0.0) {
+            if (rows != NULL) {
+                tapered += weighted_dot(force, rows, span, lag + lead, near_end - lag, r->weights);
+            }
+            if (reference) {
+                tapered += weighted_dot(force, ref_rows, near, lag + lead, near_end - lag, wr);
+            }
+        }
+        int64_t pole_start = lag > split ? lag : split;
+        if (pole_start < end && rows != NULL) {
+            poles += weighted_dot(force + (pole_start - lag), rows, span, pole_start + lead, end - pole_start,
+                                  r->weights);
+        }
+        lag = end;
+    }
+    *total = taper * tapered + poles;
+}
+
+RG_DISPATCH(standing_sum, (const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
+                           double *total), (s, j, r, lo, hi, lead, total), s->kernel->wide)
+
+/* K_lag (lag < L) of standing source j at receiver r, as rg_point_value. */
+static double standing_value(const rg_stream *s, int j, const rg_point *r, int64_t lag)
+{
+    const rg_kernel *k = s->kernel;
+    int index = j - (s->n - s->standing), reference;
+    int64_t f = 0;
+    double wr[4], distance = fabs(r->x - s->standing_x[index]), taper = standing_taper(k, distance, &reference, &f, wr);
+    const double *rows = standing_rows_at(s, index, r), *ref = k->near_reference + f * k->near_lags + lag;
+    int64_t span = k->near_span, near = k->near_lags;
+    double total = reference ? wr[0] * ref[0] + wr[1] * ref[near] + wr[2] * ref[2 * near] + wr[3] * ref[3 * near] : 0.0;
+    if (rows != NULL) {
+        total += r->weights[0] * rows[lag] + r->weights[1] * rows[span + lag] + r->weights[2] * rows[2 * span + lag] +
+                 r->weights[3] * rows[3 * span + lag];
+    }
+    return total * taper;
+}
+
+static int is_standing(const rg_stream *s, int j)
+{
+    return j >= s->n - s->standing;
+}
+
 /* Where source j's samples at stream lags lo..hi-1 lie: the newest one's position and, once found, the least and the
  * largest (m; no samples: newest NaN, least inf, most -inf). */
 typedef struct {
@@ -603,7 +763,11 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
         for (int j = 0; j < s->n; j++) {
             if ((s->cross_coupling || r >= s->n || r == j) && reaches(s, &at_r, &extents[j])) {
                 double total;
-                pair_sum(s, j, &at_r, lo, table_hi, lead, &total);
+                if (is_standing(s, j)) {
+                    standing_sum(s, j, &at_r, lo, table_hi, lead, &total);
+                } else {
+                    pair_sum(s, j, &at_r, lo, table_hi, lead, &total);
+                }
                 for (int64_t lag = pole_lo; lag < hi; lag++) {
                     pole_weights(s, lag, sample_count(s, lag, (double)s->interval), (double)lead, weight);
                     int64_t at = j * m + slot_of(s, lag);
@@ -690,9 +854,11 @@ void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c
     }
     for (int i = 0; i < n; i++) {
         for (int j = 0; j < n; j++) {
-            int kept = s->cross_coupling || i == j;
-            c0[i * n + j] = kept ? rg_point_value(s->kernel, 0, &ahead_at[i], &ahead_at[j]) : 0.0;
-            c1[i * n + j] = kept ? rg_point_value(s->kernel, 1, &ahead_at[i], &now_at[j]) : 0.0;
+            int kept = s->cross_coupling || i == j, standing = is_standing(s, j);
+            c0[i * n + j] = !kept ? 0.0 : standing ? standing_value(s, j, &ahead_at[i], 0)
+                                                   : rg_point_value(s->kernel, 0, &ahead_at[i], &ahead_at[j]);
+            c1[i * n + j] = !kept ? 0.0 : standing ? standing_value(s, j, &ahead_at[i], 1)
+                                                   : rg_point_value(s->kernel, 1, &ahead_at[i], &now_at[j]);
         }
     }
 }
