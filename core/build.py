@@ -174,7 +174,7 @@ def _c_defines(spec: FmuSpec) -> dict[str, object]:
 
 
 def _kernel_macros(spec: FmuSpec) -> dict[str, str]:
-    """The kernels the native runtime acquires (fmi/model_fmi2.c): their count, resources/ files and hashes."""
+    """The kernels the native runtime acquires (fmi/model_fmi2.c, model_fmi3.c): their count, resources/ files and hashes."""
     files, hashes = zip(*spec.kernels) if spec.kernels else ((), ())
     return {"RG_KERNEL_COUNT": str(len(spec.kernels)),
             "RG_KERNEL_FILES": "{" + ", ".join(map(c_string, files)) + "}",

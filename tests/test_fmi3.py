@@ -1,5 +1,5 @@
 """The FMI 3.0 RailTrack FMU (native runtime, `build_fmu.py --fmi 3`): the same model as the FMI 2.0 FMU behind
-a second FMI layer (railtrack_fmi3.c over rail_model.c): F, x, v, w, w_pred, C0, C1 arrays sized by the
+a second FMI layer (fmi/model_fmi3.c over rail_model.c): F, x, v, w, w_pred, C0, C1 arrays sized by the
 structural parameter n_contacts, x_obs and w_obs by n_observers. Validated by fmpy, simulated with
 simulate_fmu, outputs equal to the FMI 2.0 FMU's, refusals as fmi3Error, states round trip."""
 

@@ -1,7 +1,7 @@
 /*
  * railgreen native runtime: the functions every native model provides over its rg_model (declared once; each
- * model's header defines rg_model and includes this), which the shared FMI layer (model_fmi2.c) calls, and the
- * saved FMU states built on them (model_state.c): a state is the model's state bytes with their size.
+ * model's header defines rg_model and includes this), which the shared FMI layers (model_fmi2.c, model_fmi3.c)
+ * call, and the saved FMU states built on them (model_state.c): a state is the model's state bytes with their size.
  * Included by each model's header after its rg_model; why[RG_WHY_SIZE] says why if not RG_DONE.
  */
 #ifndef MODEL_API_H

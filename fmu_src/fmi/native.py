@@ -104,20 +104,21 @@ def _fmi3_table(groups: list[Group]) -> list[str]:
             *rows, "};", ""]
 
 
-#: the FMI 2.0 layer, the saved states and the model API every native model shares (model_api.h)
-MODEL_LAYER = (FMI_DIR / "model_fmi2.c", FMI_DIR / "model_state.c", FMI_DIR / "model_api.h")
+#: the saved states and the model API every native model shares (model_api.h)
+MODEL_LAYER = (FMI_DIR / "model_state.c", FMI_DIR / "model_api.h")
+#: the FMI layer of each FMI version, one for every native model
+FMI_LAYERS = {2: FMI_DIR / "model_fmi2.c", 3: FMI_DIR / "model_fmi3.c"}
 #: C files a model takes from another model's native runtime: RailContact runs on RailTrack's stream
 ENGINE = {"RailContact": ("RailTrack", ("rail_kernel", "rail_stream", "rail_far", "rail_simd"))}
 
 
 def model_sources(model_dir: Path, fmi_version: int = 2) -> list[Path]:
-    """The C sources and headers a model's native FMU ships: its own (with its FMI 3.0 layer *_fmi3.c for
-    version 3, else the shared FMI 2.0 layer), the engine it runs on, the saved states and the plumbing."""
-    own = [p for p in (model_dir / "native").glob("*.[ch]") if not p.stem.endswith("fmi3") or fmi_version == 3]
+    """The C sources and headers a model's native FMU ships: its own, the engine it runs on, the shared FMI layer
+    of fmi_version (2 or 3), the saved states and the plumbing."""
+    own = list((model_dir / "native").glob("*.[ch]"))
     engine_model, stems = ENGINE.get(model_dir.name, ("", ()))
     engine = [model_dir.parent / engine_model / "native" / f"{stem}{ext}" for stem in stems for ext in (".c", ".h")]
-    layer = MODEL_LAYER if fmi_version == 2 else MODEL_LAYER[1:]
-    return sorted([*own, *engine, *layer, *PLUMBING]) if own else []
+    return sorted([*own, *engine, FMI_LAYERS[fmi_version], *MODEL_LAYER, *PLUMBING]) if own else []
 
 
 def fmi_headers() -> Path:

@@ -1,4 +1,4 @@
-/* The model behind the shared FMI layers (fmi/model_fmi2.c, model_state.c; its header includes model_api.h): RailTrack. */
+/* The model behind the shared FMI layers (fmi/model_fmi2.c, model_fmi3.c, model_state.c; its header includes model_api.h): RailTrack. */
 #ifndef MODEL_H
 #define MODEL_H
 

@@ -5,7 +5,7 @@
  * of the kernel dt, the inputs extrapolated over a step (x at the contact's speed, rg_contact_speed, or at its
  * given derivative, F and v held or at theirs; not in the delayed mode), input derivatives for one step, the delayed-input coupling mode,
  * outputs and coupling terms, the sleepers' and observers' quantities (one stream per quantity on its kernel, fed the
- * rail stream's inputs, its values evaluated only when one of its outputs is read), the state bytes (rail_state.h). No FMI in here: the FMI layers (fmi/model_fmi2.c, railtrack_fmi3.c) map the FMI
+ * rail stream's inputs, its values evaluated only when one of its outputs is read), the state bytes (rail_state.h). No FMI in here: the FMI layers (fmi/model_fmi2.c, fmi/model_fmi3.c) map the FMI
  * calls onto these functions.
  * Sizes come from the generated railtrack_config.h.
  */

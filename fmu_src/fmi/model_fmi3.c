@@ -1,13 +1,13 @@
 /*
- * railgreen native runtime: the FMI 3.0 co-simulation functions of the RailTrack FMU, plumbing over the
- * same model as the FMI 2.0 layer (rail_model.c): F, x, v, w, w_pred, C0, C1 (and x_obs, w_obs; Q_pad, Q_ballast,
- * z_sleeper) are arrays whose size is the structural parameter n_contacts (n_observers; n_sleepers), compiled in; the
- * kernels are those of RG_KERNEL_FILES, shared by the instances of the process. The FMI 3.0 variables are
- * groups of the FMI 2.0 rows (RG3_VARIABLES, generated from the same list as both model descriptions).
- * Refused calls return fmi3Error, a value not taken fmi3Warning, with the reason logged. The inputs are
- * extrapolated over a step by the model's rule (x at v, F and v held); FMI 3.0 has no input derivatives
- * (fmi2SetRealInputDerivatives was replaced by the intermediate update mode, which this FMU does not provide:
- * providesIntermediateUpdate="false"), so no derivative is ever given here.
+ * railgreen native runtime: the FMI 3.0 co-simulation functions of every native model, plumbing over the same
+ * model as the FMI 2.0 layer (model_fmi2.c), the one behind model.h (RailTrack: rail_model.c, RailContact:
+ * contact_model.c), which holds every rule. The FMI 3.0 variables are groups of the FMI 2.0 rows (RG3_VARIABLES,
+ * generated from the same list as both model descriptions): a model's per-contact, per-observer and per-sleeper
+ * variables are arrays whose size is a structural parameter (n_contacts, n_observers, n_sleepers), compiled in; the
+ * kernels are those of RG_KERNEL_FILES, shared by the instances of the process. Refused calls return fmi3Error, a
+ * value not taken fmi3Warning, with the reason logged. The inputs are extrapolated over a step by the model's rule;
+ * FMI 3.0 has no input derivatives (fmi2SetRealInputDerivatives was replaced by the intermediate update mode, which
+ * these FMUs do not provide: providesIntermediateUpdate="false"), so no derivative is ever given here.
  */
 #include <stdbool.h>
 #include <stdio.h>
@@ -95,7 +95,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     }
     Instance *inst = calloc(1, sizeof *inst);
     if (inst == NULL || rg_model_init(&inst->model, kernels) != 0) {
-        refuse(&reporter, "not enough memory for a RailTrack instance");
+        refuse(&reporter, "not enough memory for an instance of " RG_MODEL_NAME);
         free(inst);
         rg_kernels_release(RG_KERNEL_COUNT, kernels);
         return NULL;
@@ -390,7 +390,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
     return nvr == 0 ? fmi3OK : refuse(instance, "this FMU has no clocks");
 }
 
-/* ---- FMU state (rail_model.c keeps it: the same bytes as the FMI 2.0 layer's) -------------------- */
+/* ---- FMU state (the model keeps it: the same bytes as the FMI 2.0 layer's) ---------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state)
 {
     free(*state);
