@@ -100,6 +100,21 @@ def resolved_runtime(runtime: str | None) -> str:
     return runtime
 
 
+def checked_target(runtime: str | None, platforms: tuple[str, ...], fmi: int) -> tuple[str, tuple[str, ...]]:
+    """The runtime (:func:`resolved_runtime`) and the platforms (each once, their compilers found) of an FMU of FMI
+    version fmi, checked before any kernel is built: the Python runtime is FMI 2.0 on linux64 only."""
+    runtime = resolved_runtime(runtime)
+    platforms = tuple(dict.fromkeys(platforms))
+    if runtime == "python" and platforms != ("linux64",):
+        raise ValueError(f"the Python runtime is built for linux64 only, not {', '.join(platforms)}: "
+                         "use --runtime native")
+    if fmi not in (2, 3) or (fmi == 3 and runtime == "python"):
+        raise ValueError(f"--fmi must be 2 or 3 (3 with the native runtime only), got {fmi} with {runtime}")
+    for platform in platforms:
+        platform_of(platform)  # a missing compiler is named here
+    return runtime, platforms
+
+
 def guid_of(model_identifier: str) -> str:
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"railgreen:{model_identifier}")) + "}"
 
@@ -161,6 +176,12 @@ def railtrack_spec(*, config: dict, kernel_file: Path, step: float, description:
         kernels=((railtrack.KERNEL_FILE, config["kernel_hash"]), *zip(files, hashes)))
 
 
+def sleeper_note(sleepers: tuple[float, ...]) -> str:
+    """The part of an FMU's description naming its sleeper outputs' positions (m), in the order of their elements
+    (the FMI 3.0 arrays' descriptions point to it)."""
+    return f"; sleeper outputs at x = {', '.join(f'{x:g}' for x in sleepers)} m" if sleepers else ""
+
+
 #: configuration lists the C header does not carry as a size: their values are in arrays or the kernel table
 _NOT_SIZES = ("initial_positions", "sleeper_kernel_hashes", "observer_kernel_hashes")
 
@@ -203,15 +224,7 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
     native runtime, arrays sized by structural parameters)."""
     if contacts < 1:
         raise ValueError(f"--contacts must be >= 1, got {contacts}")
-    runtime = resolved_runtime(runtime)
-    platforms = tuple(dict.fromkeys(platforms))
-    if runtime == "python" and platforms != ("linux64",):
-        raise ValueError(f"the Python runtime is built for linux64 only, not {', '.join(platforms)}: "
-                         "use --runtime native")
-    if fmi not in (2, 3) or (fmi == 3 and runtime == "python"):
-        raise ValueError(f"--fmi must be 2 or 3 (3 with the native runtime only), got {fmi} with {runtime}")
-    for platform in platforms:
-        platform_of(platform)  # fail before the kernel is built if a compiler is missing
+    runtime, platforms = checked_target(runtime, tuple(platforms), fmi)
     quantities = checked_observer_quantities(tuple(observer_quantities), tuple(observers))
     started = time.perf_counter()
     track = TrackParameters.from_toml(track_file)
@@ -238,8 +251,7 @@ def build_railtrack_fmu(*, track_file: Path = default_track_path(), contacts: in
         description=(f"Rail on discrete sleepers (track {track.content_hash()[:12]}), {contacts} contact(s); kernel "
                      f"dt {settings.dt} s, memory {settings.memory} s, range {settings.influence_range} m, band 0-"
                      f"{settings.f_max} Hz, interpolation error {accuracy:.1e} of peak, {method} method"
-                     + (f"; sleeper outputs at x = {', '.join(f'{x:g}' for x in sleepers)} m" if sleepers else "")
-                     + (f"; observers read {', '.join(quantities)}" if quantities else "")))
+                     + sleeper_note(sleepers) + (f"; observers read {', '.join(quantities)}" if quantities else "")))
     tag = build_tag(spec, f"{runtime}-fmi{fmi}")
     if runtime == "native":
         model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=platforms, fmi=fmi)
@@ -258,23 +270,22 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
                       cache_dir: Path = DEFAULT_CACHE, initial_positions: tuple[float, ...] | None = None,
                       roughness: Path | None = None, progress: bool = True, runtime: str | None = None,
                       method: str = "fast", platforms: tuple[str, ...] = ("linux64",),
-                      wheel_roughness: Path | None = None, sleepers: tuple[float, ...] = ()) -> dict:
+                      wheel_roughness: Path | None = None, sleepers: tuple[float, ...] = (), fmi: int = 2) -> dict:
     """Build and validate a RailContact FMU: the rail carrying the contacts of one contract (suspension, wheel,
     hertz; see railgreen.contact), optionally with a rail-fixed roughness table (CSV x,r in m, checked here) and a
     wheel-fixed profile (CSV s,r in m: s the rolled distance from 0 to the circumference, periodic; checked here;
     the FMU's wheel_profile[i], wheel_phase[i] say which wheels carry it where); sleepers: positions (m, at
     (k + 1/2) d) whose rail-seat force, ballast force and displacement are outputs (a kernel of each quantity is
-    built and shipped). runtime: native (the default where a C compiler exists) or python, as for the RailTrack FMU.
-    The summary's wheel_profile: its points and circumference (m), or None."""
+    built and shipped). runtime: native (the default where a C compiler exists) or python, platforms and fmi (2 or 3:
+    FMI 3.0, native runtime, the per-contact and per-sleeper variables arrays sized by n_contacts and n_sleepers) as
+    for the RailTrack FMU. The summary's wheel_profile: its points and circumference (m), or None."""
     if contract not in CONTRACTS:
         raise ValueError(f"--contact must be one of {', '.join(CONTRACTS)}, got {contract!r}")
     if contacts < 1:
         raise ValueError(f"--contacts must be >= 1, got {contacts}")
     if method not in METHODS:
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-    runtime = resolved_runtime(runtime)
-    if runtime == "python" and tuple(platforms) != ("linux64",):
-        raise ValueError("the Python runtime is built for linux64 only: use --runtime native for other platforms")
+    runtime, platforms = checked_target(runtime, tuple(platforms), fmi)
     table = read_roughness(roughness) if roughness is not None else ((), ())  # a bad file fails before the kernel
     wheel_table = read_wheel_roughness(wheel_roughness) if wheel_roughness is not None else ((), ())
     started = time.perf_counter()
@@ -295,14 +306,15 @@ def build_contact_fmu(*, contract: str, track_file: Path = default_track_path(),
                                      + (f", roughness table of {len(table[0])} points" if table[0] else "")
                                      + (f", {len(defects) - 1} defective sleeper(s)" if defects else "")
                                      + (f", wheel profile of {wheel_profile['points']} points (circumference "
-                                        f"{wheel_profile['circumference']:g} m)" if wheel_profile else "")))
-    tag = build_tag(spec, runtime)
+                                        f"{wheel_profile['circumference']:g} m)" if wheel_profile else "")
+                                     + sleeper_note(sleepers)))
+    tag = build_tag(spec, f"{runtime}-fmi{fmi}")
     if runtime == "native":
-        model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=tuple(platforms))
+        model_identifier, problems = pack_native(spec=spec, tag=tag, out=Path(out), platforms=platforms, fmi=fmi)
     else:
         model_identifier, problems = pack_python(spec=spec, tag=tag, out=Path(out))
     return {"fmu": str(out), "bytes": Path(out).stat().st_size, "model_identifier": model_identifier,
-            "runtime": runtime, "contract": contract, "kernel_file": str(kernel_file), "wheel_profile": wheel_profile,
+            "runtime": runtime, "fmi": fmi, "platforms": list(platforms), "contract": contract, "kernel_file": str(kernel_file), "wheel_profile": wheel_profile,
             "seconds": time.perf_counter() - started, "problems": problems}
 
 
@@ -365,6 +377,7 @@ def contact_spec(*, contract: str, contacts: int, positions: tuple[float, ...], 
     return FmuSpec(name="RailContact", variables=variables,
                    description=description, step=kernel.dt, runtime_modules=CONTACT_RUNTIME, resources=resources,
                    config=config, config_file=railcontact.CONFIG_FILE, attributes=railcontact.ATTRIBUTES,
+                   arrays3=railcontact.FMI3_ARRAYS,
                    arrays={"roughness_x": table[0], "roughness_r": table[1], "wheel_s": wheel_table[0],
                            "wheel_r": wheel_table[1], "defect_table": tuple(v for row in defects for v in row) or (0.0,) * 7,
                            "sleeper_positions": tuple(sleepers),

@@ -191,6 +191,12 @@ def add_coupling_options(parser: argparse.ArgumentParser) -> None:
                        help="naive explicit exchange of w instead of the implicit contact (default: implicit)")
 
 
+def add_fmi_option(parser: argparse.ArgumentParser) -> None:
+    """The FMI version of a native FMU."""
+    parser.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                        help="FMI version (3: native runtime, arrays) (default %(default)s)")
+
+
 def add_out_option(parser: argparse.ArgumentParser, default: Path, what: str) -> None:
     parser.add_argument("--out", type=Path, default=default, metavar=f"PATH{default.suffix}",
                         help=f"{what} (default %(default)s)")
@@ -218,19 +224,20 @@ def build_railtrack(args: argparse.Namespace) -> int:
 def build_contact(args: argparse.Namespace) -> int:
     """The RailContact FMU of a contract."""
     return verdict(contact_fmu(args, contract=args.contract, contacts=args.contacts, out=args.out,
-                               positions=args.positions)["problems"])
+                               positions=args.positions, fmi=args.fmi)["problems"])
 
 
 def contact_fmu(args: argparse.Namespace, *, contract: str, contacts: int, out: Path,
-                positions: tuple[float, ...] | None) -> dict:
-    """Build a RailContact FMU from the options and print what it is: kernel, band, accuracy, static forces."""
+                positions: tuple[float, ...] | None, fmi: int = 2) -> dict:
+    """Build a RailContact FMU (FMI version fmi) from the options and print what it is: kernel, band, accuracy,
+    static forces."""
     summary = build_contact_fmu(contract=contract, track_file=args.track, contacts=contacts, out=out,
                                 settings=kernel_settings(args), cache_dir=args.cache_dir, initial_positions=positions,
                                 roughness=args.roughness, runtime=args.runtime, method=args.method,
                                 platforms=args.platforms or ("linux64",), wheel_roughness=args.wheel_roughness,
-                                sleepers=args.sleepers)
-    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, RailContact, contract {contract}, "
-          f"{summary['runtime']} runtime, {args.method} method, model identifier {summary['model_identifier']}) "
+                                sleepers=args.sleepers, fmi=fmi)
+    print(f"built {summary['fmu']} ({summary['bytes'] / 1e6:.2f} MB, RailContact, contract {contract}, FMI "
+          f"{summary['fmi']}.0, {summary['runtime']} runtime for {', '.join(summary['platforms'])}, {args.method} method, model identifier {summary['model_identifier']}) "
           f"in {summary['seconds']:.1f} s")
     print_kernel(summary["kernel_file"])
     if summary["wheel_profile"]:
@@ -370,9 +377,10 @@ def read_wheel_roughness_of(fmu: FmuFile) -> tuple[tuple[float, ...], tuple[floa
 
 
 def parameter_starts(model_description) -> dict[str, float]:
-    """The start values of an FMU's Real parameters, by name."""
+    """The start values of an FMU's scalar Real parameters, by name (not FMI 3.0 arrays such as wheel_phase)."""
     return {v.name: float(v.start) for v in model_description.modelVariables
-            if v.causality == "parameter" and v.type in ("Real", "Float64") and v.start is not None}
+            if v.causality == "parameter" and v.type in ("Real", "Float64") and v.start is not None
+            and not getattr(v, "dimensions", None)}
 
 
 def contract_of(model_description) -> str:
@@ -705,8 +713,7 @@ def add_build_commands(build: argparse.ArgumentParser) -> None:
     add_kernel_options(sub)
     add_contact_options(sub, observers=True)
     add_runtime_options(sub)
-    sub.add_argument("--fmi", type=int, choices=(2, 3), default=2,
-                     help="FMI version (3: native runtime, arrays) (default %(default)s)")
+    add_fmi_option(sub)
     sub.add_argument("--system", choices=("rail",), default=None,
                      help="also pack the SSP of the rail alone (PATH.ssp beside PATH.fmu) (default: none)")
     add_out_option(sub, DIST / "RailTrack.fmu", "the FMU")
@@ -722,6 +729,7 @@ def add_build_commands(build: argparse.ArgumentParser) -> None:
     add_contact_options(sub)
     add_roughness_option(sub)
     add_runtime_options(sub)
+    add_fmi_option(sub)
     add_out_option(sub, DIST / "RailContact.fmu", "the FMU")
     sub.set_defaults(run=build_contact)
     sub = products.add_parser("wheel", help="the reference Wheel FMU (unsprung mass, Hertz contact)",
@@ -783,6 +791,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run(parser, args.run, args)
 
 
-__all__ = ["add_contact_options", "add_excitation_commands", "add_coupling_options", "add_kernel_options", "add_out_option",
-           "add_roughness_option", "add_runtime_options", "add_wheel_options", "build_contact", "build_coupled",
+__all__ = ["add_contact_options", "add_excitation_commands", "add_coupling_options", "add_fmi_option",
+           "add_kernel_options", "add_out_option", "add_roughness_option", "add_runtime_options", "add_wheel_options", "build_contact", "build_coupled",
            "build_railtrack", "build_vehicle_system", "build_wheel", "command_parser", "kernel_lines", "main", "run"]

@@ -224,3 +224,67 @@ def bogies_apart(train: str, bogie: str, h: float, steps: int, positions: list[f
     bogies = [driven(bogie, [i, i + 1]) for i in range(0, len(positions), 2)]
     side_by_side = [[sum((run[k][q] for run in bogies), []) for q in range(len(outputs))] for k in range(steps)]
     return {"train": driven(train, list(range(len(positions)))), "bogies": side_by_side}
+
+
+# ---- FMI 3.0 ---------------------------------------------------------------------------------------------
+def _arrays(values: dict[str, float]) -> dict[str, list[float]]:
+    """FMI 2.0 values by name ("x[1]", "x[2]", ...) as the FMI 3.0 arrays they are elements of ("x": [...])."""
+    arrays: dict[str, list[float]] = {}
+    for name, value in values.items():
+        arrays.setdefault(name.split("[")[0], []).append(value)
+    return arrays
+
+
+def fmi3_profile_run(fmu: str, h: float, steps: int, contacts: int, arrays: list[str], values: int) -> dict:
+    """profile_run through the FMI 3.0 API (x and v set as arrays): the `arrays` (`values` elements in all) after each
+    step; then the statuses of refused calls; then a state saved, the next `steps` steps, the state restored and
+    the same steps again, and the state serialized into a new instance and the same steps there."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip_dir = extract(fmu)
+
+    def set_moving(slave: FMU3Slave, k: int) -> None:
+        moving = _arrays(_moving(k, h, contacts, 0.0))
+        slave.setFloat64([vr[name] for name in moving], [v for elements in moving.values() for v in elements])
+
+    def new(name: str) -> FMU3Slave:
+        slave = FMU3Slave(guid=md.guid, unzipDirectory=unzip_dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName=name)
+        slave.instantiate()
+        slave.enterInitializationMode()
+        set_moving(slave, 0)
+        slave.exitInitializationMode()
+        return slave
+
+    def go(slave: FMU3Slave, k0: int) -> list[list[float]]:
+        out = []
+        for k in range(k0, k0 + steps):
+            set_moving(slave, k)
+            slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            out.append(list(slave.getFloat64([vr[name] for name in arrays], nValues=values)))
+        return out
+
+    slave = new("contact3")
+    result = {"outputs": go(slave, 0), "statuses": {}}
+    for name, call in {"output set": lambda: slave.setFloat64([vr["F"]], [0.0] * contacts),
+                       "unknown reference": lambda: slave.getFloat64([len(vr) + 10], nValues=1),
+                       "another size": lambda: slave.setUInt64([vr["n_sleepers"]], [3])}.items():
+        try:
+            call()
+            result["statuses"][name] = 0
+        except Exception as err:  # fmpy's FMICallException carries the status
+            result["statuses"][name] = int(getattr(err, "status", -1))
+    state = slave.getFMUState()
+    result["continued"] = go(slave, steps)
+    slave.setFMUState(state)
+    result["restored"] = go(slave, steps)
+    other = new("contact3 restorer")
+    other.setFMUState(other.deserializeFMUState(slave.serializeFMUState(state)))
+    result["deserialized"] = go(other, steps)
+    for s in (other, slave):
+        s.terminate()
+        s.freeInstance()
+    return result

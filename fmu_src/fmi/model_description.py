@@ -134,20 +134,21 @@ def fmi3_groups(variables: list[Variable], arrays: dict[str, tuple[str, ...]]) -
     groups: list[Group] = []
     counts: dict[str, int] = {size: 0 for size in arrays}
     for row, var in enumerate(variables):
-        base = var.name.split("[")[0]
+        base, kind = var.name.split("[")[0], "Float64" if var.kind == "Real" else var.kind
         if base not in size_of:
-            groups.append(Group(base, "Float64" if var.kind == "Real" else var.kind, row, 1, var))
+            groups.append(Group(base, kind, row, 1, var))
         elif groups and groups[-1].name == base:
-            groups[-1] = Group(base, "Float64", groups[-1].first_row, groups[-1].count + 1, groups[-1].template,
-                               size_of[base])
+            groups[-1] = replace(groups[-1], count=groups[-1].count + 1)
         else:
-            groups.append(Group(base, "Float64", row, 1, var, size_of[base]))
+            groups.append(Group(base, kind, row, 1, var, size_of[base]))
     groups = [replace(g, starts=tuple(v.start for v in variables[g.first_row:g.first_row + g.count])) for g in groups]
+    sized: dict[str, list[str]] = {size: [] for size in arrays}  # the arrays each size has in this FMU
     for group in groups:
         if group.dimension:
             counts[group.dimension] = group.count
+            sized[group.dimension].append(group.name)
     structural = [Group(size, "UInt64", -1, count, Variable(size, "UInt64", "structuralParameter",
-                                                            f"number of elements of {', '.join(arrays[size])} "
+                                                            f"number of elements of {', '.join(sized[size])} "
                                                             "(compiled in: build another FMU for another size)",
                                                             start=count, variability="fixed"))
                   for size, count in counts.items() if count > 0]
@@ -212,7 +213,7 @@ def _minimum(var: Variable) -> float:
 def _start3(group: Group) -> str:
     """The start attribute of an FMI 3.0 variable: all its elements' start values, space-separated."""
     if group.kind == "Boolean":
-        return str(bool(group.template.start)).lower()
+        return " ".join(str(bool(start)).lower() for start in group.starts)
     if group.kind == "UInt64":
         return str(group.count)
     return " ".join(repr(float(start)) for start in group.starts)

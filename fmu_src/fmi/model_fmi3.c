@@ -266,12 +266,14 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (elements(vr, nvr) != nValues) {
         return too_few(inst, elements(vr, nvr), nValues);
     }
-    for (size_t i = 0; i < nvr; i++) {
+    for (size_t i = 0, k = 0; i < nvr; i++) {
         const rg3_variable *var = group(inst, vr[i], RG3_BOOLEAN, 0);
         if (var == NULL) {
             return fmi3Error;
         }
-        values[i] = rg_model_get_flag(&inst->model, &RG_VARIABLES[var->first_row]) != 0;
+        for (int e = 0; e < var->count; e++) {
+            values[k++] = rg_model_get_flag(&inst->model, &RG_VARIABLES[var->first_row + e]) != 0;
+        }
     }
     return fmi3OK;
 }
@@ -283,14 +285,17 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (elements(vr, nvr) != nValues) {
         return too_few(inst, elements(vr, nvr), nValues);
     }
-    for (size_t i = 0; i < nvr; i++) {
+    for (size_t i = 0, k = 0; i < nvr; i++) {
         const rg3_variable *var = group(inst, vr[i], RG3_BOOLEAN, 1);
-        char why[RG_WHY_SIZE];
         if (var == NULL) {
             return fmi3Error;
         }
-        if (verdict(inst, rg_model_set_flag(&inst->model, &RG_VARIABLES[var->first_row], values[i], why), why) != fmi3OK) {
-            return fmi3Error;
+        for (int e = 0; e < var->count; e++, k++) {
+            char why[RG_WHY_SIZE];
+            rg_verdict v = rg_model_set_flag(&inst->model, &RG_VARIABLES[var->first_row + e], values[k], why);
+            if (verdict(inst, v, why) != fmi3OK) {
+                return fmi3Error;
+            }
         }
     }
     return fmi3OK;

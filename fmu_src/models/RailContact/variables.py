@@ -67,6 +67,9 @@ _WHEEL_INPUT = {"S": "suspension force of the vehicle on wheel {i}, positive pus
                 "z": "vehicle's wheel {i} displacement from its static equilibrium at the start, positive down "
                      "(the wheel's start position is taken as that equilibrium)"}
 ARRAYS = ("za", "vza", "S", "S_mean", "S_apply", "z", "vz", "F", "F_mean", "F_apply", "w", "x", "v", "r_wheel")  # per-contact attributes
+#: FMI 3.0: each structural parameter and the arrays it sizes (the per-contact signals and wheel profile
+#: parameters, the sleeper outputs)
+FMI3_ARRAYS = {"n_contacts": (*ARRAYS, "wheel_profile", "wheel_phase"), "n_sleepers": SLEEPER_QUANTITIES}
 #: the native model's attributes: parameters first, then signals, then the per-contact parameters of a wheel profile
 ATTRIBUTES = (*PARAMETERS, "cross_coupling", *ARRAYS, "wheel_phase", "wheel_profile", "trapezoidal_vehicle",
               *SLEEPER_QUANTITIES)
@@ -121,7 +124,7 @@ def _wheel_profile_variables(n_contacts: int, wheel_table: Table) -> list[Variab
     carried = wheel_profile_defaults(n_contacts)
     out = [Variable(f"wheel_profile[{i + 1}]", "Boolean", "parameter",
                     f"wheel {i + 1} carries {profile}: its contact's roughness gains r_w at every kernel time step, at "
-                    f"the distance rolled since the start (see wheel_phase[{i + 1}]); default true for contact 1 only "
+                    f"the distance rolled since the start (see wheel_phase[{i + 1}]); default true for the first contact only "
                     f"(a flat is on one wheel: set it for others to give them the same profile)",
                     start=bool(carried[i]), variability="fixed", initial="exact", attribute="wheel_profile", index=i)
            for i in range(n_contacts)]
