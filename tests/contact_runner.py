@@ -235,10 +235,12 @@ def _arrays(values: dict[str, float]) -> dict[str, list[float]]:
     return arrays
 
 
-def fmi3_profile_run(fmu: str, h: float, steps: int, contacts: int, arrays: list[str], values: int) -> dict:
-    """profile_run through the FMI 3.0 API (x and v set as arrays): the `arrays` (`values` elements in all) after each
-    step; then the statuses of refused calls; then a state saved, the next `steps` steps, the state restored and
-    the same steps again, and the state serialized into a new instance and the same steps there."""
+def fmi3_profile_run(fmu: str, h: float, steps: int, contacts: int, arrays: list[str], values: int,
+                     flags: dict[str, list[bool]] | None = None) -> dict:
+    """profile_run through the FMI 3.0 API (x and v set as arrays, the Boolean arrays `flags` in initialization and
+    read back): the `arrays` (`values` elements in all) after each step; then the statuses of refused calls; then a
+    state saved, the next `steps` steps, the state restored and the same steps again, and the state serialized into
+    a new instance and the same steps there."""
     from fmpy import extract, read_model_description
     from fmpy.fmi3 import FMU3Slave
 
@@ -256,6 +258,8 @@ def fmi3_profile_run(fmu: str, h: float, steps: int, contacts: int, arrays: list
         slave.instantiate()
         slave.enterInitializationMode()
         set_moving(slave, 0)
+        if flags:
+            slave.setBoolean([vr[name] for name in flags], [v for elements in flags.values() for v in elements])
         slave.exitInitializationMode()
         return slave
 
@@ -268,7 +272,8 @@ def fmi3_profile_run(fmu: str, h: float, steps: int, contacts: int, arrays: list
         return out
 
     slave = new("contact3")
-    result = {"outputs": go(slave, 0), "statuses": {}}
+    result = {"outputs": go(slave, 0), "statuses": {}, "flags": list(slave.getBoolean(
+        [vr[name] for name in flags], nValues=sum(map(len, flags.values())))) if flags else []}
     for name, call in {"output set": lambda: slave.setFloat64([vr["F"]], [0.0] * contacts),
                        "unknown reference": lambda: slave.getFloat64([len(vr) + 10], nValues=1),
                        "another size": lambda: slave.setUInt64([vr["n_sleepers"]], [3])}.items():

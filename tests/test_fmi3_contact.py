@@ -1,8 +1,9 @@
 """The FMI 3.0 RailContact FMU (native runtime, `railgreen build contact --fmi 3`): the same C model as the FMI 2.0
 FMU behind the one FMI 3.0 layer of every native model (fmi/model_fmi3.c over contact_model.c): the per-contact
 inputs and outputs arrays sized by n_contacts, Q_pad, Q_ballast, z_sleeper by n_sleepers, the parameters scalars.
-Over a defective track (a hanging sleeper among the sleeper outputs): valid for fmpy, outputs equal to the FMI 2.0
-FMU's, states replayed, refusals as fmi3Error with their reasons logged."""
+Over a defective track (a hanging sleeper among the sleeper outputs; the suspension contract's wheels with a flat, a
+Boolean array wheel_profile set): valid for fmpy, outputs equal to the FMI 2.0 FMU's, states replayed, refusals as
+fmi3Error with their reasons logged."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 from fmu_runner import run
 from test_sleepers import CACHE, COARSE, EQUAL, sleeper_outputs, sleepers_at
+from test_wheel_profile import flat_profile, write_table
 
 from railgreen.build import build_contact_fmu
 from railgreen.cli import main
@@ -32,6 +34,8 @@ gap = "0.3 mm"
 STEP = 1e-3  # s: 10 kernel samples
 STEPS = 20  # per run: the first contact from 0 to 0.8 m at 40 m/s, then on to 1.6 m (continued): over both sleepers
 FMI3_ERROR = 3
+#: the suspension contract's FMUs carry a wheel flat, on both wheels (wheel_profile's start: the first only)
+FLAT_ON_BOTH = {"suspension": [True, True]}
 
 
 def fmi2_outputs(contract: str) -> list[str]:
@@ -47,15 +51,20 @@ def built(request: pytest.FixtureRequest, track: TrackParameters, tmp_path_facto
     tmp = tmp_path_factory.mktemp(f"fmi3_{contract}")
     track_file = tmp / "hanging.toml"
     track_file.write_text(default_track_path().read_text(encoding="utf-8") + HANGING, encoding="utf-8")
+    flat = FLAT_ON_BOTH.get(contract)
+    wheel = write_table(tmp / "flat.csv", flat_profile(), "s,r") if flat else None
     summaries = {fmi: build_contact_fmu(contract=contract, track_file=track_file, contacts=CONTACTS,
                                         sleepers=sleepers_at(track, 0, 1), out=tmp / f"RailContact{fmi}.fmu",
-                                        settings=COARSE, cache_dir=CACHE, progress=False, runtime="native", fmi=fmi)
+                                        settings=COARSE, cache_dir=CACHE, progress=False, runtime="native", fmi=fmi,
+                                        wheel_roughness=wheel)
                  for fmi in (2, 3)}
     outputs = fmi2_outputs(contract)
     two = run("profile_run", module="contact_runner", fmu=summaries[2]["fmu"], h=STEP, steps=2 * STEPS,
-              contacts=CONTACTS, outputs=outputs)
+              contacts=CONTACTS, outputs=outputs,
+              start={f"wheel_profile[{i + 1}]": on for i, on in enumerate(flat)} if flat else None)
     three = run("fmi3_profile_run", module="contact_runner", fmu=summaries[3]["fmu"], h=STEP, steps=STEPS,
-                contacts=CONTACTS, arrays=[*CONTRACT_OUTPUTS[contract], *SLEEPER_QUANTITIES], values=len(outputs))
+                contacts=CONTACTS, arrays=[*CONTRACT_OUTPUTS[contract], *SLEEPER_QUANTITIES], values=len(outputs),
+                flags={"wheel_profile": flat} if flat else None)
     return {"contract": contract, "summaries": summaries, "fmi2": np.array(two["outputs"]), "fmi3": three}
 
 
@@ -77,6 +86,11 @@ def test_fmi3_contact_fmu_is_valid_and_declares_arrays(built: dict) -> None:
     assert variables["x"].get("start") == "0.0 -2.5"  # each element's own start value
     assert variables["mass"].find("Dimension") is None and variables["cross_coupling"].tag == "Boolean"
     assert "sleeper outputs at x = 0.349, 1.047 m" in md.get("description")  # what "the i-th position" points to
+    if contract in FLAT_ON_BOTH:
+        profile = variables["wheel_profile"]
+        assert profile.tag == "Boolean" and profile.get("start") == "true false"
+        assert profile.find("Dimension").get("valueReference") == size["n_contacts"]
+        assert built["fmi3"]["flags"] == FLAT_ON_BOTH[contract]
 
 
 def test_fmi3_outputs_equal_the_fmi2_fmus(built: dict) -> None:
