@@ -54,8 +54,8 @@ def test_kernel_help_shows_the_defaults_of_kernel_settings(capsys: pytest.Captur
 @pytest.mark.parametrize("product, present, absent", [
     (("railtrack",), ["--observers X,...", "--fmi", "--system {rail}", "(default dist/RailTrack.fmu)"],
      ["--contract", "--roughness", "--wheelbase"]),
-    (("contact",), ["--contract", "(required)", "--roughness FILE.csv", "header x,r (m;", "(default dist/RailContact.fmu)"],
-     ["--observers", "--fmi", "--wheelbase"]),
+    (("contact",), ["--contract", "(required)", "--roughness FILE.csv", "header x,r (m;", "--fmi",
+                    "(default dist/RailContact.fmu)"], ["--observers", "--wheelbase"]),
     (("wheel",), ["communication step the master uses (the rail kernel's dt), s (default", "(default dist/Wheel.fmu)"],
      ["--track", "--f-max", "--contacts"]),
     (("system", "bogie"), ["--wheelbase M", "bogie wheelbase, m (bogie only) (default 2.5)", "--naive",
