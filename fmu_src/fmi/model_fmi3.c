@@ -200,7 +200,7 @@ static const rg3_variable *group(Instance *inst, fmi3ValueReference vr, rg3_kind
     return &RG3_VARIABLES[vr];
 }
 
-/* Visit the rows of the value references in order; -1 (refused and logged) past nValues or at a bad reference. */
+/* Refuse a call whose nValues is not its value references' element count (used). */
 static fmi3Status too_few(Instance *inst, size_t used, size_t nValues)
 {
     char why[RG_MESSAGE_SIZE];
@@ -208,6 +208,7 @@ static fmi3Status too_few(Instance *inst, size_t used, size_t nValues)
     return refuse(inst, why);
 }
 
+/* The elements of the value references (an unknown one counts 1: group() refuses it). */
 static size_t elements(const fmi3ValueReference vr[], size_t nvr)
 {
     size_t count = 0;
@@ -217,88 +218,85 @@ static size_t elements(const fmi3ValueReference vr[], size_t nvr)
     return count;
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
-                          size_t nValues)
-{
-    Instance *inst = instance;
-    if (elements(vr, nvr) != nValues) {
-        return too_few(inst, elements(vr, nvr), nValues);
-    }
-    for (size_t i = 0, k = 0; i < nvr; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_FLOAT64, 0);
-        if (var == NULL) {
-            return fmi3Error;
-        }
-        for (int e = 0; e < var->count; e++) {
-            values[k++] = rg_model_get_real(&inst->model, &RG_VARIABLES[var->first_row + e]);
-        }
-    }
-    return fmi3OK;
-}
+/* The values of one get or set call, by type. */
+typedef union {
+    fmi3Float64 *get_real;
+    const fmi3Float64 *set_real;
+    fmi3Boolean *get_flag;
+    const fmi3Boolean *set_flag;
+} Values;
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 values[],
-                          size_t nValues)
+/* What a call does with the k-th value and its FMI 2.0 row. */
+typedef fmi3Status (*RowVisit)(Instance *inst, const rg_variable *row, Values values, size_t k);
+
+/* Visit the rows of the value references in order (each checked: its kind, not an output if set), the k-th value
+ * with the k-th row; the worst status, the visits stopped at the first fmi3Error. */
+static fmi3Status visit_rows(Instance *inst, const fmi3ValueReference vr[], size_t nvr, size_t nValues, rg3_kind kind,
+                             int set, RowVisit visit, Values values)
 {
-    Instance *inst = instance;
     if (elements(vr, nvr) != nValues) {
         return too_few(inst, elements(vr, nvr), nValues);
     }
     fmi3Status status = fmi3OK;
     for (size_t i = 0, k = 0; i < nvr && status != fmi3Error; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_FLOAT64, 1);
+        const rg3_variable *var = group(inst, vr[i], kind, set);
         if (var == NULL) {
             return fmi3Error;
         }
         for (int e = 0; e < var->count && status != fmi3Error; e++, k++) {
-            char why[RG_WHY_SIZE];
-            rg_verdict v = rg_model_set_real(&inst->model, &RG_VARIABLES[var->first_row + e], values[k], why);
-            fmi3Status one = verdict(inst, v, why);
+            fmi3Status one = visit(inst, &RG_VARIABLES[var->first_row + e], values, k);
             status = one > status ? one : status;
         }
     }
     return status;
 }
 
+static fmi3Status get_real(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    values.get_real[k] = rg_model_get_real(&inst->model, row);
+    return fmi3OK;
+}
+
+static fmi3Status set_real(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    char why[RG_WHY_SIZE];
+    return verdict(inst, rg_model_set_real(&inst->model, row, values.set_real[k], why), why);
+}
+
+static fmi3Status get_flag(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    values.get_flag[k] = rg_model_get_flag(&inst->model, row) != 0;
+    return fmi3OK;
+}
+
+static fmi3Status set_flag(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    char why[RG_WHY_SIZE];
+    return verdict(inst, rg_model_set_flag(&inst->model, row, values.set_flag[k], why), why);
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
+                          size_t nValues)
+{
+    return visit_rows(instance, vr, nvr, nValues, RG3_FLOAT64, 0, get_real, (Values){.get_real = values});
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 values[],
+                          size_t nValues)
+{
+    return visit_rows(instance, vr, nvr, nValues, RG3_FLOAT64, 1, set_real, (Values){.set_real = values});
+}
+
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nValues)
 {
-    Instance *inst = instance;
-    if (elements(vr, nvr) != nValues) {
-        return too_few(inst, elements(vr, nvr), nValues);
-    }
-    for (size_t i = 0, k = 0; i < nvr; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_BOOLEAN, 0);
-        if (var == NULL) {
-            return fmi3Error;
-        }
-        for (int e = 0; e < var->count; e++) {
-            values[k++] = rg_model_get_flag(&inst->model, &RG_VARIABLES[var->first_row + e]) != 0;
-        }
-    }
-    return fmi3OK;
+    return visit_rows(instance, vr, nvr, nValues, RG3_BOOLEAN, 0, get_flag, (Values){.get_flag = values});
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Boolean values[],
                           size_t nValues)
 {
-    Instance *inst = instance;
-    if (elements(vr, nvr) != nValues) {
-        return too_few(inst, elements(vr, nvr), nValues);
-    }
-    for (size_t i = 0, k = 0; i < nvr; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_BOOLEAN, 1);
-        if (var == NULL) {
-            return fmi3Error;
-        }
-        for (int e = 0; e < var->count; e++, k++) {
-            char why[RG_WHY_SIZE];
-            rg_verdict v = rg_model_set_flag(&inst->model, &RG_VARIABLES[var->first_row + e], values[k], why);
-            if (verdict(inst, v, why) != fmi3OK) {
-                return fmi3Error;
-            }
-        }
-    }
-    return fmi3OK;
+    return visit_rows(instance, vr, nvr, nValues, RG3_BOOLEAN, 1, set_flag, (Values){.set_flag = values});
 }
 
 /* The structural parameters (array sizes) are compiled in: they read back, and can be "set" to themselves. */
