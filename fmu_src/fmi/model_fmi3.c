@@ -1,13 +1,13 @@
 /*
- * railgreen native runtime: the FMI 3.0 co-simulation functions of the RailTrack FMU, plumbing over the
- * same model as the FMI 2.0 layer (rail_model.c): F, x, v, w, w_pred, C0, C1 (and x_obs, w_obs; Q_pad, Q_ballast,
- * z_sleeper) are arrays whose size is the structural parameter n_contacts (n_observers; n_sleepers), compiled in; the
- * kernels are those of RG_KERNEL_FILES, shared by the instances of the process. The FMI 3.0 variables are
- * groups of the FMI 2.0 rows (RG3_VARIABLES, generated from the same list as both model descriptions).
- * Refused calls return fmi3Error, a value not taken fmi3Warning, with the reason logged. The inputs are
- * extrapolated over a step by the model's rule (x at v, F and v held); FMI 3.0 has no input derivatives
- * (fmi2SetRealInputDerivatives was replaced by the intermediate update mode, which this FMU does not provide:
- * providesIntermediateUpdate="false"), so no derivative is ever given here.
+ * railgreen native runtime: the FMI 3.0 co-simulation functions of every native model, plumbing over the same
+ * model as the FMI 2.0 layer (model_fmi2.c), the one behind model.h (RailTrack: rail_model.c, RailContact:
+ * contact_model.c), which holds every rule. The FMI 3.0 variables are groups of the FMI 2.0 rows (RG3_VARIABLES,
+ * generated from the same list as both model descriptions): a model's per-contact, per-observer and per-sleeper
+ * variables are arrays whose size is a structural parameter (n_contacts, n_observers, n_sleepers), compiled in; the
+ * kernels are those of RG_KERNEL_FILES, shared by the instances of the process. Refused calls return fmi3Error, a
+ * value not taken fmi3Warning, with the reason logged. The inputs are extrapolated over a step by the model's rule;
+ * FMI 3.0 has no input derivatives (fmi2SetRealInputDerivatives was replaced by the intermediate update mode, which
+ * these FMUs do not provide: providesIntermediateUpdate="false"), so no derivative is ever given here.
  */
 #include <stdbool.h>
 #include <stdio.h>
@@ -95,7 +95,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     }
     Instance *inst = calloc(1, sizeof *inst);
     if (inst == NULL || rg_model_init(&inst->model, kernels) != 0) {
-        refuse(&reporter, "not enough memory for a RailTrack instance");
+        refuse(&reporter, "not enough memory for an instance of " RG_MODEL_NAME);
         free(inst);
         rg_kernels_release(RG_KERNEL_COUNT, kernels);
         return NULL;
@@ -200,7 +200,7 @@ static const rg3_variable *group(Instance *inst, fmi3ValueReference vr, rg3_kind
     return &RG3_VARIABLES[vr];
 }
 
-/* Visit the rows of the value references in order; -1 (refused and logged) past nValues or at a bad reference. */
+/* Refuse a call whose nValues is not its value references' element count (used). */
 static fmi3Status too_few(Instance *inst, size_t used, size_t nValues)
 {
     char why[RG_MESSAGE_SIZE];
@@ -208,6 +208,7 @@ static fmi3Status too_few(Instance *inst, size_t used, size_t nValues)
     return refuse(inst, why);
 }
 
+/* The elements of the value references (an unknown one counts 1: group() refuses it). */
 static size_t elements(const fmi3ValueReference vr[], size_t nvr)
 {
     size_t count = 0;
@@ -217,83 +218,85 @@ static size_t elements(const fmi3ValueReference vr[], size_t nvr)
     return count;
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
-                          size_t nValues)
-{
-    Instance *inst = instance;
-    if (elements(vr, nvr) != nValues) {
-        return too_few(inst, elements(vr, nvr), nValues);
-    }
-    for (size_t i = 0, k = 0; i < nvr; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_FLOAT64, 0);
-        if (var == NULL) {
-            return fmi3Error;
-        }
-        for (int e = 0; e < var->count; e++) {
-            values[k++] = rg_model_get_real(&inst->model, &RG_VARIABLES[var->first_row + e]);
-        }
-    }
-    return fmi3OK;
-}
+/* The values of one get or set call, by type. */
+typedef union {
+    fmi3Float64 *get_real;
+    const fmi3Float64 *set_real;
+    fmi3Boolean *get_flag;
+    const fmi3Boolean *set_flag;
+} Values;
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 values[],
-                          size_t nValues)
+/* What a call does with the k-th value and its FMI 2.0 row. */
+typedef fmi3Status (*RowVisit)(Instance *inst, const rg_variable *row, Values values, size_t k);
+
+/* Visit the rows of the value references in order (each checked: its kind, not an output if set), the k-th value
+ * with the k-th row; the worst status, the visits stopped at the first fmi3Error. */
+static fmi3Status visit_rows(Instance *inst, const fmi3ValueReference vr[], size_t nvr, size_t nValues, rg3_kind kind,
+                             int set, RowVisit visit, Values values)
 {
-    Instance *inst = instance;
     if (elements(vr, nvr) != nValues) {
         return too_few(inst, elements(vr, nvr), nValues);
     }
     fmi3Status status = fmi3OK;
     for (size_t i = 0, k = 0; i < nvr && status != fmi3Error; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_FLOAT64, 1);
+        const rg3_variable *var = group(inst, vr[i], kind, set);
         if (var == NULL) {
             return fmi3Error;
         }
         for (int e = 0; e < var->count && status != fmi3Error; e++, k++) {
-            char why[RG_WHY_SIZE];
-            rg_verdict v = rg_model_set_real(&inst->model, &RG_VARIABLES[var->first_row + e], values[k], why);
-            fmi3Status one = verdict(inst, v, why);
+            fmi3Status one = visit(inst, &RG_VARIABLES[var->first_row + e], values, k);
             status = one > status ? one : status;
         }
     }
     return status;
 }
 
+static fmi3Status get_real(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    values.get_real[k] = rg_model_get_real(&inst->model, row);
+    return fmi3OK;
+}
+
+static fmi3Status set_real(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    char why[RG_WHY_SIZE];
+    return verdict(inst, rg_model_set_real(&inst->model, row, values.set_real[k], why), why);
+}
+
+static fmi3Status get_flag(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    values.get_flag[k] = rg_model_get_flag(&inst->model, row) != 0;
+    return fmi3OK;
+}
+
+static fmi3Status set_flag(Instance *inst, const rg_variable *row, Values values, size_t k)
+{
+    char why[RG_WHY_SIZE];
+    return verdict(inst, rg_model_set_flag(&inst->model, row, values.set_flag[k], why), why);
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
+                          size_t nValues)
+{
+    return visit_rows(instance, vr, nvr, nValues, RG3_FLOAT64, 0, get_real, (Values){.get_real = values});
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 values[],
+                          size_t nValues)
+{
+    return visit_rows(instance, vr, nvr, nValues, RG3_FLOAT64, 1, set_real, (Values){.set_real = values});
+}
+
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nValues)
 {
-    Instance *inst = instance;
-    if (elements(vr, nvr) != nValues) {
-        return too_few(inst, elements(vr, nvr), nValues);
-    }
-    for (size_t i = 0; i < nvr; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_BOOLEAN, 0);
-        if (var == NULL) {
-            return fmi3Error;
-        }
-        values[i] = rg_model_get_flag(&inst->model, &RG_VARIABLES[var->first_row]) != 0;
-    }
-    return fmi3OK;
+    return visit_rows(instance, vr, nvr, nValues, RG3_BOOLEAN, 0, get_flag, (Values){.get_flag = values});
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Boolean values[],
                           size_t nValues)
 {
-    Instance *inst = instance;
-    if (elements(vr, nvr) != nValues) {
-        return too_few(inst, elements(vr, nvr), nValues);
-    }
-    for (size_t i = 0; i < nvr; i++) {
-        const rg3_variable *var = group(inst, vr[i], RG3_BOOLEAN, 1);
-        char why[RG_WHY_SIZE];
-        if (var == NULL) {
-            return fmi3Error;
-        }
-        if (verdict(inst, rg_model_set_flag(&inst->model, &RG_VARIABLES[var->first_row], values[i], why), why) != fmi3OK) {
-            return fmi3Error;
-        }
-    }
-    return fmi3OK;
+    return visit_rows(instance, vr, nvr, nValues, RG3_BOOLEAN, 1, set_flag, (Values){.set_flag = values});
 }
 
 /* The structural parameters (array sizes) are compiled in: they read back, and can be "set" to themselves. */
@@ -390,7 +393,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
     return nvr == 0 ? fmi3OK : refuse(instance, "this FMU has no clocks");
 }
 
-/* ---- FMU state (rail_model.c keeps it: the same bytes as the FMI 2.0 layer's) -------------------- */
+/* ---- FMU state (the model keeps it: the same bytes as the FMI 2.0 layer's) ---------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state)
 {
     free(*state);
