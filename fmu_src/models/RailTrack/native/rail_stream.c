@@ -110,6 +110,8 @@ void rg_stream_free(rg_stream *s)
     free(s->standing_x);
     free(s->standing_bay);
     free(s->standing_rows);
+    free(s->standing_receiver_rows);
+    free(s->standing_pairs);
     rg_far_free(&s->far);
     memset(s, 0, sizeof *s);
 }
@@ -320,10 +322,14 @@ typedef struct {
     double distance[SEGMENT_LAGS + 4], taper[SEGMENT_LAGS + 4], loaded[SEGMENT_LAGS + 4];
 } segment;
 
-/* The tables of lags 0..stride-1: the kernel's full ones, or the compact near ones (lags < L). */
+/* The tables of lags 0..stride-1: the kernel's full ones, or the compact near ones (lags < L); for a standing
+ * receiver also its own support rows (rg_stream.standing_receiver_rows, NULL: none), whose column of a table lag is
+ * `column` more (0 for the near lags, L for the pole table's). */
 typedef struct {
     const double *support, *reference;
     int64_t stride;
+    const double *receiver_rows;
+    int64_t column;
 } lag_table;
 
 /* The reference table's values column[c][lane] (lanes: 4 lags from lag i of the segment) at the 4 nodes from each
@@ -397,6 +403,29 @@ RG_HOT double run_support(const rg_kernel *k, const lag_table *t, const double *
     return RG_SUM4(lanes);
 }
 
+/* run_support at a standing receiver from its own rows (summed over its stencil already; row a: source node a of
+ * the block, span apart): sum_l taper(l) sum_a (F wp_a)(l) R_a[l], whole vectors as run_support. */
+RG_HOT double run_receiver_rows(const rg_kernel *k, const double *block, const double *scaled, const double *taper,
+                                int64_t len)
+{
+    int64_t span = k->near_span, ring = k->n_lags;
+    rg_v4d lanes = RG_SPLAT4(0.0), last = RG_LOAD4(lane_masks[len % 4]);
+    for (int a = 0; a < 4; a++) {
+        const double *row = block + a * span, *f = scaled + a * ring;
+        for (int64_t i = 0; i < len; i += 4) {
+            rg_v4d loads = RG_LOAD4(f + i);
+            if (taper != NULL) {
+                loads *= RG_LOAD4(taper + i);
+            }
+            if (i + 4 > len) {
+                loads *= last;
+            }
+            lanes += loads * RG_LOAD4(row + i);
+        }
+    }
+    return RG_SUM4(lanes);
+}
+
 /* The support part of the segment's lags i..end-1, on one source stencil in range. */
 RG_HOT double run_total(const rg_kernel *k, const lag_table *t, const rg_point *r, const segment *g, int64_t i,
                         int64_t end)
@@ -404,6 +433,11 @@ RG_HOT double run_total(const rg_kernel *k, const lag_table *t, const rg_point *
     int64_t offset = r->bay - g->bay[i];
     if (offset < -k->bays || offset > k->bays) {
         return 0.0;
+    }
+    if (t->receiver_rows != NULL) {
+        const double *block = t->receiver_rows + ((offset + k->bays) * k->nodes + g->first[i]) * k->near_span +
+                              t->column + g->l0 + i;
+        return run_receiver_rows(k, block, g->scaled + i, g->untapered ? NULL : g->taper + i, end - i);
     }
     int64_t corner = ((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first; /* of the 4 x 4 block */
     const double *block = t->support + corner * t->stride + g->l0 + i;
@@ -510,36 +544,64 @@ RG_HOT double segments_sum(const rg_stream *s, int j, const rg_point *r, int64_t
 
 /* *total = sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source; with the fast
  * method the kernel lags from L on from the pole table (lags below near_span). */
-RG_HOT void pair_sum_body(const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
-                          double *total)
+RG_HOT void pair_sum_body(const rg_stream *s, int j, const rg_point *r, const double *receiver_rows, int64_t lo,
+                          int64_t hi, int64_t lead, double *total)
 {
     const rg_kernel *k = s->kernel;
     int64_t split = s->fast ? k->near_lags - lead : hi;
     split = split < lo ? lo : split > hi ? hi : split;
-    lag_table t = {k->table_support, k->table_reference, k->table_lags};
-    if (split + lead <= k->near_lags) { /* only near lags: the compact tables */
-        t = (lag_table){k->near_support, k->near_reference, k->near_lags};
+    lag_table t = {k->table_support, k->table_reference, k->table_lags, NULL, 0};
+    if (split + lead <= k->near_lags) { /* only near lags: the compact tables (or the receiver's own rows) */
+        t = (lag_table){k->near_support, k->near_reference, k->near_lags, receiver_rows, 0};
     }
-    lag_table poles = {k->pole_support, NULL, k->near_span - k->near_lags};
+    lag_table poles = {k->pole_support, NULL, k->near_span - k->near_lags, receiver_rows, k->near_lags};
     *total = segments_sum(s, j, r, lo, split, lead, &t, 0) +
              segments_sum(s, j, r, split, hi, lead - k->near_lags, &poles, 1);
 }
 
-RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead, double *total),
-            (s, j, r, lo, hi, lead, total), s->kernel->wide)
+RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const rg_point *r, const double *receiver_rows, int64_t lo,
+                       int64_t hi, int64_t lead, double *total), (s, j, r, receiver_rows, lo, hi, lead, total),
+            s->kernel->wide)
 
 /* ---- sources that stand still (rg_stream_stand_still) --------------------------------------------- */
+/* Row (offset, y) of source j's rows, or with `seen` the row (offset, p) of receiver j's: the kernel's support rows
+ * (offset, node p of the source, node y of the receiver) summed over j's stencil at its end, near lags then the
+ * pole table's. */
+static void stencil_summed_rows(const rg_kernel *k, const double *wp, int64_t first, int seen, double *rows)
+{
+    int64_t offsets = 2 * k->bays + 1, nn = k->nodes, span = k->near_span, near = k->near_lags, poles = span - near;
+    for (int64_t o = 0; o < offsets; o++) {
+        for (int64_t other = 0; other < nn; other++) {
+            double *row = rows + (o * nn + other) * span;
+            for (int a = 0; a < 4; a++) {
+                int64_t block = seen ? (o * nn + other) * nn + first + a : (o * nn + first + a) * nn + other;
+                for (int64_t l = 0; l < near; l++) {
+                    row[l] += wp[a] * k->near_support[block * near + l];
+                }
+                for (int64_t l = 0; l < poles; l++) {
+                    row[near + l] += wp[a] * k->pole_support[block * poles + l];
+                }
+            }
+        }
+    }
+}
+
+static double standing_value(const rg_stream *s, int j, const rg_point *r, int64_t lag);
+
 int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
 {
     const rg_kernel *k = s->kernel;
     if (!s->fast || standing <= 0) {
         return 0;
     }
-    int64_t offsets = 2 * k->bays + 1, nn = k->nodes, span = k->near_span, near = k->near_lags, poles = span - near;
+    size_t rows = (size_t)((2 * k->bays + 1) * k->nodes * k->near_span), span = (size_t)k->near_span;
     s->standing_x = malloc((size_t)standing * sizeof(double));
     s->standing_bay = malloc((size_t)standing * sizeof(int64_t));
-    s->standing_rows = calloc((size_t)standing * (size_t)(offsets * nn * span), sizeof(double));
-    if (s->standing_x == NULL || s->standing_bay == NULL || s->standing_rows == NULL) {
+    s->standing_rows = calloc((size_t)standing * rows, sizeof(double));
+    s->standing_receiver_rows = calloc((size_t)standing * rows + RG_TABLE_PADDING, sizeof(double));
+    s->standing_pairs = calloc((size_t)(standing * standing) * span, sizeof(double));
+    if (s->standing_x == NULL || s->standing_bay == NULL || s->standing_rows == NULL ||
+        s->standing_receiver_rows == NULL || s->standing_pairs == NULL) {
         return -1;
     }
     s->standing = standing;
@@ -551,18 +613,15 @@ int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
         double wp[4];
         s->standing_x[j] = positions[j];
         rg_bay_stencil(k, positions[j], &s->standing_bay[j], &first, wp);
-        for (int64_t o = 0; o < offsets; o++) {
-            for (int64_t y = 0; y < nn; y++) {
-                double *row = s->standing_rows + ((j * offsets + o) * nn + y) * span;
-                for (int a = 0; a < 4; a++) {
-                    int64_t block = (o * nn + first + a) * nn + y; /* rows (offset, source node, receiver node) */
-                    for (int64_t l = 0; l < near; l++) {
-                        row[l] += wp[a] * k->near_support[block * near + l];
-                    }
-                    for (int64_t l = 0; l < poles; l++) {
-                        row[near + l] += wp[a] * k->pole_support[block * poles + l];
-                    }
-                }
+        stencil_summed_rows(k, wp, first, 0, s->standing_rows + j * rows);
+        stencil_summed_rows(k, wp, first, 1, s->standing_receiver_rows + j * rows);
+    }
+    for (int i = 0; i < standing; i++) {
+        rg_point at = rg_point_at(k, positions[i]);
+        for (int j = 0; j < standing; j++) {
+            for (size_t lag = 0; lag < span; lag++) {
+                s->standing_pairs[((size_t)i * (size_t)standing + (size_t)j) * span + lag] =
+                    standing_value(s, s->n - standing + j, &at, (int64_t)lag);
             }
         }
     }
@@ -663,26 +722,81 @@ RG_HOT void standing_sum_body(const rg_stream *s, int j, const rg_point *r, int6
 RG_DISPATCH(standing_sum, (const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
                            double *total), (s, j, r, lo, hi, lead, total), s->kernel->wide)
 
-/* K_lag (lag < L) of standing source j at receiver r, as rg_point_value. */
+/* K_lag (lag < near_span) of standing source j at receiver r: as rg_point_value below L, as the pole table from L. */
 static double standing_value(const rg_stream *s, int j, const rg_point *r, int64_t lag)
 {
     const rg_kernel *k = s->kernel;
     int index = j - (s->n - s->standing), reference;
-    int64_t f = 0;
+    int64_t f = 0, span = k->near_span, near = k->near_lags;
     double wr[4], distance = fabs(r->x - s->standing_x[index]), taper = standing_taper(k, distance, &reference, &f, wr);
-    const double *rows = standing_rows_at(s, index, r), *ref = k->near_reference + f * k->near_lags + lag;
-    int64_t span = k->near_span, near = k->near_lags;
-    double total = reference ? wr[0] * ref[0] + wr[1] * ref[near] + wr[2] * ref[2 * near] + wr[3] * ref[3 * near] : 0.0;
+    const double *rows = standing_rows_at(s, index, r), *ref = k->near_reference + f * near + lag;
+    double total = 0.0;
     if (rows != NULL) {
-        total += r->weights[0] * rows[lag] + r->weights[1] * rows[span + lag] + r->weights[2] * rows[2 * span + lag] +
-                 r->weights[3] * rows[3 * span + lag];
+        total = r->weights[0] * rows[lag] + r->weights[1] * rows[span + lag] + r->weights[2] * rows[2 * span + lag] +
+                r->weights[3] * rows[3 * span + lag];
+    }
+    if (lag >= near) {
+        return total;
+    }
+    if (reference) {
+        total += wr[0] * ref[0] + wr[1] * ref[near] + wr[2] * ref[2 * near] + wr[3] * ref[3 * near];
     }
     return total * taper;
 }
 
+/* sum over stream lags lo..hi-1 of K_{lag + lead} from standing source j to standing receiver i, F_j: one dot
+ * product with their kernel. */
+RG_HOT void standing_pair_sum_body(const rg_stream *s, int i, int j, int64_t lo, int64_t hi, int64_t lead, double *total)
+{
+    int64_t m = s->kernel->n_lags, span = s->kernel->near_span;
+    int first = s->n - s->standing;
+    const double *kernel = s->standing_pairs + ((int64_t)(i - first) * s->standing + (j - first)) * span + lead;
+    rg_v4d lanes = RG_SPLAT4(0.0);
+    double tail = 0.0;
+    for (int64_t lag = lo; lag < hi;) { /* in runs of ring slots that do not wrap */
+        int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag, i0 = 0;
+        const double *force = s->force + j * m + slot, *column = kernel + lag;
+        for (; i0 + 4 <= count; i0 += 4) {
+            lanes += RG_LOAD4(force + i0) * RG_LOAD4(column + i0);
+        }
+        for (; i0 < count; i0++) {
+            tail += force[i0] * column[i0];
+        }
+        lag += count;
+    }
+    *total = RG_SUM4(lanes) + tail;
+}
+
+RG_DISPATCH(standing_pair_sum, (const rg_stream *s, int i, int j, int64_t lo, int64_t hi, int64_t lead, double *total),
+            (s, i, j, lo, hi, lead, total), s->kernel->wide)
+
 static int is_standing(const rg_stream *s, int j)
 {
     return j >= s->n - s->standing;
+}
+
+/* Whether receiver r (of receivers[], the first n the sources' own) is a standing source's, where it stands. */
+static int is_standing_receiver(const rg_stream *s, int r, double x)
+{
+    return r < s->n && is_standing(s, r) && x == s->standing_x[r - (s->n - s->standing)];
+}
+
+/* K_lag from standing source j at receiver i (at r): their kernel if i stands too, else standing_value. */
+static double standing_column(const rg_stream *s, int i, int j, const rg_point *r, int64_t lag)
+{
+    if (!is_standing_receiver(s, i, r->x)) {
+        return standing_value(s, j, r, lag);
+    }
+    int first = s->n - s->standing;
+    return s->standing_pairs[((int64_t)(i - first) * s->standing + (j - first)) * s->kernel->near_span + lag];
+}
+
+/* A standing receiver's own rows (rg_stream.standing_receiver_rows). */
+static const double *receiver_rows_of(const rg_stream *s, int r)
+{
+    const rg_kernel *k = s->kernel;
+    size_t rows = (size_t)((2 * k->bays + 1) * k->nodes * k->near_span);
+    return s->standing_receiver_rows + (size_t)(r - (s->n - s->standing)) * rows;
 }
 
 /* Where source j's samples at stream lags lo..hi-1 lie: the newest one's position and, once found, the least and the
@@ -759,14 +873,19 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
     }
     for (int r = 0; r < n_receivers; r++) {
         rg_point at_r = rg_point_at(s->kernel, receivers[r]); /* its stencil, once for all sources */
+        int standing_r = is_standing_receiver(s, r, receivers[r]);
         out[r] = s->fast ? rg_far_values(&s->far, r, receivers[r], later, leaving_position, moving_force) : 0.0;
         for (int j = 0; j < s->n; j++) {
             if ((s->cross_coupling || r >= s->n || r == j) && reaches(s, &at_r, &extents[j])) {
                 double total;
                 if (is_standing(s, j)) {
-                    standing_sum(s, j, &at_r, lo, table_hi, lead, &total);
+                    if (standing_r) {
+                        standing_pair_sum(s, r, j, lo, table_hi, lead, &total);
+                    } else {
+                        standing_sum(s, j, &at_r, lo, table_hi, lead, &total);
+                    }
                 } else {
-                    pair_sum(s, j, &at_r, lo, table_hi, lead, &total);
+                    pair_sum(s, j, &at_r, standing_r ? receiver_rows_of(s, r) : NULL, lo, table_hi, lead, &total);
                 }
                 for (int64_t lag = pole_lo; lag < hi; lag++) {
                     pole_weights(s, lag, sample_count(s, lag, (double)s->interval), (double)lead, weight);
@@ -855,9 +974,9 @@ void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c
     for (int i = 0; i < n; i++) {
         for (int j = 0; j < n; j++) {
             int kept = s->cross_coupling || i == j, standing = is_standing(s, j);
-            c0[i * n + j] = !kept ? 0.0 : standing ? standing_value(s, j, &ahead_at[i], 0)
+            c0[i * n + j] = !kept ? 0.0 : standing ? standing_column(s, i, j, &ahead_at[i], 0)
                                                    : rg_point_value(s->kernel, 0, &ahead_at[i], &ahead_at[j]);
-            c1[i * n + j] = !kept ? 0.0 : standing ? standing_value(s, j, &ahead_at[i], 1)
+            c1[i * n + j] = !kept ? 0.0 : standing ? standing_column(s, i, j, &ahead_at[i], 1)
                                                    : rg_point_value(s->kernel, 1, &ahead_at[i], &now_at[j]);
         }
     }

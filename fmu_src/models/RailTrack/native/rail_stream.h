@@ -37,17 +37,20 @@ typedef struct {
     double *standing_x;    /* [standing]: where they stand, m */
     int64_t *standing_bay; /* [standing]: their bays */
     double *standing_rows; /* [standing][2B+1][J+1][near_span]: their support rows (rg_stream_stand_still) */
+    double *standing_receiver_rows; /* [standing][2B+1][J+1][near_span] (+ padding): the same, seen from them */
+    double *standing_pairs;         /* [standing][standing][near_span]: the kernel from one to another */
 } rg_stream;
 
 /* Allocate a stream for n contacts and the observers (m); 0 on success. */
 int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, const double *observers,
                    int cross_coupling, int fast);
 void rg_stream_free(rg_stream *s);
-/* The last `standing` sources stand still at positions (m) for good (their samples' positions must stay these):
- * with the fast method their near lags are summed from tables of their own, the kernel's support rows summed over
- * their stencil for every bay offset and receiver node (the near lags, then the pole table's), so a pair costs a
- * few dot products over lags instead of a stencil per lag. The same kernel values, summed in another order. 0, or
- * -1 out of memory. */
+/* The last `standing` sources stand still at positions (m) for good (their samples' positions must stay these),
+ * and receivers 0..n-1 at their positions are theirs: with the fast method their near lags are summed from tables
+ * of their own, the kernel's support rows summed over their stencil for every bay offset and node of the other
+ * end (the near lags, then the pole table's), as sources and as receivers, and from one to another the kernel
+ * itself; a pair then costs a few dot products over lags (one between two of them) instead of a stencil per lag.
+ * The same kernel values, summed in another order. 0, or -1 out of memory. */
 int rg_stream_stand_still(rg_stream *s, int standing, const double *positions);
 
 /* Reset the history: the forces (N) have acted for ever at the positions (m) (static) or never (rail at
