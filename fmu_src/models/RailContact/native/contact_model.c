@@ -27,6 +27,7 @@ int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
             rg_model_free(m);
             return -1;
         }
+        m->streams[k].observers_only = k > 0; /* a sleeper quantity's: only its values at the sleepers are read */
         far_values += m->streams[k].far.count;
     }
     if (far_values != (size_t)RG_FAR_VALUES || /* else the configuration's state layout is not this model's */

@@ -56,6 +56,7 @@ int rg_model_init(rg_model *m, const rg_kernel *const kernels[])
             rg_model_free(m);
             return -1;
         }
+        stream_of(m, i)->observers_only = i > 0; /* a quantity's: only its observers' values are outputs */
         far_values += stream_of(m, i)->far.count;
     }
     if (far_values != (size_t)RG_FAR_VALUES) { /* the configuration's state layout is not this model's */

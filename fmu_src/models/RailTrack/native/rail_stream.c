@@ -872,6 +872,10 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
         extents[j] = source_extent(s, j, lo, hi);
     }
     for (int r = 0; r < n_receivers; r++) {
+        if (r < s->n && s->observers_only) {
+            out[r] = 0.0;
+            continue;
+        }
         rg_point at_r = rg_point_at(s->kernel, receivers[r]); /* its stencil, once for all sources */
         int standing_r = is_standing_receiver(s, r, receivers[r]);
         out[r] = s->fast ? rg_far_values(&s->far, r, receivers[r], later, leaving_position, moving_force) : 0.0;

@@ -33,6 +33,7 @@ typedef struct {
     double *anchor;        /* [2][n]: (force, position) at the last communication point */
     int fast;              /* 1: the fast method (far field in `far`), 0: exact */
     rg_far far;            /* receivers: the contacts, then the observers */
+    int observers_only;    /* 1: its values at the contacts are never read (a quantity stream's): not evaluated, 0 */
     int standing;          /* the last `standing` sources stand still (rg_stream_stand_still; fast method only) */
     double *standing_x;    /* [standing]: where they stand, m */
     int64_t *standing_bay; /* [standing]: their bays */
