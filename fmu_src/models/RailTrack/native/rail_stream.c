@@ -377,6 +377,19 @@ RG_HOT double reference_sum(const rg_kernel *k, const lag_table *t, const segmen
 static const double lane_masks[4][4] = {{1.0, 1.0, 1.0, 1.0}, {1.0, 0.0, 0.0, 0.0}, {1.0, 1.0, 0.0, 0.0},
                                         {1.0, 1.0, 1.0, 0.0}};
 
+/* The scaled forces of lags i..i+3 of a run of len, times the taper (NULL: 1), lanes past the run masked off. */
+RG_HOT void run_loads(const double *f, const double *taper, int64_t i, int64_t len, const rg_v4d *last,
+                      rg_v4d *loads)
+{
+    *loads = RG_LOAD4(f + i);
+    if (taper != NULL) {
+        *loads *= RG_LOAD4(taper + i);
+    }
+    if (i + 4 > len) {
+        *loads *= *last;
+    }
+}
+
 /* Support part of `len` lags on one source stencil from `block` (the table at its first node pair and
  * first lag): sum_l taper(l) sum_a (F wp_a)(l) sum_b wy_b T[a][b][l] (taper NULL: 1). Whole vectors: the last one
  * reads up to 3 lags past the run (finite values of the ring, the table, or their zero padding) and masks them. */
@@ -389,13 +402,8 @@ RG_HOT double run_support(const rg_kernel *k, const lag_table *t, const double *
     for (int a = 0; a < 4; a++) {
         const double *r0 = block + a * nn * m, *r1 = r0 + m, *r2 = r1 + m, *r3 = r2 + m, *f = scaled + a * ring;
         for (int64_t i = 0; i < len; i += 4) {
-            rg_v4d loads = RG_LOAD4(f + i);
-            if (taper != NULL) {
-                loads *= RG_LOAD4(taper + i);
-            }
-            if (i + 4 > len) {
-                loads *= last;
-            }
+            rg_v4d loads;
+            run_loads(f, taper, i, len, &last, &loads);
             lanes += loads * (w0 * RG_LOAD4(r0 + i) + w1 * RG_LOAD4(r1 + i) + w2 * RG_LOAD4(r2 + i) +
                               w3 * RG_LOAD4(r3 + i));
         }
@@ -413,13 +421,8 @@ RG_HOT double run_receiver_rows(const rg_kernel *k, const double *block, const d
     for (int a = 0; a < 4; a++) {
         const double *row = block + a * span, *f = scaled + a * ring;
         for (int64_t i = 0; i < len; i += 4) {
-            rg_v4d loads = RG_LOAD4(f + i);
-            if (taper != NULL) {
-                loads *= RG_LOAD4(taper + i);
-            }
-            if (i + 4 > len) {
-                loads *= last;
-            }
+            rg_v4d loads;
+            run_loads(f, taper, i, len, &last, &loads);
             lanes += loads * RG_LOAD4(row + i);
         }
     }
