@@ -14,9 +14,15 @@ static int64_t slot_of(const rg_stream *s, int64_t lag)
 
 static void update_stencil(rg_stream *s, int j, int64_t slot)
 {
-    int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot;
+    int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot, index = j - (s->n - s->standing);
     double weights[4];
-    rg_bay_stencil(s->kernel, s->position[at], &s->bay[at], &s->first[at], weights);
+    if (index >= 0 && s->position[at] == s->standing_x[index]) { /* a standing source: its stencil, once */
+        s->bay[at] = s->standing_bay[index];
+        s->first[at] = s->standing_first[index];
+        memcpy(weights, s->standing_weights + 4 * index, sizeof weights);
+    } else {
+        rg_bay_stencil(s->kernel, s->position[at], &s->bay[at], &s->first[at], weights);
+    }
     for (int a = 0; a < 4; a++) {
         s->scaled[(4 * j + a) * m + slot] = s->force[at] * weights[a];
     }
@@ -109,6 +115,8 @@ void rg_stream_free(rg_stream *s)
     free(s->anchor);
     free(s->standing_x);
     free(s->standing_bay);
+    free(s->standing_first);
+    free(s->standing_weights);
     free(s->standing_rows);
     free(s->standing_receiver_rows);
     free(s->standing_pairs);
@@ -182,8 +190,9 @@ static double sample_count(const rg_stream *s, int64_t lag, double span)
  * (a standing load, the static start) goes in as one sample with the run's summed weight. */
 static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, double span)
 {
-    int64_t m = s->kernel->n_lags;
-    double weight[2 * RG_MAX_POLES];
+    int64_t m = s->kernel->n_lags, poles = 2 * s->kernel->n_poles;
+    double weight[2 * RG_MAX_POLES], single[RG_FAR_BATCH][2 * RG_MAX_POLES]; /* a lag's single-sample weights */
+    int64_t single_done = 0; /* bit l - lo: single[l - lo] holds lag l's (the same for every source) */
     for (int j = 0; j < s->n; j++) {
         double count = 0.0;
         for (int64_t lag = hi - 1; lag >= lo; lag--) {
@@ -195,7 +204,15 @@ static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, doub
                     continue; /* the run goes on */
                 }
             }
-            pole_weights(s, lag, count, shift, weight);
+            if (count == 1.0 && lag - lo < RG_FAR_BATCH) {
+                if (!(single_done >> (lag - lo) & 1)) {
+                    pole_weights(s, lag, 1.0, shift, single[lag - lo]);
+                    single_done |= (int64_t)1 << (lag - lo);
+                }
+                memcpy(weight, single[lag - lo], (size_t)poles * sizeof(double));
+            } else {
+                pole_weights(s, lag, count, shift, weight);
+            }
             rg_far_absorb(&s->far, j, s->position[at], s->force[at], weight);
             count = 0.0;
         }
@@ -600,10 +617,13 @@ int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
     size_t rows = (size_t)((2 * k->bays + 1) * k->nodes * k->near_span), span = (size_t)k->near_span;
     s->standing_x = malloc((size_t)standing * sizeof(double));
     s->standing_bay = malloc((size_t)standing * sizeof(int64_t));
+    s->standing_first = malloc((size_t)standing * sizeof(int64_t));
+    s->standing_weights = malloc((size_t)(4 * standing) * sizeof(double));
     s->standing_rows = calloc((size_t)standing * rows, sizeof(double));
     s->standing_receiver_rows = calloc((size_t)standing * rows + RG_TABLE_PADDING, sizeof(double));
     s->standing_pairs = calloc((size_t)(standing * standing) * span, sizeof(double));
-    if (s->standing_x == NULL || s->standing_bay == NULL || s->standing_rows == NULL ||
+    if (s->standing_x == NULL || s->standing_bay == NULL || s->standing_first == NULL ||
+        s->standing_weights == NULL || s->standing_rows == NULL ||
         s->standing_receiver_rows == NULL || s->standing_pairs == NULL) {
         return -1;
     }
@@ -612,12 +632,11 @@ int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
         return -1;
     }
     for (int j = 0; j < standing; j++) {
-        int64_t first;
-        double wp[4];
+        double *wp = s->standing_weights + 4 * j;
         s->standing_x[j] = positions[j];
-        rg_bay_stencil(k, positions[j], &s->standing_bay[j], &first, wp);
-        stencil_summed_rows(k, wp, first, 0, s->standing_rows + j * rows);
-        stencil_summed_rows(k, wp, first, 1, s->standing_receiver_rows + j * rows);
+        rg_bay_stencil(k, positions[j], &s->standing_bay[j], &s->standing_first[j], wp);
+        stencil_summed_rows(k, wp, s->standing_first[j], 0, s->standing_rows + j * rows);
+        stencil_summed_rows(k, wp, s->standing_first[j], 1, s->standing_receiver_rows + j * rows);
     }
     for (int i = 0; i < standing; i++) {
         rg_point at = rg_point_at(k, positions[i]);
@@ -802,6 +821,39 @@ static const double *receiver_rows_of(const rg_stream *s, int r)
     return s->standing_receiver_rows + (size_t)(r - (s->n - s->standing)) * rows;
 }
 
+/* K_lag (lag < L) of a moving source (at its stencil `source`) at standing receiver i (at r), from i's own rows:
+ * as rg_point_value. */
+static double standing_receiver_value(const rg_stream *s, int i, const rg_point *r, const rg_point *source,
+                                      int64_t lag)
+{
+    const rg_kernel *k = s->kernel;
+    double distance = fabs(r->x - source->x);
+    if (!(distance <= k->influence_range)) {
+        return 0.0;
+    }
+    double total = rg_reference_value(k, lag, distance);
+    int64_t offset = r->bay - source->bay, span = k->near_span;
+    if (offset >= -k->bays && offset <= k->bays) {
+        const double *rows = receiver_rows_of(s, i) + ((offset + k->bays) * k->nodes + source->first) * span + lag;
+        total += source->weights[0] * rows[0] + source->weights[1] * rows[span] + source->weights[2] * rows[2 * span] +
+                 source->weights[3] * rows[3 * span];
+    }
+    return total * rg_range_taper(k, distance);
+}
+
+/* K_lag (lag < L) from source j (at `source`) at receiver i (at r): from the standing ones' tables where one
+ * stands, else rg_point_value. */
+static double coupling_value(const rg_stream *s, int i, int j, const rg_point *r, const rg_point *source, int64_t lag)
+{
+    if (is_standing(s, j)) {
+        return standing_column(s, i, j, r, lag);
+    }
+    if (is_standing_receiver(s, i, r->x)) {
+        return standing_receiver_value(s, i, r, source, lag);
+    }
+    return rg_point_value(s->kernel, lag, r, source);
+}
+
 /* Where source j's samples at stream lags lo..hi-1 lie: the newest one's position and, once found, the least and the
  * largest (m; no samples: newest NaN, least inf, most -inf). */
 typedef struct {
@@ -980,11 +1032,9 @@ void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c
     }
     for (int i = 0; i < n; i++) {
         for (int j = 0; j < n; j++) {
-            int kept = s->cross_coupling || i == j, standing = is_standing(s, j);
-            c0[i * n + j] = !kept ? 0.0 : standing ? standing_column(s, i, j, &ahead_at[i], 0)
-                                                   : rg_point_value(s->kernel, 0, &ahead_at[i], &ahead_at[j]);
-            c1[i * n + j] = !kept ? 0.0 : standing ? standing_column(s, i, j, &ahead_at[i], 1)
-                                                   : rg_point_value(s->kernel, 1, &ahead_at[i], &now_at[j]);
+            int kept = s->cross_coupling || i == j;
+            c0[i * n + j] = kept ? coupling_value(s, i, j, &ahead_at[i], &ahead_at[j], 0) : 0.0;
+            c1[i * n + j] = kept ? coupling_value(s, i, j, &ahead_at[i], &now_at[j], 1) : 0.0;
         }
     }
 }

@@ -36,7 +36,8 @@ typedef struct {
     int observers_only;    /* 1: its values at the contacts are never read (a quantity stream's): not evaluated, 0 */
     int standing;          /* the last `standing` sources stand still (rg_stream_stand_still; fast method only) */
     double *standing_x;    /* [standing]: where they stand, m */
-    int64_t *standing_bay; /* [standing]: their bays */
+    int64_t *standing_bay, *standing_first; /* [standing]: their stencils' bays and first nodes */
+    double *standing_weights;               /* [standing][4]: and weights */
     double *standing_rows; /* [standing][2B+1][J+1][near_span]: their support rows (rg_stream_stand_still) */
     double *standing_receiver_rows; /* [standing][2B+1][J+1][near_span] (+ padding): the same, seen from them */
     double *standing_pairs;         /* [standing][standing][near_span]: the kernel from one to another */
