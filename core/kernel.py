@@ -76,6 +76,14 @@ SLEEPER_QUANTITIES = ("Q_pad", "Q_ballast", "z_sleeper")
 OBSERVER_QUANTITIES = ("v", "a", "M")
 #: how kernels of the other quantities are tabulated (part of their cache key): 2, time derivatives as lag derivatives
 QUANTITY_RULE = 2
+#: the rail's velocity and acceleration: lag derivatives of a displacement kernel whose reference part takes the near
+#: band (KernelSettings.near_band) near the source; their rule (cache key) is 3: third-order lag differences, near band
+TIME_DERIVATIVES = ("v", "a")
+TIME_DERIVATIVE_RULE = 3
+#: near lags by quantity, in multiples of near_time's (part of rule 3): the acceleration's far field (a second lag
+#: derivative, of the band edge's ringing too) is fitted from 1.6 ms on at the defaults (from 0.8 ms its moving-load
+#: response is 5 % off, 2 % from 1.6 ms: docs/sleepers-and-defects.md, observer quantities)
+NEAR_TIME_FACTORS = {"a": 2}
 FILE_MAGIC = b"RGKERNEL"
 FILE_VERSION = 3  # RG_KERNEL_VERSION in rail_kernel.h
 #: magic, version, metadata bytes, (M, rank, 2B+1, H, J+1, reference rank, Jr+1, poles Q, near lags L), d, dt,
@@ -107,6 +115,10 @@ class KernelSettings:
     near_time: float = 0.8e-3  # s: the near lags (32 at 25 us; 1.25e-3: 24 % more instructions a step)
     far_modes: int | None = None  # ESPRIT modes of the far-field fit (poles: half); None: scaled with the band
     quantity: str = "w"  # what the receivers read (KERNEL_QUANTITIES): the receptance times its transfer function
+    #: Hz: the band of the v and a kernels' reference part near the source (kernel_build.NEAR_FIELD), where a passing
+    #: load's shear kink lives; None: the widest band dt allows (NYQUIST_FRACTION of its Nyquist frequency, on the df
+    #: grid); the other quantities take f_max throughout (docs/sleepers-and-defects.md, observer quantities)
+    near_f_max: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("dt", "memory", "influence_range", "f_max", "df", "grid_step", "reference_step"):
@@ -129,6 +141,10 @@ class KernelSettings:
         if not self.f_max <= NYQUIST_FRACTION / (2 * self.dt):
             raise ValueError(f"f_max ({self.f_max:g} Hz) must be at most {NYQUIST_FRACTION:g} of the Nyquist frequency "
                              f"of dt ({1 / (2 * self.dt):g} Hz): lower --f-max or take a shorter --dt")
+        if self.near_f_max is not None and not (isinstance(self.near_f_max, (int, float)) and
+                                                self.f_max <= self.near_f_max <= NYQUIST_FRACTION / (2 * self.dt)):
+            raise ValueError(f"near_f_max must be a band from f_max ({self.f_max:g} Hz) to {NYQUIST_FRACTION:g} of the "
+                             f"Nyquist frequency of dt ({1 / (2 * self.dt):g} Hz), got {self.near_f_max!r}")
 
     @property
     def n_lags(self) -> int:
@@ -144,9 +160,22 @@ class KernelSettings:
         return min(256, 2 * math.ceil(MODES_PER_KHZ * self.f_max / 2000.0))
 
     @property
+    def near_band(self) -> float | None:
+        """Hz: the band of the reference part near the source for the rail's v and a (TIME_DERIVATIVES): near_f_max,
+        or the widest multiple of df up to NYQUIST_FRACTION of dt's Nyquist frequency (at least f_max); None for the
+        other quantities (f_max throughout)."""
+        if self.quantity not in TIME_DERIVATIVES:
+            return None
+        if self.near_f_max is not None:
+            return float(self.near_f_max)
+        widest = self.df * math.floor(NYQUIST_FRACTION / (2 * self.dt) / self.df * (1 + 1e-12))
+        return max(float(widest), self.f_max)
+
+    @property
     def near_lags(self) -> int:
-        """L = near_time / dt (rounded): the lags the fast method convolves exactly."""
-        return int(round(self.near_time / self.dt))
+        """L = near_time / dt (rounded; times NEAR_TIME_FACTORS for the acceleration): the lags the fast method
+        convolves exactly."""
+        return int(round(self.near_time * NEAR_TIME_FACTORS.get(self.quantity, 1) / self.dt))
 
     def content_hash(self, track_hash: str) -> str:
         """Hash of track + settings + format: the kernel cache key."""
@@ -154,7 +183,9 @@ class KernelSettings:
         if self.quantity == "w":  # the displacement kernel keeps the key it had before kernels of other quantities
             del settings["quantity"]
         else:
-            settings["quantity_rule"] = QUANTITY_RULE
+            settings["quantity_rule"] = TIME_DERIVATIVE_RULE if self.quantity in TIME_DERIVATIVES else QUANTITY_RULE
+        if self.quantity not in TIME_DERIVATIVES:  # the near band is theirs alone: the others keep their keys
+            del settings["near_f_max"]
         payload = json.dumps({"track": track_hash, "settings": settings, "format": FORMAT_VERSION}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
 

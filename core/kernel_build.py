@@ -14,7 +14,8 @@ import numpy as np
 
 from .free_rail import RESPONSES, beam_on_foundation_receptance
 from .green import Band, green_from_receptance, receptance_with_static
-from .kernel import SLEEPER_QUANTITIES, GreenKernel, KernelSettings, _stencil, expand_arrays, range_taper
+from .kernel import (SLEEPER_QUANTITIES, TIME_DERIVATIVES, GreenKernel, KernelSettings, _stencil, expand_arrays,
+                     range_taper)
 from .receptance import STATIC_HZ
 from .supports import sleeper_quantity_factor, support_stiffness
 from .track import TrackParameters
@@ -27,6 +28,18 @@ ESPRIT_SAMPLES = 1024
 #: m: how far inside its bay a bay's end node reads a quantity that jumps at the sleeper there (the moment: the
 #: support's point moment); the moment's slope (<= 1/2 N m/N per m statically) makes that a 1e-9 relative change
 INSIDE_BAY = 1e-9
+#: m: the reference part of a v or a kernel takes the near band (KernelSettings.near_band) up to NEAR_FIELD from the
+#: source and blends into f_max's over as far again (a cosine in distance). A moving load's shear kink lives at the
+#: source: its part of the receptance is frequency-independent up to c / (2 pi r) (c the shear wave speed, ~2 km/s:
+#: 7 cm at 4.4 kHz), so f_max's band spreads its time over lags 0 .. 1 / f_max, which f_max's one-sided kernel gets
+#: wrong well below f_max; farther out the near band would only add wave fronts the far field's poles cannot fit
+NEAR_FIELD = 0.2
+#: the top fraction of a v or a kernel's bands (f_max's and the near band) over which the receptance is tapered to 0
+#: (a cosine): cut sharply, a band rings at its edge for the whole memory, which the lag derivatives amplify (a: by
+#: (2 pi f)^2) beyond what the far field's poles fit (0.25: the moving load's a 31 % off with the fast method, 0.5: 5 %)
+NEAR_TAPER = 0.5
+#: backward differences by order: the coefficients of K_l, K_(l-1), ... and their divisor (times dt)
+BACKWARD_DIFFERENCES = {2: ((3, -4, 1), 2), 3: ((11, -18, 9, -2), 6)}
 
 
 def _discrete(receptance: np.ndarray, band: Band, settings: KernelSettings) -> np.ndarray:
@@ -142,25 +155,64 @@ def quantity_parts(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> t
     return {"w": (one, 0.0, None), "M": (one, 0.0, None), "v": (zero, 1.0, "w"), "a": (zero, 1.0, "v")}[quantity]
 
 
-def _lag_derivative(table: np.ndarray, dt: float) -> np.ndarray:
-    """d/dt of a discrete kernel (M, ...) along its lags: the second-order backward difference (3 K_l - 4 K_(l-1) +
-    K_(l-2)) / (2 dt) with nothing before lag 0, i.e. what differencing the response's samples gives; the last lag
-    takes what makes the static sum 0 (a load standing for ever moves nothing)."""
-    padded = np.concatenate([np.zeros((2,) + table.shape[1:]), table])
-    derivative = (3 * padded[2:] - 4 * padded[1:-1] + padded[:-2]) / (2 * dt)
+def _lag_derivative(table: np.ndarray, dt: float, order: int) -> np.ndarray:
+    """d/dt of a discrete kernel (M, ...) along its lags: the backward difference of `order` (BACKWARD_DIFFERENCES;
+    2: (3 K_l - 4 K_(l-1) + K_(l-2)) / (2 dt)) with nothing before lag 0, i.e. what differencing the response's samples
+    gives; the last lag takes what makes the static sum 0 (a load standing for ever moves nothing). Its gain at
+    frequency f is 1 + (2 pi f dt)^2 / 3 for order 2 (3.3 % at 2 kHz and 25 us), 1 + O((2 pi f dt)^3) for order 3."""
+    coefficients, divisor = BACKWARD_DIFFERENCES[order]
+    padded = np.concatenate([np.zeros((order,) + table.shape[1:]), table])
+    m = table.shape[0]
+    derivative = sum(c * padded[order - k: order - k + m] for k, c in enumerate(coefficients)) / (divisor * dt)
     derivative[-1] -= derivative.sum(axis=0)
     return derivative
 
 
 def quantity_table(track: TrackParameters, quantity: str, receptance: np.ndarray, band: Band,
                    settings: KernelSettings) -> np.ndarray:
-    """The discrete kernel (M, ...) of `quantity` from its receptance (nf, ...) on the band's grid."""
+    """The discrete kernel (M, ...) of `quantity` from its receptance (nf, ...) on the band's grid; for the rail's v and
+    a (TIME_DERIVATIVES) the band's top NEAR_TAPER tapered to 0 (a cosine)."""
+    if quantity in TIME_DERIVATIVES:
+        top = np.clip((band.frequencies / band.f_max - 1) / NEAR_TAPER + 1, 0, 1)
+        receptance = receptance * (0.5 * (1 + np.cos(np.pi * top))).reshape((-1,) + (1,) * (receptance.ndim - 1))
+    return _quantity_table(track, quantity, receptance, band, settings)
+
+
+def _quantity_table(track: TrackParameters, quantity: str, receptance: np.ndarray, band: Band,
+                    settings: KernelSettings) -> np.ndarray:
+    """:func:`quantity_table` without the taper."""
     factor, coefficient, base = quantity_parts(track, quantity, band.frequencies)
     shape = (-1,) + (1,) * (receptance.ndim - 1)
     table = _discrete(receptance * factor.reshape(shape), band, settings)
     if base is not None:
-        table += coefficient * _lag_derivative(quantity_table(track, base, receptance, band, settings), settings.dt)
+        order = 3 if quantity in TIME_DERIVATIVES else 2
+        table += coefficient * _lag_derivative(_quantity_table(track, base, receptance, band, settings), settings.dt,
+                                               order)
     return table
+
+
+def _reference_over(track: TrackParameters, settings: KernelSettings, band: Band, distance: np.ndarray) -> np.ndarray:
+    """The reference part's discrete kernel (M, *distance.shape) over `band` at distances (m) from the source."""
+    omega, foundation = _reference_foundation(track, band.frequencies)
+    receptance = beam_on_foundation_receptance(track, distance.ravel(), omega, foundation,
+                                               quantity_response(settings.quantity))
+    return quantity_table(track, settings.quantity, receptance, band, settings).reshape((-1,) + distance.shape)
+
+
+def near_field_correction(track: TrackParameters, settings: KernelSettings, distance: np.ndarray) -> np.ndarray:
+    """What the near band (settings.near_band) adds to the reference part of a v or an a kernel at distances (m) from
+    the source: the near band's table minus f_max's, times 1 up to NEAR_FIELD, blended out by 2 NEAR_FIELD;
+    (M, *distance.shape), zeros for the other quantities."""
+    distance = np.abs(np.asarray(distance, float))
+    correction = np.zeros((settings.n_lags,) + distance.shape)
+    blend = 0.5 * (1 + np.cos(np.pi * np.clip(distance / NEAR_FIELD - 1, 0, 1)))
+    near = blend > 0
+    if settings.near_band is None or settings.near_band == settings.f_max or not near.any():
+        return correction
+    bands = Band(settings.near_band, settings.df), Band(settings.f_max, settings.df)
+    wide, narrow = (_reference_over(track, settings, band, distance[near]) for band in bands)
+    correction[:, near] = blend[near] * (wide - narrow)
+    return correction
 
 
 def _table_receivers(offsets: np.ndarray, nodes: np.ndarray, d: float, quantity: str) -> np.ndarray:
@@ -208,8 +260,7 @@ def build_kernel(track: TrackParameters, settings: KernelSettings = KernelSettin
     support = quantity_table(track, settings.quantity, full - reference_pairs, band, settings)
     support = support.reshape(settings.n_lags, offsets.size, nodes.size, half).transpose(0, 1, 3, 2)
     bar.update()
-    reference = quantity_table(track, settings.quantity,
-                               beam_on_foundation_receptance(track, r_nodes, omega, foundation, response), band, settings)
+    reference = _reference_over(track, settings, band, r_nodes) + near_field_correction(track, settings, r_nodes)
     bar.update()
     time_basis, space_basis, svd_error = _compress(support, settings.svd_tolerance)
     reference_time, reference_space, reference_error = _compress(reference, settings.svd_tolerance)
@@ -262,6 +313,7 @@ def measure_accuracy(kernel: GreenKernel, track: TrackParameters, settings: Kern
     direct = quantity_table(track, settings.quantity,
                             receptance_with_static(track, receivers, sources, band.frequencies,
                                                    response=quantity_response(settings.quantity)), band, settings)
+    direct += near_field_correction(track, settings, receivers[:, None] - sources[None, :])
     direct *= range_taper(np.abs(receivers[:, None] - sources[None, :]), settings.influence_range, settings.taper)
     lags = np.arange(settings.n_lags)[:, None, None]
     table = kernel.evaluate(receivers[None, :, None], sources[None, None, :], lags)

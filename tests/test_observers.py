@@ -13,8 +13,8 @@ from test_sleepers import (CACHE, COARSE, EQUAL, LOAD, STEPS, assert_runtimes_ag
                            sleepers_at)
 
 from railgreen.build import build_railtrack_fmu
-from railgreen.kernel import OBSERVER_QUANTITIES, SLEEPER_QUANTITIES, GreenKernel
-from railgreen.kernel_build import cached_kernel
+from railgreen.kernel import OBSERVER_QUANTITIES, SLEEPER_QUANTITIES, TIME_DERIVATIVES, GreenKernel
+from railgreen.kernel_build import NEAR_FIELD, _lag_derivative, cached_kernel, near_field_correction
 from railgreen.railtrack import RailTrackModel
 from railgreen.track import TrackParameters
 
@@ -151,3 +151,41 @@ def test_bad_observer_quantities_are_refused(tmp_path) -> None:
         build_railtrack_fmu(observer_quantities=("M",), out=tmp_path / "R.fmu")
     with pytest.raises(ValueError, match="a quantity named twice"):
         build_railtrack_fmu(observers=(0.0,), observer_quantities=("M", "M"), out=tmp_path / "R.fmu")
+
+
+def test_the_near_band_is_the_rail_velocitys_and_accelerations_alone(track: TrackParameters) -> None:
+    """The v and a kernels take the near band (by default the widest dt allows, on the df grid: 0.9 of 5 kHz for
+    COARSE's 100 us) and their own cache keys; w, M and the sleepers' kernels ignore it and keep theirs; a convolves
+    twice the near lags exactly; a near band outside f_max .. 0.9 Nyquist is refused naming the setting."""
+    h = track.content_hash()
+    for quantity in ("w", "M", "Q_pad"):
+        plain = dataclasses.replace(COARSE, quantity=quantity)
+        assert plain.near_band is None
+        assert dataclasses.replace(plain, near_f_max=3000.0).content_hash(h) == plain.content_hash(h)
+    for quantity in TIME_DERIVATIVES:
+        rate = dataclasses.replace(COARSE, quantity=quantity)
+        assert rate.near_band == 4500.0
+        assert dataclasses.replace(rate, near_f_max=3000.0).content_hash(h) != rate.content_hash(h)
+    near_lags = {q: dataclasses.replace(COARSE, quantity=q).near_lags for q in TIME_DERIVATIVES}
+    assert near_lags["a"] == 2 * near_lags["v"]
+    assert not np.any(near_field_correction(track, COARSE, np.array([0.0, 0.1])))  # w: no correction
+    beyond = near_field_correction(track, dataclasses.replace(COARSE, quantity="v"), np.array([2 * NEAR_FIELD, 1.0]))
+    assert beyond.shape == (COARSE.n_lags, 2) and not np.any(beyond)
+    for bad in (1000.0, 6000.0):
+        with pytest.raises(ValueError, match=f"near_f_max must be a band from f_max .* got {bad!r}"):
+            dataclasses.replace(COARSE, quantity="v", near_f_max=bad)
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_a_lag_derivative_differentiates_within_its_truncation_error(order: int) -> None:
+    """sin(omega t) sampled at dt, differentiated along the lags: from lag `order` on (no sample before lag 0 enters)
+    and before the last lag (it takes the static remainder), off by at most the backward difference's truncation
+    error, omega^3 dt^2 / 3 for order 2 and omega^4 dt^3 / 4 for order 3 (v and a: at 2 kHz and 25 us, 3.3 % and
+    0.8 % of the derivative)."""
+    dt, omega = 2.5e-5, 2 * np.pi * 2000.0
+    t = dt * np.arange(400)
+    derivative = _lag_derivative(np.sin(omega * t)[:, None], dt, order)[order:-1, 0]
+    bound = {2: omega**3 * dt**2 / 3, 3: omega**4 * dt**3 / 4}[order]
+    error = np.abs(derivative - omega * np.cos(omega * t[order:-1]))
+    assert error.max() <= bound * (1 + 1e-6)
+    assert error.max() >= 0.5 * bound  # the bound is the error's size, not a loose one
