@@ -4,7 +4,13 @@ FMUs' RailStream, default settings) and from railgreen.fe_newmark.simulate_movin
 literally, Newmark at the same dt: its velocity and acceleration are Newmark's, its moment the elements'
 -E I (theta_2 - theta_1) / h between their midpoints).
 
-    python benchmarks/bench_observers.py           # about 10 min (the v, a, M kernels build once, ~45 s each)
+    python benchmarks/bench_observers.py           # about 10 min (the v, a, M kernels build once, ~45-60 s each)
+    python benchmarks/bench_observers.py --near-f-max 4400 --method exact --frequencies 0   # a variation
+
+--near-f-max sets the v and a kernels' near band (KernelSettings.near_f_max; default: the widest dt allows),
+--method the convolution (fast, the default, or exact: the table oracle); --direct HZ takes w, v and a instead from
+eq. (6) summed directly over that band (railgreen.moving_load.moving_load_response: no tables, grids or far field),
+v and a as the third-order backward differences of its samples (the v and a kernels' rule): what the band alone gives.
 
 Cases, from rest, at 40 m/s from x = -2 m (bench_sleepers.py's): a 100 kN load ramped up over 20 ms, then constant,
 and a 100 kN harmonic load at 150 Hz and 500 Hz. Errors: the largest difference over the run, of the FE peak (64
@@ -27,6 +33,9 @@ from bench_sleepers import LOAD, SPEED, X0, arguments, errors, kernel_run, load_
 
 from railgreen import paper_track
 from railgreen.fe_newmark import simulate_moving_load_fe
+from railgreen.green import Band
+from railgreen.kernel_build import _lag_derivative
+from railgreen.moving_load import moving_load_response
 from railgreen.kernel import OBSERVER_QUANTITIES, KernelSettings
 
 QUANTITIES = ("w", *OBSERVER_QUANTITIES)
@@ -43,10 +52,20 @@ def fe_run(track, observers: np.ndarray, force: np.ndarray, position: np.ndarray
     return {quantity: fe[f"{quantity}_obs"][1:] for quantity in QUANTITIES}
 
 
+def direct_run(track, observers: np.ndarray, force: np.ndarray, position: np.ndarray, dt: float, f_max: float) -> dict:
+    """w (m), v, a at the observers from eq. (6) summed directly over the band f_max (Hz), at the times of force and
+    position, from rest; v and a its samples' lag derivatives (kernel_build's rule: a repeated last sample takes the
+    static remainder it puts there)."""
+    w = moving_load_response(track, observers, np.concatenate([[0.0], force]),
+                             np.concatenate([position[:1] - SPEED * dt, position]), dt, band=Band(f_max))[1:]
+    v = _lag_derivative(np.vstack([w, w[-1:]]), dt, 3)[:-1]
+    return {"w": w, "v": v, "a": _lag_derivative(np.vstack([v, v[-1:]]), dt, 3)[:-1]}
+
+
 def main(argv: list[str] | None = None) -> None:
-    args = arguments(__doc__.splitlines()[0], argv)
-    track, settings = paper_track(), KernelSettings()
-    kernels = quantity_kernels(QUANTITIES, args.cache_dir)
+    args = arguments(__doc__.splitlines()[0], argv, near_band=True)
+    track, settings = paper_track(), KernelSettings(near_f_max=args.near_f_max)
+    kernels = quantity_kernels(QUANTITIES, args.cache_dir, settings)
     print(f"load {LOAD:g} N at {SPEED:g} m/s from x = {X0:g} m")
     observers, names = np.array([0.0, track.d / 4]), ("midspan", "quarter span")
     dt = settings.dt
@@ -58,7 +77,9 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for f_hz in (float(f) for f in args.frequencies.split(",")):
         force = load_history(t, f_hz)
-        ours = kernel_run(kernels, observers, force, position)
+        ours = kernel_run(kernels, observers, force, position, args.method)
+        if args.direct:
+            ours.update(direct_run(track, observers, force, position, dt, args.direct))
         fe, finer = (fe_run(track, observers, force, position, dt, n) for n in (args.per_bay, fine))
         for k, name in enumerate(names):
             for quantity in QUANTITIES:

@@ -28,7 +28,7 @@ from railgreen import paper_track
 from railgreen.fe_newmark import build_fe_newmark
 from railgreen.kernel import KernelSettings, SLEEPER_QUANTITIES
 from railgreen.kernel_build import cached_kernel
-from railgreen.streaming import RailStream
+from railgreen.streaming import METHODS, RailStream
 
 SPEED, X0, LOAD = 40.0, -2.0, 1e5  # m/s, m, N
 RAMP = 0.02  # s: the constant load's smooth rise
@@ -43,12 +43,13 @@ def load_history(t: np.ndarray, f_hz: float) -> np.ndarray:
     return LOAD * rise * rise * (3 - 2 * rise)
 
 
-def kernel_run(kernels: dict, receivers: np.ndarray, force: np.ndarray, position: np.ndarray) -> dict:
+def kernel_run(kernels: dict, receivers: np.ndarray, force: np.ndarray, position: np.ndarray,
+               method: str = "fast") -> dict:
     """Each quantity at the receivers (m; the sleepers, or bench_observers.py's observers), sample by sample (the load's
-    force and position at dt, 2 dt, ..., from rest), from its kernel."""
+    force and position at dt, 2 dt, ..., from rest), from its kernel by the convolution `method`."""
     out = {}
     for quantity, kernel in kernels.items():
-        stream = RailStream(kernel, 1, tuple(receivers))
+        stream = RailStream(kernel, 1, tuple(receivers), method=method)
         stream.start(np.zeros(1), position[:1] - SPEED * kernel.dt, static=False)
         rows = []
         for f, x in zip(force, position):
@@ -86,9 +87,16 @@ def errors(kernel: np.ndarray, fe: np.ndarray, dt: float, edge: int = 0) -> tupl
     return float(raw.max()), float(smooth.max())
 
 
-def arguments(description: str, argv: list[str] | None) -> argparse.Namespace:
-    """The options of the moving-load benchmarks against the FE model (this one, bench_observers.py)."""
+def arguments(description: str, argv: list[str] | None, near_band: bool = False) -> argparse.Namespace:
+    """The options of the moving-load benchmarks against the FE model (this one, bench_observers.py; near_band: with
+    --near-f-max, the v and a kernels' near band)."""
     parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--method", choices=METHODS, default="fast", help="the convolution (exact: the table oracle)")
+    if near_band:
+        parser.add_argument("--near-f-max", type=float, default=None, metavar="HZ",
+                            help="KernelSettings.near_f_max (default: the widest band dt allows)")
+        parser.add_argument("--direct", type=float, default=None, metavar="HZ",
+                            help="w, v, a from eq. (6) summed directly over this band instead of their kernels")
     parser.add_argument("--duration", type=float, default=0.12, help="s (default 0.12: the load passes x = 0 to 2 m)")
     parser.add_argument("--frequencies", default="0,150,500", help="Hz, 0: the ramped constant load")
     parser.add_argument("--per-bay", type=int, default=64, help="FE elements a span (the check: twice as many)")
@@ -96,10 +104,10 @@ def arguments(description: str, argv: list[str] | None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def quantity_kernels(quantities: tuple[str, ...], cache_dir: Path) -> dict:
-    """The paper track's kernel of each quantity at the default settings (cached), saying how long they took."""
+def quantity_kernels(quantities: tuple[str, ...], cache_dir: Path, settings: KernelSettings = KernelSettings()) -> dict:
+    """The paper track's kernel of each quantity at these settings (cached), saying how long they took."""
     started = time.perf_counter()
-    kernels = {q: cached_kernel(paper_track(), replace(KernelSettings(), quantity=q), cache_dir)[0] for q in quantities}
+    kernels = {q: cached_kernel(paper_track(), replace(settings, quantity=q), cache_dir)[0] for q in quantities}
     print(f"kernels of {', '.join(quantities)} ready in {time.perf_counter() - started:.0f} s")
     return kernels
 
@@ -116,8 +124,8 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|---|")
     for f_hz in (float(f) for f in args.frequencies.split(",")):
         force = load_history(t, f_hz)
-        ours, fe = kernel_run(kernels, sleepers, force, position), fe_run(track, sleepers, force, position, dt,
-                                                                          args.per_bay)
+        ours = kernel_run(kernels, sleepers, force, position, args.method)
+        fe = fe_run(track, sleepers, force, position, dt, args.per_bay)
         for quantity in SLEEPER_QUANTITIES:
             raw, smooth = errors(ours[quantity], fe[quantity], dt)
             unit = "m" if quantity == "z_sleeper" else "N"
