@@ -93,7 +93,6 @@ void rg_far_free(rg_far *far)
     memset(far, 0, sizeof *far);
 }
 
-
 void rg_far_reset(rg_far *far)
 {
     memset(far->values, 0, far->count * sizeof(double));

@@ -772,12 +772,12 @@ RG_HOT void standing_pair_sum_body(const rg_stream *s, int i, int j, int64_t lo,
 {
     int64_t m = s->kernel->n_lags, span = s->kernel->near_span;
     int first = s->n - s->standing;
-    const double *kernel = s->standing_pairs + ((int64_t)(i - first) * s->standing + (j - first)) * span + lead;
+    const double *kernel = s->standing_pairs + ((int64_t)(i - first) * s->standing + (j - first)) * span;
     rg_v4d lanes = RG_SPLAT4(0.0);
     double tail = 0.0;
     for (int64_t lag = lo; lag < hi;) { /* in runs of ring slots that do not wrap */
         int64_t slot = slot_of(s, lag), count = m - slot < hi - lag ? m - slot : hi - lag, i0 = 0;
-        const double *force = s->force + j * m + slot, *column = kernel + lag;
+        const double *force = s->force + j * m + slot, *column = kernel + lag + lead; /* lag + lead >= 0 */
         for (; i0 + 4 <= count; i0 += 4) {
             lanes += RG_LOAD4(force + i0) * RG_LOAD4(column + i0);
         }
