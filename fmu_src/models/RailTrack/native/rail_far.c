@@ -86,9 +86,6 @@ void rg_far_free(rg_far *far)
     free(far->loads);
     free(far->batch);
     free(far->in_batch);
-    free(far->standing_bay);
-    free(far->standing_first);
-    free(far->standing_weights);
     free(far->standing_residues);
     memset(far, 0, sizeof *far);
 }
@@ -226,21 +223,19 @@ static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
                           (size_t)p) * (size_t)far->poles) * 2;
 }
 
-int rg_far_stand_still(rg_far *far, int standing, const double *positions)
+int rg_far_stand_still(rg_far *far, int standing, const int64_t *bay, const int64_t *first, const double *weights)
 {
     int64_t nn = far->nodes, n2 = 2 * far->poles, offsets = 2 * far->kernel->bays + 1;
-    far->standing_bay = malloc((size_t)standing * sizeof(int64_t));
-    far->standing_first = malloc((size_t)standing * sizeof(int64_t));
-    far->standing_weights = malloc((size_t)(4 * standing) * sizeof(double));
     far->standing_residues = calloc((size_t)(standing * offsets * nn * n2), sizeof(double));
-    if (far->standing_bay == NULL || far->standing_first == NULL || far->standing_weights == NULL ||
-        far->standing_residues == NULL) {
+    if (far->standing_residues == NULL) {
         return -1;
     }
     far->standing = standing;
+    far->standing_bay = bay;
+    far->standing_first = first;
+    far->standing_weights = weights;
     for (int j = 0; j < standing; j++) {
-        double *w = far->standing_weights + 4 * j;
-        rg_bay_stencil(far->kernel, positions[j], &far->standing_bay[j], &far->standing_first[j], w);
+        const double *w = weights + 4 * j;
         for (int64_t o = 0; o < offsets; o++) {
             for (int64_t y = 0; y < nn; y++) {
                 double *summed = far->standing_residues + ((j * offsets + o) * nn + y) * n2;

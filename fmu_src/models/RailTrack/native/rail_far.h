@@ -37,12 +37,14 @@ typedef struct {
     unsigned char *in_batch;
     int64_t *batch, batch_count;
     int batch_source;    /* -1: none */
-    /* not state: the last `standing` sources stand still (rg_far_stand_still): their stencils, and per bay offset and
-     * receiver node their residues summed over the stencil, [standing][2B+1][J+1][Q][2]; a batch of one takes its
-     * loads unweighted on its first node, spread over the stencil's nodes only in the states */
+    /* not state: the last `standing` sources stand still (rg_far_stand_still): their stencils (bays, first nodes,
+     * weights [standing][4]: the caller's arrays, borrowed), and per bay offset and receiver node their residues
+     * summed over the stencil, [standing][2B+1][J+1][Q][2]; a batch of one takes its loads unweighted on its first
+     * node, spread over the stencil's nodes only in the states */
     int standing;
-    int64_t *standing_bay, *standing_first;
-    double *standing_weights, *standing_residues;
+    const int64_t *standing_bay, *standing_first;
+    const double *standing_weights;
+    double *standing_residues;
 } rg_far;
 
 /* Bay slots per source: the power of two >= 2 (2B + 1). */
@@ -51,10 +53,11 @@ int64_t rg_far_bay_slots(const rg_kernel *kernel);
 size_t rg_far_count(const rg_kernel *kernel, int sources, int receivers);
 int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers, int cross_coupling);
 void rg_far_free(rg_far *far);
-/* The last `standing` sources stand still at positions (m) for good: their batches go into the caches as one load
- * on their stencil's summed residues (the same values as four loads, summed in another order). 0, or -1 out of
- * memory. */
-int rg_far_stand_still(rg_far *far, int standing, const double *positions);
+/* The last `standing` sources stand still for good on these stencils (bay[standing], first[standing] and
+ * weights[standing][4] of their positions: borrowed, they must outlive the far field): their batches go into the
+ * caches as one load on their stencil's summed residues (the same values as four loads, summed in another order).
+ * 0, or -1 out of memory. */
+int rg_far_stand_still(rg_far *far, int standing, const int64_t *bay, const int64_t *first, const double *weights);
 /* No history: zero states, empty slots. */
 void rg_far_reset(rg_far *far);
 /* The far field's time moves on by samples kernel steps (a whole number >= 1), in two parts: the states now, each

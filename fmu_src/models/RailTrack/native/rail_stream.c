@@ -12,9 +12,16 @@ static int64_t slot_of(const rg_stream *s, int64_t lag)
     return slot < 0 ? slot + m : slot;
 }
 
+/* Source j's index among the standing ones (rg_stream_stand_still), or -1 if it moves. */
+static int standing_of(const rg_stream *s, int j)
+{
+    int index = j - (s->n - s->standing);
+    return index >= 0 ? index : -1;
+}
+
 static void update_stencil(rg_stream *s, int j, int64_t slot)
 {
-    int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot, index = j - (s->n - s->standing);
+    int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot, index = standing_of(s, j);
     double weights[4];
     if (index >= 0 && s->position[at] == s->standing_x[index]) { /* a standing source: its stencil, once */
         s->bay[at] = s->standing_bay[index];
@@ -191,8 +198,8 @@ static double sample_count(const rg_stream *s, int64_t lag, double span)
 static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, double span)
 {
     int64_t m = s->kernel->n_lags, poles = 2 * s->kernel->n_poles;
-    double weight[2 * RG_MAX_POLES], single[RG_FAR_BATCH][2 * RG_MAX_POLES]; /* a lag's single-sample weights */
-    int64_t single_done = 0; /* bit l - lo: single[l - lo] holds lag l's (the same for every source) */
+    double weight[2 * RG_MAX_POLES], single[RG_FAR_BATCH * poles]; /* a lag's single-sample weights, by lag */
+    int64_t single_done = 0; /* bit l - lo: lag l's are in single (the same for every source) */
     for (int j = 0; j < s->n; j++) {
         double count = 0.0;
         for (int64_t lag = hi - 1; lag >= lo; lag--) {
@@ -206,10 +213,10 @@ static void absorb_lags(rg_stream *s, int64_t lo, int64_t hi, double shift, doub
             }
             if (count == 1.0 && lag - lo < RG_FAR_BATCH) {
                 if (!(single_done >> (lag - lo) & 1)) {
-                    pole_weights(s, lag, 1.0, shift, single[lag - lo]);
+                    pole_weights(s, lag, 1.0, shift, single + (lag - lo) * poles);
                     single_done |= (int64_t)1 << (lag - lo);
                 }
-                memcpy(weight, single[lag - lo], (size_t)poles * sizeof(double));
+                memcpy(weight, single + (lag - lo) * poles, (size_t)poles * sizeof(double));
             } else {
                 pole_weights(s, lag, count, shift, weight);
             }
@@ -628,15 +635,15 @@ int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
         return -1;
     }
     s->standing = standing;
-    if (rg_far_stand_still(&s->far, standing, positions) != 0) {
-        return -1;
-    }
     for (int j = 0; j < standing; j++) {
         double *wp = s->standing_weights + 4 * j;
         s->standing_x[j] = positions[j];
         rg_bay_stencil(k, positions[j], &s->standing_bay[j], &s->standing_first[j], wp);
         stencil_summed_rows(k, wp, s->standing_first[j], 0, s->standing_rows + j * rows);
         stencil_summed_rows(k, wp, s->standing_first[j], 1, s->standing_receiver_rows + j * rows);
+    }
+    if (rg_far_stand_still(&s->far, standing, s->standing_bay, s->standing_first, s->standing_weights) != 0) {
+        return -1;
     }
     for (int i = 0; i < standing; i++) {
         rg_point at = rg_point_at(k, positions[i]);
@@ -715,7 +722,7 @@ RG_HOT void standing_sum_body(const rg_stream *s, int j, const rg_point *r, int6
     const rg_kernel *k = s->kernel;
     int64_t m = k->n_lags, near = k->near_lags, span = k->near_span, split = near - lead, f = 0;
     split = split < lo ? lo : split > hi ? hi : split;
-    int index = j - (s->n - s->standing), reference;
+    int index = standing_of(s, j), reference;
     double wr[4], taper = standing_taper(k, fabs(r->x - s->standing_x[index]), &reference, &f, wr);
     const double *rows = standing_rows_at(s, index, r), *ref_rows = k->near_reference + f * near;
     double tapered = 0.0, poles = 0.0;
@@ -748,7 +755,7 @@ RG_DISPATCH(standing_sum, (const rg_stream *s, int j, const rg_point *r, int64_t
 static double standing_value(const rg_stream *s, int j, const rg_point *r, int64_t lag)
 {
     const rg_kernel *k = s->kernel;
-    int index = j - (s->n - s->standing), reference;
+    int index = standing_of(s, j), reference;
     int64_t f = 0, span = k->near_span, near = k->near_lags;
     double wr[4], distance = fabs(r->x - s->standing_x[index]), taper = standing_taper(k, distance, &reference, &f, wr);
     const double *rows = standing_rows_at(s, index, r), *ref = k->near_reference + f * near + lag;
@@ -771,8 +778,7 @@ static double standing_value(const rg_stream *s, int j, const rg_point *r, int64
 RG_HOT void standing_pair_sum_body(const rg_stream *s, int i, int j, int64_t lo, int64_t hi, int64_t lead, double *total)
 {
     int64_t m = s->kernel->n_lags, span = s->kernel->near_span;
-    int first = s->n - s->standing;
-    const double *kernel = s->standing_pairs + ((int64_t)(i - first) * s->standing + (j - first)) * span;
+    const double *kernel = s->standing_pairs + ((int64_t)standing_of(s, i) * s->standing + standing_of(s, j)) * span;
     rg_v4d lanes = RG_SPLAT4(0.0);
     double tail = 0.0;
     for (int64_t lag = lo; lag < hi;) { /* in runs of ring slots that do not wrap */
@@ -794,13 +800,13 @@ RG_DISPATCH(standing_pair_sum, (const rg_stream *s, int i, int j, int64_t lo, in
 
 static int is_standing(const rg_stream *s, int j)
 {
-    return j >= s->n - s->standing;
+    return standing_of(s, j) >= 0;
 }
 
 /* Whether receiver r (of receivers[], the first n the sources' own) is a standing source's, where it stands. */
 static int is_standing_receiver(const rg_stream *s, int r, double x)
 {
-    return r < s->n && is_standing(s, r) && x == s->standing_x[r - (s->n - s->standing)];
+    return r < s->n && is_standing(s, r) && x == s->standing_x[standing_of(s, r)];
 }
 
 /* K_lag from standing source j at receiver i (at r): their kernel if i stands too, else standing_value. */
@@ -809,8 +815,8 @@ static double standing_column(const rg_stream *s, int i, int j, const rg_point *
     if (!is_standing_receiver(s, i, r->x)) {
         return standing_value(s, j, r, lag);
     }
-    int first = s->n - s->standing;
-    return s->standing_pairs[((int64_t)(i - first) * s->standing + (j - first)) * s->kernel->near_span + lag];
+    return s->standing_pairs[((int64_t)standing_of(s, i) * s->standing + standing_of(s, j)) * s->kernel->near_span +
+                             lag];
 }
 
 /* A standing receiver's own rows (rg_stream.standing_receiver_rows). */
@@ -818,7 +824,7 @@ static const double *receiver_rows_of(const rg_stream *s, int r)
 {
     const rg_kernel *k = s->kernel;
     size_t rows = (size_t)((2 * k->bays + 1) * k->nodes * k->near_span);
-    return s->standing_receiver_rows + (size_t)(r - (s->n - s->standing)) * rows;
+    return s->standing_receiver_rows + (size_t)standing_of(s, r) * rows;
 }
 
 /* K_lag (lag < L) of a moving source (at its stencil `source`) at standing receiver i (at r), from i's own rows:
