@@ -87,6 +87,8 @@ void rg_far_free(rg_far *far)
     free(far->batch);
     free(far->in_batch);
     free(far->standing_residues);
+    free(far->seen_residues);
+    free(far->pair_residues);
     memset(far, 0, sizeof *far);
 }
 
@@ -223,32 +225,17 @@ static double *state_at(const rg_far *far, int source, int64_t slot, int64_t p)
                           (size_t)p) * (size_t)far->poles) * 2;
 }
 
-int rg_far_stand_still(rg_far *far, int standing, const int64_t *bay, const int64_t *first, const double *weights)
+/* out[Q][2] += sum_a w[a] C_q(offset, p + a dp, y + a dy): residues summed over a source stencil (dp 1, dy 0) or a
+ * receiver stencil (dp 0, dy 1). */
+static void add_weighted_residues(const rg_far *far, int64_t offset, int64_t p, int64_t dp, int64_t y, int64_t dy,
+                                  const double w[4], double *out)
 {
-    int64_t nn = far->nodes, n2 = 2 * far->poles, offsets = 2 * far->kernel->bays + 1;
-    far->standing_residues = calloc((size_t)(standing * offsets * nn * n2), sizeof(double));
-    if (far->standing_residues == NULL) {
-        return -1;
-    }
-    far->standing = standing;
-    far->standing_bay = bay;
-    far->standing_first = first;
-    far->standing_weights = weights;
-    for (int j = 0; j < standing; j++) {
-        const double *w = weights + 4 * j;
-        for (int64_t o = 0; o < offsets; o++) {
-            for (int64_t y = 0; y < nn; y++) {
-                double *summed = far->standing_residues + ((j * offsets + o) * nn + y) * n2;
-                for (int a = 0; a < 4; a++) {
-                    const double *residue = residues_at(far, o - far->kernel->bays, far->standing_first[j] + a, y);
-                    for (int64_t q = 0; q < n2; q++) {
-                        summed[q] += w[a] * residue[q];
-                    }
-                }
-            }
+    for (int a = 0; a < 4; a++) {
+        const double *residue = residues_at(far, offset, p + a * dp, y + a * dy);
+        for (int64_t q = 0; q < 2 * far->poles; q++) {
+            out[q] += w[a] * residue[q];
         }
     }
-    return 0;
 }
 
 /* The standing index of a source (-1: it moves). */
@@ -256,6 +243,68 @@ static int standing_index(const rg_far *far, int source)
 {
     int index = source - (far->sources - far->standing);
     return index >= 0 ? index : -1;
+}
+
+/* The standing index of a receiver row (-1: not a standing source's: an observer's, or a moving source's). */
+static int standing_row(const rg_far *far, int row)
+{
+    return row < far->sources ? standing_index(far, row) : -1;
+}
+
+/* The residues [Q][2] by which a load on source node p weighs in a cache at receiver node `node`, `offset` bays
+ * away: index, the source's standing index (its batch's load on its first node, p), and seen, the row's (its
+ * cache summed over its stencil, node its first), -1 for one that is not standing. */
+static inline const double *batch_residues(const rg_far *far, int index, int seen, int64_t offset, int64_t p, int64_t node)
+{
+    int64_t nn = far->nodes, n2 = 2 * far->poles, offsets = 2 * far->kernel->bays + 1, o = offset + far->kernel->bays;
+    if (index >= 0 && seen >= 0) { /* (the offset is theirs) */
+        return far->pair_residues + ((int64_t)seen * far->standing + index) * n2;
+    }
+    if (index >= 0) {
+        return far->standing_residues + (((int64_t)index * offsets + o) * nn + node) * n2;
+    }
+    if (seen >= 0) {
+        return far->seen_residues + (((int64_t)seen * offsets + o) * nn + p) * n2;
+    }
+    return residues_at(far, offset, p, node);
+}
+
+int rg_far_stand_still(rg_far *far, int standing, const int64_t *bay, const int64_t *first, const double *weights)
+{
+    int64_t nn = far->nodes, n2 = 2 * far->poles, bays = far->kernel->bays, offsets = 2 * bays + 1;
+    size_t summed = (size_t)(standing * offsets * nn * n2);
+    far->standing_residues = calloc(summed, sizeof(double));
+    far->seen_residues = calloc(summed, sizeof(double));
+    far->pair_residues = calloc((size_t)(standing * standing * n2), sizeof(double));
+    if (far->standing_residues == NULL || far->seen_residues == NULL || far->pair_residues == NULL) {
+        return -1;
+    }
+    far->standing = standing;
+    far->standing_bay = bay;
+    far->standing_first = first;
+    far->standing_weights = weights;
+    for (int j = 0; j < standing; j++) {
+        for (int64_t o = 0; o < offsets; o++) {
+            for (int64_t node = 0; node < nn; node++) {
+                size_t at = (size_t)(((j * offsets + o) * nn + node) * n2);
+                add_weighted_residues(far, o - bays, first[j], 1, node, 0, weights + 4 * j,
+                                      far->standing_residues + at);
+                add_weighted_residues(far, o - bays, node, 0, first[j], 1, weights + 4 * j, far->seen_residues + at);
+            }
+        }
+    }
+    for (int i = 0; i < standing; i++) { /* receiver i, source j: over j's stencil, then i's */
+        for (int j = 0; j < standing; j++) {
+            int64_t offset = bay[i] - bay[j];
+            for (int b = 0; b < 4 && offset >= -bays && offset <= bays; b++) {
+                const double *w = weights + 4 * j, wb = weights[4 * i + b];
+                const double both[4] = {w[0] * wb, w[1] * wb, w[2] * wb, w[3] * wb};
+                add_weighted_residues(far, offset, first[j], 1, first[i] + b, 0, both,
+                                      far->pair_residues + (i * standing + j) * n2);
+            }
+        }
+    }
+    return 0;
 }
 
 /* Add one sample of a source to the batch: its loads on the 4 nodes of its stencil times its pole weights (the
@@ -367,6 +416,7 @@ RG_HOT void flush_body(rg_far *far)
         if (!sees(far, row, source)) {
             continue;
         }
+        int seen = standing_row(far, row);
         settle_row(far, row);
         for (int64_t s = 0; s < RG_CACHE_SLOTS; s++) {
             double key = *key_at(far, row, s);
@@ -385,9 +435,7 @@ RG_HOT void flush_body(rg_far *far)
                 int64_t offset = receiver_bay - (int64_t)far->tags[(size_t)source * (size_t)far->bay_slots +
                                                                    (size_t)(entry / nn)];
                 if (offset >= -bays && offset <= bays) {
-                    residues[count] = index < 0 ? residues_at(far, offset, entry % nn, node)
-                                                : far->standing_residues +
-                                                      (((int64_t)index * (2 * bays + 1) + offset + bays) * nn + node) * n2;
+                    residues[count] = batch_residues(far, index, seen, offset, entry % nn, node);
                     entries[count++] = entry;
                 }
             }
@@ -415,11 +463,13 @@ void rg_far_flush(rg_far *far)
     far->batch_source = -1;
 }
 
-/* E of one receiver node (key) of a row from the states of the sources it sees, into cache[Q][2]. */
+/* E of one receiver node (key) of a row from the states of the sources it sees, into cache[Q][2] (a standing
+ * source's row: summed over its stencil, key its first node's). */
 RG_HOT void node_value_body(const rg_far *far, int row, int64_t key, double *cache)
 {
     int64_t nn = far->nodes, q_count = far->poles, bays = far->kernel->bays;
     int64_t receiver_bay = floor_div(key, nn), node = key - receiver_bay * nn;
+    int seen = standing_row(far, row);
     memset(cache, 0, (size_t)(2 * q_count) * sizeof(double));
     for (int source = 0; source < far->sources; source++) {
         if (!sees(far, row, source)) {
@@ -435,7 +485,8 @@ RG_HOT void node_value_body(const rg_far *far, int row, int64_t key, double *cac
                 continue;
             }
             for (int64_t p = 0; p < nn; p++) {
-                add_products(cache, residues_at(far, offset, p, node), state_at(far, source, slot, p), 2 * q_count);
+                add_products(cache, batch_residues(far, -1, seen, offset, p, node), state_at(far, source, slot, p),
+                             2 * q_count);
             }
         }
     }
@@ -447,9 +498,10 @@ RG_HOT void node_value_body(const rg_far *far, int row, int64_t key, double *cac
 RG_DISPATCH(node_value, (const rg_far *far, int row, int64_t key, double *cache), (far, row, key, cache),
             far->kernel->wide)
 
-/* share[Q][2] += E at a receiver node of a sample at far lag L (entering or leaving the far field). */
-static void add_moving_share(const rg_far *far, int64_t receiver_bay, int64_t node, double position, double force,
-                             double *share)
+/* share[Q][2] += E at a receiver node (seen: of a standing row, as batch_residues) of a sample at far lag L
+ * (entering or leaving the far field). */
+static void add_moving_share(const rg_far *far, int seen, int64_t receiver_bay, int64_t node, double position,
+                             double force, double *share)
 {
     int64_t bay, first, q_count = far->poles, bays = far->kernel->bays;
     double stencil[4];
@@ -460,7 +512,7 @@ static void add_moving_share(const rg_far *far, int64_t receiver_bay, int64_t no
     }
     for (int64_t q = 0; q < q_count; q++) {
         for (int a = 0; a < 4; a++) {
-            const double *residue = residues_at(far, offset, first + a, node) + 2 * q;
+            const double *residue = batch_residues(far, -1, seen, offset, first + a, node) + 2 * q;
             double amount = stencil[a] * force;
             share[2 * q] += amount * residue[0];
             share[2 * q + 1] += amount * residue[1];
@@ -520,8 +572,14 @@ RG_HOT void values_body(rg_far *far, int row, double position, int64_t later, co
                         const double *moving_force, double *out)
 {
     int64_t bay, first, q_count = far->poles, nn = far->nodes;
-    double stencil[4];
-    rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    int seen = standing_row(far, row), nodes = seen >= 0 ? 1 : 4; /* a standing row: one cache, over its stencil */
+    double stencil[4] = {1.0, 0.0, 0.0, 0.0};
+    if (seen >= 0) {
+        bay = far->standing_bay[seen];
+        first = far->standing_first[seen];
+    } else {
+        rg_bay_stencil(far->kernel, position, &bay, &first, stencil);
+    }
     int64_t first_key = bay * nn + first;
     rg_far_settle(far);
     for (int64_t slot = 0; slot < RG_CACHE_SLOTS; slot++) { /* drop the keys a moving receiver left */
@@ -533,7 +591,7 @@ RG_HOT void values_body(rg_far *far, int row, double position, int64_t later, co
         }
     }
     double total = 0.0;
-    for (int a = 0; a < 4; a++) {
+    for (int a = 0; a < nodes; a++) {
         int64_t key = bay * nn + first + a, slot = ((key % RG_CACHE_SLOTS) + RG_CACHE_SLOTS) % RG_CACHE_SLOTS;
         double *stored = key_at(far, row, slot), *cache = cache_at(far, row, slot);
         if (*stored != (double)key) {
@@ -545,7 +603,8 @@ RG_HOT void values_body(rg_far *far, int row, double position, int64_t later, co
             memset(share, 0, (size_t)(2 * q_count) * sizeof(double));
             for (int source = 0; source < far->sources; source++) {
                 if (sees(far, row, source)) {
-                    add_moving_share(far, bay, first + a, moving_position[source], moving_force[source], share);
+                    add_moving_share(far, seen, bay, first + a, moving_position[source], moving_force[source],
+                                     share);
                 }
             }
         }

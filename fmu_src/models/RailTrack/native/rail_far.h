@@ -40,11 +40,14 @@ typedef struct {
     /* not state: the last `standing` sources stand still (rg_far_stand_still): their stencils (bays, first nodes,
      * weights [standing][4]: the caller's arrays, borrowed), and per bay offset and receiver node their residues
      * summed over the stencil, [standing][2B+1][J+1][Q][2]; a batch of one takes its loads unweighted on its first
-     * node, spread over the stencil's nodes only in the states */
+     * node, spread over the stencil's nodes only in the states. Their receiver rows hold one cache, E summed over
+     * their stencil (in the slot of its first node's key), which takes batches through the residues summed over
+     * that stencil per bay offset and source node, seen_residues [standing][2B+1][J+1][Q][2], and from a standing
+     * source through the residues summed over both stencils, pair_residues [standing][standing][Q][2] */
     int standing;
     const int64_t *standing_bay, *standing_first;
     const double *standing_weights;
-    double *standing_residues;
+    double *standing_residues, *seen_residues, *pair_residues;
 } rg_far;
 
 /* Bay slots per source: the power of two >= 2 (2B + 1). */
@@ -55,8 +58,9 @@ int rg_far_init(rg_far *far, const rg_kernel *kernel, int sources, int receivers
 void rg_far_free(rg_far *far);
 /* The last `standing` sources stand still for good on these stencils (bay[standing], first[standing] and
  * weights[standing][4] of their positions: borrowed, they must outlive the far field): their batches go into the
- * caches as one load on their stencil's summed residues (the same values as four loads, summed in another order).
- * 0, or -1 out of memory. */
+ * caches as one load on their stencil's summed residues, and their receiver rows (which rg_far_values then reads
+ * at those positions only) keep one cache summed over the stencil (the same values as four loads and four caches,
+ * summed in another order). 0, or -1 out of memory. */
 int rg_far_stand_still(rg_far *far, int standing, const int64_t *bay, const int64_t *first, const double *weights);
 /* No history: zero states, empty slots. */
 void rg_far_reset(rg_far *far);
@@ -72,7 +76,8 @@ void rg_far_absorb(rg_far *far, int source, double position, double force, const
 void rg_far_flush(rg_far *far);
 /* Far-field w (m) at a receiver (cache row, position m) from the sources it sees, `later` samples after the far
  * field's time (-1 .. RG_FAR_BATCH) with no sample entering: Re sum E lambda^later; with moving_position[S] and
- * moving_force[S] (else NULL), before those samples, at lag L at the far field's time, entered: (E - share). */
+ * moving_force[S] (else NULL), before those samples, at lag L at the far field's time, entered: (E - share). A
+ * standing source's row is read where it stands (its position is not read). */
 double rg_far_values(rg_far *far, int row, double position, int64_t later, const double *moving_position,
                      const double *moving_force);
 /* Re sum_q weight_q C_q(receiver, source) F (m) of one sample (position m, force N) that is not in the
