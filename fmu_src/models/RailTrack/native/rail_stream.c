@@ -19,6 +19,8 @@ static int standing_of(const rg_stream *s, int j)
     return index >= 0 ? index : -1;
 }
 
+static void update_seen(rg_stream *s, int j, int64_t slot);
+
 static void update_stencil(rg_stream *s, int j, int64_t slot)
 {
     int64_t m = s->kernel->n_lags, at = (int64_t)j * m + slot, index = standing_of(s, j);
@@ -32,6 +34,9 @@ static void update_stencil(rg_stream *s, int j, int64_t slot)
     }
     for (int a = 0; a < 4; a++) {
         s->scaled[(4 * j + a) * m + slot] = s->force[at] * weights[a];
+    }
+    if (s->seen_taper != NULL && index < 0) {
+        update_seen(s, j, slot);
     }
 }
 
@@ -88,7 +93,7 @@ int rg_stream_init(rg_stream *s, const rg_kernel *kernel, int n, int n_obs, cons
     s->n_obs = n_obs;
     s->cross_coupling = cross_coupling;
     s->observers = malloc((size_t)(n_obs + 1) * sizeof(double));
-    s->force = calloc(ring, sizeof(double));
+    s->force = calloc(ring + RG_TABLE_PADDING, sizeof(double)); /* (whole vectors are read past a slice's end) */
     s->position = calloc(ring, sizeof(double));
     s->bay = calloc(ring, sizeof(int64_t));
     s->first = calloc(ring, sizeof(int64_t));
@@ -127,6 +132,9 @@ void rg_stream_free(rg_stream *s)
     free(s->standing_rows);
     free(s->standing_receiver_rows);
     free(s->standing_pairs);
+    free(s->seen_taper);
+    free(s->seen_weights);
+    free(s->seen_first);
     rg_far_free(&s->far);
     memset(s, 0, sizeof *s);
 }
@@ -346,14 +354,10 @@ typedef struct {
     double distance[SEGMENT_LAGS + 4], taper[SEGMENT_LAGS + 4], loaded[SEGMENT_LAGS + 4];
 } segment;
 
-/* The tables of lags 0..stride-1: the kernel's full ones, or the compact near ones (lags < L); for a standing
- * receiver also its own support rows (rg_stream.standing_receiver_rows, NULL: none), whose column of a table lag is
- * `column` more (0 for the near lags, L for the pole table's). */
+/* The tables of lags 0..stride-1: the kernel's full ones, or the compact near ones (lags < L). */
 typedef struct {
     const double *support, *reference;
     int64_t stride;
-    const double *receiver_rows;
-    int64_t column;
 } lag_table;
 
 /* The reference table's values column[c][lane] (lanes: 4 lags from lag i of the segment) at the 4 nodes from each
@@ -461,11 +465,6 @@ RG_HOT double run_total(const rg_kernel *k, const lag_table *t, const rg_point *
     if (offset < -k->bays || offset > k->bays) {
         return 0.0;
     }
-    if (t->receiver_rows != NULL) {
-        const double *block = t->receiver_rows + ((offset + k->bays) * k->nodes + g->first[i]) * k->near_span +
-                              t->column + g->l0 + i;
-        return run_receiver_rows(k, block, g->scaled + i, g->untapered ? NULL : g->taper + i, end - i);
-    }
     int64_t corner = ((offset + k->bays) * k->nodes + g->first[i]) * k->nodes + r->first; /* of the 4 x 4 block */
     const double *block = t->support + corner * t->stride + g->l0 + i;
     return run_support(k, t, block, g->scaled + i, g->untapered ? NULL : g->taper + i, end - i, r->weights);
@@ -571,24 +570,23 @@ RG_HOT double segments_sum(const rg_stream *s, int j, const rg_point *r, int64_t
 
 /* *total = sum over stream lags lo..hi-1 of K_{lag + lead}(x, source j) F_j: one receiver, one source; with the fast
  * method the kernel lags from L on from the pole table (lags below near_span). */
-RG_HOT void pair_sum_body(const rg_stream *s, int j, const rg_point *r, const double *receiver_rows, int64_t lo,
-                          int64_t hi, int64_t lead, double *total)
+RG_HOT void pair_sum_body(const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
+                          double *total)
 {
     const rg_kernel *k = s->kernel;
     int64_t split = s->fast ? k->near_lags - lead : hi;
     split = split < lo ? lo : split > hi ? hi : split;
-    lag_table t = {k->table_support, k->table_reference, k->table_lags, NULL, 0};
-    if (split + lead <= k->near_lags) { /* only near lags: the compact tables (or the receiver's own rows) */
-        t = (lag_table){k->near_support, k->near_reference, k->near_lags, receiver_rows, 0};
+    lag_table t = {k->table_support, k->table_reference, k->table_lags};
+    if (split + lead <= k->near_lags) { /* only near lags: the compact tables */
+        t = (lag_table){k->near_support, k->near_reference, k->near_lags};
     }
-    lag_table poles = {k->pole_support, NULL, k->near_span - k->near_lags, receiver_rows, k->near_lags};
+    lag_table poles = {k->pole_support, NULL, k->near_span - k->near_lags};
     *total = segments_sum(s, j, r, lo, split, lead, &t, 0) +
              segments_sum(s, j, r, split, hi, lead - k->near_lags, &poles, 1);
 }
 
-RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const rg_point *r, const double *receiver_rows, int64_t lo,
-                       int64_t hi, int64_t lead, double *total), (s, j, r, receiver_rows, lo, hi, lead, total),
-            s->kernel->wide)
+RG_DISPATCH(pair_sum, (const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
+                       double *total), (s, j, r, lo, hi, lead, total), s->kernel->wide)
 
 /* ---- sources that stand still (rg_stream_stand_still) --------------------------------------------- */
 /* Row (offset, y) of source j's rows, or with `seen` the row (offset, p) of receiver j's: the kernel's support rows
@@ -613,7 +611,27 @@ static void stencil_summed_rows(const rg_kernel *k, const double *wp, int64_t fi
     }
 }
 
-static double standing_value(const rg_stream *s, int j, const rg_point *r, int64_t lag);
+static void standing_values(const rg_stream *s, int j, const rg_point *r, int64_t count, double *out);
+
+/* The rings of the moving sources' samples as the standing receivers see them (rg_stream.seen_*), from the ring
+ * as it stands: 0, or -1 out of memory. */
+static int seen_rings(rg_stream *s)
+{
+    int64_t m = s->kernel->n_lags, moving = s->n - s->standing;
+    size_t ring = (size_t)(s->standing * moving * m);
+    s->seen_taper = calloc(ring + RG_TABLE_PADDING, sizeof(double));
+    s->seen_weights = calloc(4 * ring + RG_TABLE_PADDING, sizeof(double));
+    s->seen_first = calloc(ring + RG_TABLE_PADDING, sizeof(int64_t));
+    if (s->seen_taper == NULL || s->seen_weights == NULL || s->seen_first == NULL) {
+        return -1;
+    }
+    for (int j = 0; j < moving; j++) {
+        for (int64_t slot = 0; slot < m; slot++) {
+            update_seen(s, j, slot);
+        }
+    }
+    return 0;
+}
 
 int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
 {
@@ -626,7 +644,7 @@ int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
     s->standing_bay = malloc((size_t)standing * sizeof(int64_t));
     s->standing_first = malloc((size_t)standing * sizeof(int64_t));
     s->standing_weights = malloc((size_t)(4 * standing) * sizeof(double));
-    s->standing_rows = calloc((size_t)standing * rows, sizeof(double));
+    s->standing_rows = calloc((size_t)standing * rows + RG_TABLE_PADDING, sizeof(double));
     s->standing_receiver_rows = calloc((size_t)standing * rows + RG_TABLE_PADDING, sizeof(double));
     s->standing_pairs = calloc((size_t)(standing * standing) * span, sizeof(double));
     if (s->standing_x == NULL || s->standing_bay == NULL || s->standing_first == NULL ||
@@ -642,16 +660,15 @@ int rg_stream_stand_still(rg_stream *s, int standing, const double *positions)
         stencil_summed_rows(k, wp, s->standing_first[j], 0, s->standing_rows + j * rows);
         stencil_summed_rows(k, wp, s->standing_first[j], 1, s->standing_receiver_rows + j * rows);
     }
-    if (rg_far_stand_still(&s->far, standing, s->standing_bay, s->standing_first, s->standing_weights) != 0) {
+    if (rg_far_stand_still(&s->far, standing, s->standing_bay, s->standing_first, s->standing_weights) != 0 ||
+        (!s->observers_only && seen_rings(s) != 0)) {
         return -1;
     }
     for (int i = 0; i < standing; i++) {
         rg_point at = rg_point_at(k, positions[i]);
         for (int j = 0; j < standing; j++) {
-            for (size_t lag = 0; lag < span; lag++) {
-                s->standing_pairs[((size_t)i * (size_t)standing + (size_t)j) * span + lag] =
-                    standing_value(s, s->n - standing + j, &at, (int64_t)lag);
-            }
+            standing_values(s, s->n - standing + j, &at, (int64_t)span,
+                            s->standing_pairs + ((size_t)i * (size_t)standing + (size_t)j) * span);
         }
     }
     return 0;
@@ -684,34 +701,40 @@ static double standing_taper(const rg_kernel *k, double distance, int *reference
     return distance <= k->influence_range - k->taper && distance <= reach ? 1.0 : rg_range_taper(k, distance);
 }
 
-/* sums[c] = sum over i < count of force[i] rows[c][i] (c < 4), 4 lags at a time, the last ones lag by lag. */
-RG_HOT void rows_dot(const double *force, const double *const rows[4], int64_t count, double sums[4])
+/* Sample `slot` of moving source j as each standing receiver sees it (rg_stream.seen_*): as fill_segment and
+ * reference_sum take it. */
+static void update_seen(rg_stream *s, int j, int64_t slot)
 {
-    rg_v4d lanes[4] = {RG_SPLAT4(0.0), RG_SPLAT4(0.0), RG_SPLAT4(0.0), RG_SPLAT4(0.0)};
-    int64_t i = 0;
-    for (; i + 4 <= count; i += 4) {
-        rg_v4d f = RG_LOAD4(force + i);
+    const rg_kernel *k = s->kernel;
+    int64_t m = k->n_lags, moving = s->n - s->standing;
+    double position = s->position[(int64_t)j * m + slot];
+    for (int i = 0; i < s->standing; i++) {
+        int64_t at = ((int64_t)i * moving + j) * m + slot, first = 0;
+        int reference;
+        double w[4] = {0.0, 0.0, 0.0, 0.0};
+        s->seen_taper[at] = standing_taper(k, fabs(s->standing_x[i] - position), &reference, &first, w);
+        s->seen_first[at] = first;
         for (int c = 0; c < 4; c++) {
-            lanes[c] += f * RG_LOAD4(rows[c] + i);
-        }
-    }
-    for (int c = 0; c < 4; c++) {
-        sums[c] = RG_SUM4(lanes[c]);
-        for (int64_t tail = i; tail < count; tail++) {
-            sums[c] += force[tail] * rows[c][tail];
+            s->seen_weights[(((int64_t)i * moving + j) * 4 + c) * m + slot] = reference ? w[c] : 0.0;
         }
     }
 }
 
-/* sum_c w[c] (forces . rows[c] from column `column`, rows `stride` apart). */
-RG_HOT double weighted_dot(const double *force, const double *rows, int64_t stride, int64_t column, int64_t count,
-                           const double w[4])
+/* sum over count lags of force[l] sum_c w[c] rows[c][l] (rows `stride` apart), 4 lags at a time: the last vector
+ * reads up to 3 lags past the end (of padded tables and rings) and masks them. */
+RG_HOT double stencil_dot(const double *force, const double *rows, int64_t stride, const double w[4], int64_t count)
 {
-    const double *const at[4] = {rows + column, rows + stride + column, rows + 2 * stride + column,
-                                 rows + 3 * stride + column};
-    double sums[4];
-    rows_dot(force, at, count, sums);
-    return w[0] * sums[0] + w[1] * sums[1] + w[2] * sums[2] + w[3] * sums[3];
+    rg_v4d lanes = RG_SPLAT4(0.0), last = RG_LOAD4(lane_masks[count % 4]);
+    rg_v4d w0 = RG_SPLAT4(w[0]), w1 = RG_SPLAT4(w[1]), w2 = RG_SPLAT4(w[2]), w3 = RG_SPLAT4(w[3]);
+    for (int64_t i = 0; i < count; i += 4) {
+        rg_v4d f = RG_LOAD4(force + i);
+        if (i + 4 > count) {
+            f *= last;
+        }
+        lanes += f * (w0 * RG_LOAD4(rows + i) + w1 * RG_LOAD4(rows + stride + i) + w2 * RG_LOAD4(rows + 2 * stride + i) +
+                      w3 * RG_LOAD4(rows + 3 * stride + i));
+    }
+    return RG_SUM4(lanes);
 }
 
 /* pair_sum_body for standing source j (fast method): its samples at stream lags lo..hi-1 at kernel lag lag + lead
@@ -732,16 +755,16 @@ RG_HOT void standing_sum_body(const rg_stream *s, int j, const rg_point *r, int6
         int64_t near_end = end < split ? end : split;
         if (lag < near_end && taper > 0.0) {
             if (rows != NULL) {
-                tapered += weighted_dot(force, rows, span, lag + lead, near_end - lag, r->weights);
+                tapered += stencil_dot(force, rows + lag + lead, span, r->weights, near_end - lag);
             }
             if (reference) {
-                tapered += weighted_dot(force, ref_rows, near, lag + lead, near_end - lag, wr);
+                tapered += stencil_dot(force, ref_rows + lag + lead, near, wr, near_end - lag);
             }
         }
         int64_t pole_start = lag > split ? lag : split;
         if (pole_start < end && rows != NULL) {
-            poles += weighted_dot(force + (pole_start - lag), rows, span, pole_start + lead, end - pole_start,
-                                  r->weights);
+            poles += stencil_dot(force + (pole_start - lag), rows + pole_start + lead, span, r->weights,
+                                 end - pole_start);
         }
         lag = end;
     }
@@ -751,26 +774,27 @@ RG_HOT void standing_sum_body(const rg_stream *s, int j, const rg_point *r, int6
 RG_DISPATCH(standing_sum, (const rg_stream *s, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
                            double *total), (s, j, r, lo, hi, lead, total), s->kernel->wide)
 
-/* K_lag (lag < near_span) of standing source j at receiver r: as rg_point_value below L, as the pole table from L. */
-static double standing_value(const rg_stream *s, int j, const rg_point *r, int64_t lag)
+/* K_lag, lags 0..count-1 (count <= near_span), of standing source j at receiver r into out[count]: as
+ * rg_point_value below L, as the pole table from L. */
+static void standing_values(const rg_stream *s, int j, const rg_point *r, int64_t count, double *out)
 {
     const rg_kernel *k = s->kernel;
     int index = standing_of(s, j), reference;
     int64_t f = 0, span = k->near_span, near = k->near_lags;
     double wr[4], distance = fabs(r->x - s->standing_x[index]), taper = standing_taper(k, distance, &reference, &f, wr);
-    const double *rows = standing_rows_at(s, index, r), *ref = k->near_reference + f * near + lag;
-    double total = 0.0;
-    if (rows != NULL) {
-        total = r->weights[0] * rows[lag] + r->weights[1] * rows[span + lag] + r->weights[2] * rows[2 * span + lag] +
-                r->weights[3] * rows[3 * span + lag];
+    const double *rows = standing_rows_at(s, index, r);
+    for (int64_t lag = 0; lag < count; lag++) {
+        const double *ref = k->near_reference + f * near + lag;
+        double total = 0.0;
+        if (rows != NULL) {
+            total = r->weights[0] * rows[lag] + r->weights[1] * rows[span + lag] +
+                    r->weights[2] * rows[2 * span + lag] + r->weights[3] * rows[3 * span + lag];
+        }
+        if (lag < near && reference) {
+            total += wr[0] * ref[0] + wr[1] * ref[near] + wr[2] * ref[2 * near] + wr[3] * ref[3 * near];
+        }
+        out[lag] = lag < near ? total * taper : total;
     }
-    if (lag >= near) {
-        return total;
-    }
-    if (reference) {
-        total += wr[0] * ref[0] + wr[1] * ref[near] + wr[2] * ref[2 * near] + wr[3] * ref[3 * near];
-    }
-    return total * taper;
 }
 
 /* sum over stream lags lo..hi-1 of K_{lag + lead} from standing source j to standing receiver i, F_j: one dot
@@ -809,14 +833,16 @@ static int is_standing_receiver(const rg_stream *s, int r, double x)
     return r < s->n && is_standing(s, r) && x == s->standing_x[standing_of(s, r)];
 }
 
-/* K_lag from standing source j at receiver i (at r): their kernel if i stands too, else standing_value. */
-static double standing_column(const rg_stream *s, int i, int j, const rg_point *r, int64_t lag)
+/* K_0 and K_1 from standing source j at receiver i (at r) into k01[2]: their kernel if i stands too, else
+ * standing_values. */
+static void standing_column(const rg_stream *s, int i, int j, const rg_point *r, double k01[2])
 {
     if (!is_standing_receiver(s, i, r->x)) {
-        return standing_value(s, j, r, lag);
+        standing_values(s, j, r, 2, k01);
+        return;
     }
-    return s->standing_pairs[((int64_t)standing_of(s, i) * s->standing + standing_of(s, j)) * s->kernel->near_span +
-                             lag];
+    memcpy(k01, s->standing_pairs + ((int64_t)standing_of(s, i) * s->standing + standing_of(s, j)) *
+                                        s->kernel->near_span, 2 * sizeof(double));
 }
 
 /* A standing receiver's own rows (rg_stream.standing_receiver_rows). */
@@ -826,6 +852,94 @@ static const double *receiver_rows_of(const rg_stream *s, int r)
     size_t rows = (size_t)((2 * k->bays + 1) * k->nodes * k->near_span);
     return s->standing_receiver_rows + (size_t)standing_of(s, r) * rows;
 }
+
+/* sum over len lags of F taper sum_c w_c g_ref(f + c, column + l) of samples as a standing receiver sees them
+ * (ring slices from the first one: force, taper, first, and weights rows `ring` apart) from the near reference
+ * table (rows `stride` apart), 4 lags at a time: the lanes' columns copied whole where they share their first
+ * node, else value by value; lanes past the end read the last lag's column and weigh nothing. */
+RG_HOT double seen_reference_sum(const double *table, int64_t stride, int64_t column, const double *force,
+                                 const double *taper, const int64_t *first, const double *weights, int64_t ring,
+                                 int64_t len)
+{
+    rg_v4d total = RG_SPLAT4(0.0), last = RG_LOAD4(lane_masks[len % 4]);
+    for (int64_t i = 0; i < len; i += 4) {
+        double values[4][4];
+        if (i + 4 <= len && first[i] == first[i + 1] && first[i] == first[i + 2] && first[i] == first[i + 3]) {
+            for (int c = 0; c < 4; c++) {
+                memcpy(values[c], table + (first[i] + c) * stride + column + i, 4 * sizeof(double));
+            }
+        } else {
+            for (int lane = 0; lane < 4; lane++) {
+                int64_t l = i + lane < len ? i + lane : len - 1;
+                for (int c = 0; c < 4; c++) {
+                    values[c][lane] = table[(first[l] + c) * stride + column + l];
+                }
+            }
+        }
+        rg_v4d loaded = RG_LOAD4(force + i) * RG_LOAD4(taper + i);
+        if (i + 4 > len) {
+            loaded *= last;
+        }
+        total += loaded * (RG_LOAD4(weights + i) * RG_LOAD4(values[0]) + RG_LOAD4(weights + ring + i) *
+                           RG_LOAD4(values[1]) + RG_LOAD4(weights + 2 * ring + i) * RG_LOAD4(values[2]) +
+                           RG_LOAD4(weights + 3 * ring + i) * RG_LOAD4(values[3]));
+    }
+    return RG_SUM4(total);
+}
+
+/* The support part of source j's samples in ring slots slot..slot+count-1 (kernel lags column..) at a standing
+ * receiver (at r) from its own rows, in the stream's runs on one source stencil: tapered by the samples' own
+ * taper (NULL: untapered, the pole table's lags). */
+RG_HOT double seen_support_sum(const rg_stream *s, int j, const rg_point *r, const double *rows, int64_t slot,
+                               int64_t count, int64_t column, const double *taper)
+{
+    const rg_kernel *k = s->kernel;
+    int64_t m = k->n_lags;
+    double total = 0.0;
+    for (int64_t i = 0; i < count;) {
+        int64_t at = j * m + slot + i, len = s->run[at] < count - i ? s->run[at] : count - i;
+        int64_t offset = r->bay - s->bay[at];
+        if (offset >= -k->bays && offset <= k->bays) {
+            const double *block = rows + ((offset + k->bays) * k->nodes + s->first[at]) * k->near_span + column + i;
+            total += run_receiver_rows(k, block, s->scaled + 4 * j * m + slot + i, taper ? taper + i : NULL, len);
+        }
+        i += len;
+    }
+    return total;
+}
+
+/* pair_sum_body for moving source j at standing receiver i (at r; fast method) from the samples as i sees them
+ * (rg_stream.seen_*) and i's own rows: the near lags tapered, with the reference part; then the pole table's lags,
+ * the support part alone. */
+RG_HOT void seen_sum_body(const rg_stream *s, int i, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
+                          double *total)
+{
+    const rg_kernel *k = s->kernel;
+    int64_t m = k->n_lags, near = k->near_lags, split = near - lead, moving = s->n - s->standing;
+    split = split < lo ? lo : split > hi ? hi : split;
+    int64_t seen = (int64_t)standing_of(s, i) * moving + j;
+    const double *rows = receiver_rows_of(s, i);
+    *total = 0.0;
+    for (int64_t lag = lo; lag < hi;) { /* in runs of ring slots that do not wrap */
+        int64_t slot = slot_of(s, lag), end = lag + (m - slot < hi - lag ? m - slot : hi - lag);
+        int64_t near_end = end < split ? end : split, at = seen * m + slot;
+        if (lag < near_end) {
+            *total += seen_reference_sum(k->near_reference, near, lag + lead, s->force + j * m + slot,
+                                         s->seen_taper + at, s->seen_first + at, s->seen_weights + 4 * seen * m + slot,
+                                         m, near_end - lag) +
+                      seen_support_sum(s, j, r, rows, slot, near_end - lag, lag + lead, s->seen_taper + at);
+        }
+        int64_t pole_start = lag > split ? lag : split;
+        if (pole_start < end) {
+            *total += seen_support_sum(s, j, r, rows, slot + (pole_start - lag), end - pole_start, pole_start + lead,
+                                       NULL);
+        }
+        lag = end;
+    }
+}
+
+RG_DISPATCH(seen_sum, (const rg_stream *s, int i, int j, const rg_point *r, int64_t lo, int64_t hi, int64_t lead,
+                       double *total), (s, i, j, r, lo, hi, lead, total), s->kernel->wide)
 
 /* K_lag (lag < L) of a moving source (at its stencil `source`) at standing receiver i (at r), from i's own rows:
  * as rg_point_value. */
@@ -847,13 +961,10 @@ static double standing_receiver_value(const rg_stream *s, int i, const rg_point 
     return total * rg_range_taper(k, distance);
 }
 
-/* K_lag (lag < L) from source j (at `source`) at receiver i (at r): from the standing ones' tables where one
- * stands, else rg_point_value. */
-static double coupling_value(const rg_stream *s, int i, int j, const rg_point *r, const rg_point *source, int64_t lag)
+/* K_lag (lag < L) from moving source j (at `source`) at receiver i (at r): from a standing receiver's rows, else
+ * rg_point_value. */
+static double coupling_value(const rg_stream *s, int i, const rg_point *r, const rg_point *source, int64_t lag)
 {
-    if (is_standing(s, j)) {
-        return standing_column(s, i, j, r, lag);
-    }
     if (is_standing_receiver(s, i, r->x)) {
         return standing_receiver_value(s, i, r, source, lag);
     }
@@ -949,8 +1060,10 @@ static void evaluate_at(rg_stream *s, const double *receivers, int n_receivers, 
                     } else {
                         standing_sum(s, j, &at_r, lo, table_hi, lead, &total);
                     }
+                } else if (standing_r) {
+                    seen_sum(s, r, j, &at_r, lo, table_hi, lead, &total);
                 } else {
-                    pair_sum(s, j, &at_r, standing_r ? receiver_rows_of(s, r) : NULL, lo, table_hi, lead, &total);
+                    pair_sum(s, j, &at_r, lo, table_hi, lead, &total);
                 }
                 for (int64_t lag = pole_lo; lag < hi; lag++) {
                     pole_weights(s, lag, sample_count(s, lag, (double)s->interval), (double)lead, weight);
@@ -1038,9 +1151,16 @@ void rg_stream_compliance_matrices(rg_stream *s, const double *speeds, double *c
     }
     for (int i = 0; i < n; i++) {
         for (int j = 0; j < n; j++) {
+            double k01[2] = {0.0, 0.0};
             int kept = s->cross_coupling || i == j;
-            c0[i * n + j] = kept ? coupling_value(s, i, j, &ahead_at[i], &ahead_at[j], 0) : 0.0;
-            c1[i * n + j] = kept ? coupling_value(s, i, j, &ahead_at[i], &now_at[j], 1) : 0.0;
+            if (kept && is_standing(s, j)) { /* (where it stands, the same stencil for both) */
+                standing_column(s, i, j, &ahead_at[i], k01);
+            } else if (kept) {
+                k01[0] = coupling_value(s, i, &ahead_at[i], &ahead_at[j], 0);
+                k01[1] = coupling_value(s, i, &ahead_at[i], &now_at[j], 1);
+            }
+            c0[i * n + j] = k01[0];
+            c1[i * n + j] = k01[1];
         }
     }
 }

@@ -41,6 +41,12 @@ typedef struct {
     double *standing_rows; /* [standing][2B+1][J+1][near_span]: their support rows (rg_stream_stand_still) */
     double *standing_receiver_rows; /* [standing][2B+1][J+1][near_span] (+ padding): the same, seen from them */
     double *standing_pairs;         /* [standing][standing][near_span]: the kernel from one to another */
+    /* and the moving sources' samples as each standing receiver sees them (not in an observers_only stream), rings
+     * [standing][n - standing][M] (+ padding) in the slots of position's: the range taper at their distance, the
+     * first node of the reference table's stencil there and its weights ([..][4][M], per weight contiguous in lag;
+     * 0 beyond the table), computed once per sample (update_stencil) instead of once per lag and evaluation */
+    double *seen_taper, *seen_weights;
+    int64_t *seen_first;
 } rg_stream;
 
 /* Allocate a stream for n contacts and the observers (m); 0 on success. */
@@ -51,8 +57,9 @@ void rg_stream_free(rg_stream *s);
  * and receivers 0..n-1 at their positions are theirs: with the fast method their near lags are summed from tables
  * of their own, the kernel's support rows summed over their stencil for every bay offset and node of the other
  * end (the near lags, then the pole table's), as sources and as receivers, and from one to another the kernel
- * itself; a pair then costs a few dot products over lags (one between two of them) instead of a stencil per lag.
- * The same kernel values, summed in another order. 0, or -1 out of memory. */
+ * itself; a pair then costs a few dot products over lags (one between two of them) instead of a stencil per lag,
+ * and a moving source's samples keep their reference stencil at each of them (rg_stream.seen_*). The same kernel
+ * values, summed in another order. 0, or -1 out of memory. */
 int rg_stream_stand_still(rg_stream *s, int standing, const double *positions);
 
 /* Reset the history: the forces (N) have acted for ever at the positions (m) (static) or never (rail at
