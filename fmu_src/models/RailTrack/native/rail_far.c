@@ -254,7 +254,8 @@ static int standing_row(const rg_far *far, int row)
 /* The residues [Q][2] by which a load on source node p weighs in a cache at receiver node `node`, `offset` bays
  * away: index, the source's standing index (its batch's load on its first node, p), and seen, the row's (its
  * cache summed over its stencil, node its first), -1 for one that is not standing. */
-static inline const double *batch_residues(const rg_far *far, int index, int seen, int64_t offset, int64_t p, int64_t node)
+static inline const double *batch_residues(const rg_far *far, int index, int seen, int64_t offset, int64_t p,
+                                           int64_t node)
 {
     int64_t nn = far->nodes, n2 = 2 * far->poles, offsets = 2 * far->kernel->bays + 1, o = offset + far->kernel->bays;
     if (index >= 0 && seen >= 0) { /* (the offset is theirs) */

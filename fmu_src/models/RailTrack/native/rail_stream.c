@@ -731,8 +731,8 @@ RG_HOT double stencil_dot(const double *force, const double *rows, int64_t strid
         if (i + 4 > count) {
             f *= last;
         }
-        lanes += f * (w0 * RG_LOAD4(rows + i) + w1 * RG_LOAD4(rows + stride + i) + w2 * RG_LOAD4(rows + 2 * stride + i) +
-                      w3 * RG_LOAD4(rows + 3 * stride + i));
+        lanes += f * (w0 * RG_LOAD4(rows + i) + w1 * RG_LOAD4(rows + stride + i) +
+                      w2 * RG_LOAD4(rows + 2 * stride + i) + w3 * RG_LOAD4(rows + 3 * stride + i));
     }
     return RG_SUM4(lanes);
 }
