@@ -2,7 +2,7 @@
 displacement z_sleeper at three sleepers under a moving load, from their kernels (the FMUs' RailStream, default
 settings) and from railgreen.fe_newmark (the appendix typed literally, 64 elements a span, Newmark at the same dt).
 
-    python benchmarks/bench_sleepers.py            # about 4 min (the three sleeper kernels build once, ~45 s each)
+    python benchmarks/bench_sleepers.py            # about 2 min (the three sleeper kernels build once, ~50 s each)
 
 Cases, both from rest (the kernel's history and the FE model start at rest alike): a 100 kN load ramped up over
 20 ms, then constant, moving at 40 m/s from x = -2 m over the sleepers at -d/2, d/2, 3d/2; and a 100 kN harmonic
@@ -11,7 +11,7 @@ after the same zero-phase low-pass (8th-order Butterworth at 2 kHz) of both: a p
 makes the pad's damping force jump (c_pad v F / (kappa G A), 1.2 kN here: the Timoshenko rail's shear slope jump
 under the load), a feature no band-limited kernel resolves and the FE model resolves only to its element; the
 low-passed figure compares what both represent. The FE model's own raw Q_pad is not converged at that instant either:
-the last line prints its difference between 64 and 2 x 64 elements a span.
+the last column is its difference between 64 and 2 x 64 elements a span.
 """
 
 from __future__ import annotations
@@ -120,23 +120,20 @@ def main(argv: list[str] | None = None) -> None:
     dt = settings.dt
     t = dt * np.arange(1, int(round(args.duration / dt)) + 1)
     position = X0 + SPEED * t
-    print("| load | quantity | FE peak | raw error / peak | low-passed (2 kHz) error / peak |")
-    print("|---|---|---|---|---|")
+    print(f"| load | quantity | FE peak | raw error / peak | low-passed (2 kHz) error / peak | FE {args.per_bay} vs "
+          f"{2 * args.per_bay} a span, raw |")
+    print("|---|---|---|---|---|---|")
     for f_hz in (float(f) for f in args.frequencies.split(",")):
         force = load_history(t, f_hz)
         ours = kernel_run(kernels, sleepers, force, position, args.method)
-        fe = fe_run(track, sleepers, force, position, dt, args.per_bay)
+        fe, finer = (fe_run(track, sleepers, force, position, dt, n) for n in (args.per_bay, 2 * args.per_bay))
         for quantity in SLEEPER_QUANTITIES:
             raw, smooth = errors(ours[quantity], fe[quantity], dt)
+            own, _ = errors(fe[quantity], finer[quantity], dt)
             unit = "m" if quantity == "z_sleeper" else "N"
             label = f"{f_hz:g} Hz" if f_hz else "constant"
             print(f"| {label} | {quantity} | {np.abs(fe[quantity]).max():.4g} {unit} | {100 * raw:.3f} % | "
-                  f"{100 * smooth:.3f} % |", flush=True)
-    finer = fe_run(track, sleepers, force, position, dt, 2 * args.per_bay)["Q_pad"]
-    own, _ = errors(fe["Q_pad"], finer, dt)
-    print(f"FE's own raw Q_pad, {args.per_bay} vs {2 * args.per_bay} elements a span (last load): {100 * own:.3f} % of "
-          "its peak")
-
+                  f"{100 * smooth:.3f} % | {100 * own:.3f} % |", flush=True)
 
 if __name__ == "__main__":
     main()

@@ -74,12 +74,16 @@ KERNEL_QUANTITIES = {
 SLEEPER_QUANTITIES = ("Q_pad", "Q_ballast", "z_sleeper")
 #: the quantities an FMU's observers may read besides w (each a kernel and a stream of its own), in output order
 OBSERVER_QUANTITIES = ("v", "a", "M")
-#: how kernels of the other quantities are tabulated (part of their cache key): 2, time derivatives as lag derivatives
+#: how kernels of the other quantities are tabulated (part of their cache key): 2 (z_sleeper, Q_ballast, M)
 QUANTITY_RULE = 2
 #: the rail's velocity and acceleration: lag derivatives of a displacement kernel whose reference part takes the near
 #: band (KernelSettings.near_band) near the source; their rule (cache key) is 3: third-order lag differences, near band
 TIME_DERIVATIVES = ("v", "a")
 TIME_DERIVATIVE_RULE = 3
+#: the quantities that carry the rail's velocity at the source, so take the near band there: v, a, and the rail-seat
+#: force through its pad damper (c_pad times the v kernel: the damper's jump as a load passes); Q_pad's rule is 4
+NEAR_BAND_QUANTITIES = (*TIME_DERIVATIVES, "Q_pad")
+PAD_DAMPER_RULE = 4
 #: near lags by quantity, in multiples of near_time's (part of rule 3): the acceleration's far field (a second lag
 #: derivative, of the band edge's ringing too) is fitted from 1.6 ms on at the defaults (from 0.8 ms its moving-load
 #: response is 5 % off, 2 % from 1.6 ms: docs/sleepers-and-defects.md, observer quantities)
@@ -115,9 +119,9 @@ class KernelSettings:
     near_time: float = 0.8e-3  # s: the near lags (32 at 25 us; 1.25e-3: 24 % more instructions a step)
     far_modes: int | None = None  # ESPRIT modes of the far-field fit (poles: half); None: scaled with the band
     quantity: str = "w"  # what the receivers read (KERNEL_QUANTITIES): the receptance times its transfer function
-    #: Hz: the band of the v and a kernels' reference part near the source (kernel_build.NEAR_FIELD), where a passing
-    #: load's shear kink lives; None: the widest band dt allows (NYQUIST_FRACTION of its Nyquist frequency, on the df
-    #: grid); the other quantities take f_max throughout (docs/sleepers-and-defects.md, observer quantities)
+    #: Hz: the band of the v, a (and Q_pad's damper) kernels' reference part near the source (kernel_build.NEAR_FIELD),
+    #: where a passing load's shear kink lives; None: the widest band dt allows (NYQUIST_FRACTION of its Nyquist
+    #: frequency, on the df grid); the other quantities take f_max throughout (docs/sleepers-and-defects.md)
     near_f_max: float | None = None
 
     def __post_init__(self) -> None:
@@ -161,10 +165,10 @@ class KernelSettings:
 
     @property
     def near_band(self) -> float | None:
-        """Hz: the band of the reference part near the source for the rail's v and a (TIME_DERIVATIVES): near_f_max,
-        or the widest multiple of df up to NYQUIST_FRACTION of dt's Nyquist frequency (at least f_max); None for the
-        other quantities (f_max throughout)."""
-        if self.quantity not in TIME_DERIVATIVES:
+        """Hz: the band of the reference part near the source for NEAR_BAND_QUANTITIES: near_f_max, or the widest
+        multiple of df up to NYQUIST_FRACTION of dt's Nyquist frequency (at least f_max); None for the other
+        quantities (f_max throughout)."""
+        if self.quantity not in NEAR_BAND_QUANTITIES:
             return None
         if self.near_f_max is not None:
             return float(self.near_f_max)
@@ -183,8 +187,9 @@ class KernelSettings:
         if self.quantity == "w":  # the displacement kernel keeps the key it had before kernels of other quantities
             del settings["quantity"]
         else:
-            settings["quantity_rule"] = TIME_DERIVATIVE_RULE if self.quantity in TIME_DERIVATIVES else QUANTITY_RULE
-        if self.quantity not in TIME_DERIVATIVES:  # the near band is theirs alone: the others keep their keys
+            settings["quantity_rule"] = (TIME_DERIVATIVE_RULE if self.quantity in TIME_DERIVATIVES else
+                                         PAD_DAMPER_RULE if self.quantity == "Q_pad" else QUANTITY_RULE)
+        if self.quantity not in NEAR_BAND_QUANTITIES:  # the near band is theirs alone: the others keep their keys
             del settings["near_f_max"]
         payload = json.dumps({"track": track_hash, "settings": settings, "format": FORMAT_VERSION}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()

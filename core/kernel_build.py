@@ -7,7 +7,7 @@ import os
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -142,13 +142,14 @@ def quantity_response(quantity: str) -> str:
 
 def quantity_parts(track: TrackParameters, quantity: str, f_hz: np.ndarray) -> tuple[np.ndarray, float, str | None]:
     """(R, c, base): a `quantity` kernel (kernel.KERNEL_QUANTITIES) is that of its receptance (quantity_response)
-    times R(f) (nf,), plus c times the lag derivative (:func:`_lag_derivative`) of the `base` quantity's kernel. The
-    time derivative of a moving load's response is the discrete kernel's lag derivative, not the band-limited
-    j omega H: that misses the band-limited g(x, xi, 0) F(t) term, which carries the kink of the response as a load
-    passes the receiver (the rail's shear slope jump under it; for Q_pad the pad damper's jump c_pad v F / (kappa G A))."""
+    times R(f) (nf,), plus c times the `base` quantity's: for v and a its lag derivative (:func:`_lag_derivative`),
+    for Q_pad the v kernel itself (its pad damper on the rail's velocity). The time derivative of a moving load's
+    response is the discrete kernel's lag derivative, not the band-limited j omega H: that misses the band-limited
+    g(x, xi, 0) F(t) term, which carries the kink of the response as a load passes the receiver (the rail's shear slope
+    jump under it; for Q_pad the pad damper's jump c_pad v F / (kappa G A))."""
     omega = 2 * np.pi * np.asarray(f_hz, dtype=float)
     if quantity == "Q_pad":  # K_vv = j omega c_pad + a bounded remainder
-        return sleeper_quantity_factor(track, quantity, omega) - 1j * omega * track.c_rz, track.c_rz, "w"
+        return sleeper_quantity_factor(track, quantity, omega) - 1j * omega * track.c_rz, track.c_rz, "v"
     if quantity in SLEEPER_QUANTITIES:
         return sleeper_quantity_factor(track, quantity, omega), 0.0, None
     one, zero = np.ones_like(omega, complex), np.zeros_like(omega, complex)
@@ -184,10 +185,10 @@ def _quantity_table(track: TrackParameters, quantity: str, receptance: np.ndarra
     factor, coefficient, base = quantity_parts(track, quantity, band.frequencies)
     shape = (-1,) + (1,) * (receptance.ndim - 1)
     table = _discrete(receptance * factor.reshape(shape), band, settings)
-    if base is not None:
-        order = 3 if quantity in TIME_DERIVATIVES else 2
-        table += coefficient * _lag_derivative(_quantity_table(track, base, receptance, band, settings), settings.dt,
-                                               order)
+    if quantity in TIME_DERIVATIVES:
+        table += coefficient * _lag_derivative(_quantity_table(track, base, receptance, band, settings), settings.dt, 3)
+    elif base is not None:  # Q_pad's damper: the v kernel as it is (its band's top tapered as v's)
+        table += coefficient * quantity_table(track, base, receptance, band, settings)
     return table
 
 
@@ -201,8 +202,10 @@ def _reference_over(track: TrackParameters, settings: KernelSettings, band: Band
 
 def near_field_correction(track: TrackParameters, settings: KernelSettings, distance: np.ndarray) -> np.ndarray:
     """What the near band (settings.near_band) adds to the reference part of a v or an a kernel at distances (m) from
-    the source: the near band's table minus f_max's, times 1 up to NEAR_FIELD, blended out by 2 NEAR_FIELD;
-    (M, *distance.shape), zeros for the other quantities."""
+    the source: the near band's table minus f_max's, times 1 up to NEAR_FIELD, blended out by 2 NEAR_FIELD; for Q_pad
+    its damper's, c_pad times v's; (M, *distance.shape), zeros for the other quantities."""
+    if settings.quantity == "Q_pad":
+        return track.c_rz * near_field_correction(track, replace(settings, quantity="v"), distance)
     distance = np.abs(np.asarray(distance, float))
     correction = np.zeros((settings.n_lags,) + distance.shape)
     blend = 0.5 * (1 + np.cos(np.pi * np.clip(distance / NEAR_FIELD - 1, 0, 1)))

@@ -13,7 +13,8 @@ from test_sleepers import (CACHE, COARSE, EQUAL, LOAD, STEPS, assert_runtimes_ag
                            sleepers_at)
 
 from railgreen.build import build_railtrack_fmu
-from railgreen.kernel import OBSERVER_QUANTITIES, SLEEPER_QUANTITIES, TIME_DERIVATIVES, GreenKernel
+from railgreen.kernel import (NEAR_BAND_QUANTITIES, OBSERVER_QUANTITIES, SLEEPER_QUANTITIES, TIME_DERIVATIVES,
+                              GreenKernel)
 from railgreen.kernel_build import NEAR_FIELD, _lag_derivative, cached_kernel, near_field_correction
 from railgreen.railtrack import RailTrackModel
 from railgreen.track import TrackParameters
@@ -153,16 +154,21 @@ def test_bad_observer_quantities_are_refused(tmp_path) -> None:
         build_railtrack_fmu(observers=(0.0,), observer_quantities=("M", "M"), out=tmp_path / "R.fmu")
 
 
-def test_the_near_band_is_the_rail_velocitys_and_accelerations_alone(track: TrackParameters) -> None:
-    """The v and a kernels take the near band (by default the widest dt allows, on the df grid: 0.9 of 5 kHz for
-    COARSE's 100 us) and their own cache keys; w, M and the sleepers' kernels ignore it and keep theirs; a convolves
-    twice the near lags exactly; a near band outside f_max .. 0.9 Nyquist is refused naming the setting."""
+def test_the_near_band_is_the_rail_velocitys_alone(track: TrackParameters) -> None:
+    """The v and a kernels and Q_pad's (through its pad damper) take the near band (by default the widest dt allows,
+    on the df grid: 0.9 of 5 kHz for COARSE's 100 us) and their own cache keys; w, M and the other sleeper kernels
+    ignore it and keep theirs; Q_pad's near correction is its damper's, c_pad times v's; a convolves twice the near
+    lags exactly; a near band outside f_max .. 0.9 Nyquist is refused naming the setting."""
     h = track.content_hash()
-    for quantity in ("w", "M", "Q_pad"):
+    for quantity in ("w", "M", "Q_ballast", "z_sleeper"):
         plain = dataclasses.replace(COARSE, quantity=quantity)
         assert plain.near_band is None
         assert dataclasses.replace(plain, near_f_max=3000.0).content_hash(h) == plain.content_hash(h)
-    for quantity in TIME_DERIVATIVES:
+    distance = np.array([0.0, 0.05])
+    np.testing.assert_array_equal(
+        near_field_correction(track, dataclasses.replace(COARSE, quantity="Q_pad"), distance),
+        track.c_rz * near_field_correction(track, dataclasses.replace(COARSE, quantity="v"), distance))
+    for quantity in NEAR_BAND_QUANTITIES:
         rate = dataclasses.replace(COARSE, quantity=quantity)
         assert rate.near_band == 4500.0
         assert dataclasses.replace(rate, near_f_max=3000.0).content_hash(h) != rate.content_hash(h)
