@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -87,16 +88,33 @@ def errors(kernel: np.ndarray, fe: np.ndarray, dt: float, edge: int = 0) -> tupl
     return float(raw.max()), float(smooth.max())
 
 
-def arguments(description: str, argv: list[str] | None, near_band: bool = False) -> argparse.Namespace:
-    """The options of the moving-load benchmarks against the FE model (this one, bench_observers.py; near_band: with
-    --near-f-max, the v and a kernels' near band)."""
+def positive(kind: type) -> Callable[[str], float | int]:
+    """An argparse type: a positive number of this kind (float or int), refused in one line naming the value."""
+    def parse(text: str) -> float | int:
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        if value is None or not (np.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive {kind.__name__}, got {text!r}")
+        return value
+    return parse
+
+
+def arguments(description: str, argv: list[str] | None, observers: bool = False) -> argparse.Namespace:
+    """The options of the moving-load benchmarks against the FE model (this one, bench_observers.py; observers: with
+    that one's --near-f-max, --direct, --dt and --fe-refine)."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--method", choices=METHODS, default="fast", help="the convolution (exact: the table oracle)")
-    if near_band:
+    if observers:
         parser.add_argument("--near-f-max", type=float, default=None, metavar="HZ",
                             help="KernelSettings.near_f_max (default: the widest band dt allows)")
         parser.add_argument("--direct", type=float, default=None, metavar="HZ",
                             help="w, v, a from eq. (6) summed directly over this band instead of their kernels")
+        parser.add_argument("--dt", type=positive(float), default=KernelSettings.dt, metavar="S",
+                            help="the kernels' step (KernelSettings.dt), also the FE model's (default %(default)g s)")
+        parser.add_argument("--fe-refine", type=positive(int), default=1, metavar="N",
+                            help="also the FE model at dt / N, sampled at the kernels' times (default 1: not run)")
     parser.add_argument("--duration", type=float, default=0.12, help="s (default 0.12: the load passes x = 0 to 2 m)")
     parser.add_argument("--frequencies", default="0,150,500", help="Hz, 0: the ramped constant load")
     parser.add_argument("--per-bay", type=int, default=64, help="FE elements a span (the check: twice as many)")
