@@ -204,8 +204,9 @@ def near_field_correction(track: TrackParameters, settings: KernelSettings, dist
     """What the near band (settings.near_band) adds to the reference part of a v or an a kernel at distances (m) from
     the source: the near band's table minus f_max's, times 1 up to NEAR_FIELD, blended out by 2 NEAR_FIELD; for Q_pad
     its damper's, c_pad times v's; (M, *distance.shape), zeros for the other quantities."""
-    if settings.quantity == "Q_pad":
-        return track.c_rz * near_field_correction(track, replace(settings, quantity="v"), distance)
+    _, coefficient, base = quantity_parts(track, settings.quantity, np.zeros(0))
+    if base is not None and settings.quantity not in TIME_DERIVATIVES:  # Q_pad: its damper's, c times its base's
+        return coefficient * near_field_correction(track, replace(settings, quantity=base), distance)
     distance = np.abs(np.asarray(distance, float))
     correction = np.zeros((settings.n_lags,) + distance.shape)
     blend = 0.5 * (1 + np.cos(np.pi * np.clip(distance / NEAR_FIELD - 1, 0, 1)))
